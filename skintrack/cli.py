@@ -1,0 +1,59 @@
+"""Command-line interface: thin. It parses, then calls one function per command.
+
+Each command group lives in `skintrack.commands.<name>` and exposes
+``register(subparsers) -> None``, adding its parser(s) with ``set_defaults(func=...)``; ``func(args)``
+returns the process exit code. Bad input raises `skintrack.errors.InputError`, printed here as one
+line, exit code 2, no traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+import sys
+
+from skintrack import __version__
+from skintrack.errors import InputError
+
+#: Command modules under skintrack.commands, in the order `--help` lists them.
+COMMAND_MODULES = (
+    "demo",
+    "model",
+)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="skintrack",
+        description="Marker-less motion capture of a skinned body model from calibrated multi-view video.",
+    )
+    parser.add_argument("--version", action="version", version=f"skintrack {__version__}")
+    parser.add_argument("-v", "--verbose", action="store_true", help="log debug messages")
+    parser.add_argument("-q", "--quiet", action="store_true", help="log warnings and errors only")
+    sub = parser.add_subparsers(title="commands", metavar="COMMAND")
+    for name in COMMAND_MODULES:
+        importlib.import_module(f"skintrack.commands.{name}").register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    level = logging.DEBUG if args.verbose else logging.WARNING if args.quiet else logging.INFO
+    logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
+    if not hasattr(args, "func"):
+        parser.print_help()
+        return 2
+    try:
+        return int(args.func(args) or 0)
+    except InputError as e:
+        print(f"skintrack: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("skintrack: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Rotation and rigid-transform math (pure numpy functions)."""
