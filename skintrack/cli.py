@@ -17,9 +17,7 @@ from skintrack import __version__
 from skintrack.errors import InputError
 
 #: Command modules under skintrack.commands, in the order `--help` lists them.
-COMMAND_MODULES = (
-    "demo",
-    "model",
+COMMAND_MODULES: tuple[str, ...] = (
 )
 
 
