@@ -1,0 +1,1 @@
+"""Tracking: correspondences, residual blocks, bounded Levenberg-Marquardt, the frame-to-frame tracker."""
