@@ -1,0 +1,385 @@
+"""BVH motion capture files: reader, forward kinematics, T-pose frame detection and resampling.
+
+A BVH file has a HIERARCHY (joints with an OFFSET from their parent, CHANNELS, End Sites) and a
+MOTION section (one line of channel values per frame). Rotation channels of a joint apply in the
+order they are listed, as intrinsic rotations: ``Zrotation Yrotation Xrotation`` gives
+``R = Rz(z) @ Ry(y) @ Rx(x)``; angles are in degrees in the file. A joint's local translation is its
+OFFSET plus its position channels (roots only, in practice). Positions are in the file's own unit
+and axes (CMU: Y up); nothing is converted here.
+
+Frames of the BVH are called ``bvh`` in transform names: ``bvh_from_joint``.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from skintrack.errors import InputError, require_file
+
+log = logging.getLogger(__name__)
+
+_ROTATION_CHANNELS = ("Xrotation", "Yrotation", "Zrotation")
+_POSITION_CHANNELS = ("Xposition", "Yposition", "Zposition")
+_VALID_CHANNELS = _ROTATION_CHANNELS + _POSITION_CHANNELS
+
+
+@dataclass(frozen=True, eq=False)
+class BvhMotion:
+    """A parsed BVH clip.
+
+    Attributes:
+        joint_names: (J,) joint names in file order (parents before children).
+        parents: (J,) int64 parent index, -1 for a root.
+        offsets: (J, 3) float64 OFFSET of each joint in its parent's frame, file units.
+        channels: (J,) tuples of channel names per joint, in file order.
+        frames: (F, n_channels) float64 channel values, degrees for rotations, file units for positions.
+        frame_time: seconds between frames.
+        end_parents: (E,) int64 joint carrying each End Site.
+        end_offsets: (E, 3) float64 End Site OFFSET in its joint's frame.
+        source: the file read, for messages.
+    """
+
+    joint_names: tuple[str, ...]
+    parents: np.ndarray
+    offsets: np.ndarray
+    channels: tuple[tuple[str, ...], ...]
+    frames: np.ndarray
+    frame_time: float
+    end_parents: np.ndarray
+    end_offsets: np.ndarray
+    source: str = ""
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.frames.shape[0])
+
+    @property
+    def n_joints(self) -> int:
+        return len(self.joint_names)
+
+    @property
+    def fps(self) -> float:
+        return 1.0 / self.frame_time
+
+    @property
+    def channel_starts(self) -> np.ndarray:
+        """(J,) int64 column of each joint's first channel in `frames`."""
+        counts = np.array([len(c) for c in self.channels], dtype=np.int64)
+        return np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64)
+
+    def joint_index(self, name: str) -> int:
+        """Index of joint `name` (KeyError if absent)."""
+        return self.joint_names.index(name)
+
+
+@dataclass(frozen=True, eq=False)
+class BvhPose:
+    """Forward kinematics of a clip, file units and axes.
+
+    Attributes:
+        positions: (F, J, 3) float64 joint positions (each joint's origin), bvh frame.
+        rotations: (F, J, 3, 3) float64 bvh_from_joint rotations.
+        end_positions: (F, E, 3) float64 End Site positions, bvh frame.
+    """
+
+    positions: np.ndarray
+    rotations: np.ndarray
+    end_positions: np.ndarray
+
+
+def _tokens(lines: list[str], path: Path):
+    """Yield (line_number, token) over header lines (1-based line numbers)."""
+    for number, line in enumerate(lines, start=1):
+        for tok in line.split():
+            yield number, tok
+
+
+def read_bvh(path: str | Path) -> BvhMotion:
+    """Read a BVH file (any channel order, End Sites, CRLF/LF/mixed line endings).
+
+    Raises:
+        InputError: missing file, bad header, a frame line whose number of values does not match
+            the channels (names the line), non-finite values.
+    """
+    p = require_file(path, "BVH file")
+    try:
+        text = p.read_bytes().decode("utf-8", errors="replace")
+    except OSError as e:
+        raise InputError(f"cannot read BVH file: {e}", p) from e
+    lines = text.splitlines()
+    motion_line = next((i for i, s in enumerate(lines) if s.strip().upper() == "MOTION"), None)
+    if not lines or lines[0].strip().upper() != "HIERARCHY":
+        raise InputError("not a BVH file: the first line is not HIERARCHY", p)
+    if motion_line is None:
+        raise InputError("bad BVH header: no MOTION section", p)
+
+    names: list[str] = []
+    parents: list[int] = []
+    offsets: list[list[float]] = []
+    channels: list[tuple[str, ...]] = []
+    end_parents: list[int] = []
+    end_offsets: list[list[float]] = []
+
+    toks = list(_tokens(lines[1:motion_line], p))
+    toks = [(n + 1, t) for n, t in toks]
+    pos = 0
+
+    def take() -> tuple[int, str]:
+        nonlocal pos
+        if pos >= len(toks):
+            raise InputError("bad BVH header: unexpected end of HIERARCHY", p)
+        pos += 1
+        return toks[pos - 1]
+
+    def expect(word: str) -> int:
+        number, tok = take()
+        if tok != word:
+            raise InputError(f"bad BVH header at line {number}: expected '{word}', found '{tok}'", p)
+        return number
+
+    def read_floats(n: int) -> list[float]:
+        out = []
+        for _ in range(n):
+            number, tok = take()
+            try:
+                out.append(float(tok))
+            except ValueError:
+                raise InputError(f"bad BVH header at line {number}: '{tok}' is not a number", p) from None
+        return out
+
+    # Stack of (joint index or -2 for End Site) for open braces.
+    stack: list[int] = []
+    while pos < len(toks):
+        number, tok = take()
+        key = tok.upper()
+        if key in ("ROOT", "JOINT"):
+            if key == "JOINT" and not stack:
+                raise InputError(f"bad BVH header at line {number}: JOINT outside a ROOT", p)
+            if key == "ROOT" and stack:
+                raise InputError(f"bad BVH header at line {number}: ROOT inside another joint", p)
+            _, name = take()
+            if name in names:
+                raise InputError(f"bad BVH header at line {number}: joint '{name}' appears twice", p)
+            parent = stack[-1] if stack else -1
+            if parent == -2:
+                raise InputError(f"bad BVH header at line {number}: JOINT inside an End Site", p)
+            expect("{")
+            expect("OFFSET")
+            offset = read_floats(3)
+            cnum = expect("CHANNELS")
+            _, count_tok = take()
+            try:
+                count = int(count_tok)
+            except ValueError:
+                raise InputError(f"bad BVH header at line {cnum}: bad channel count '{count_tok}'", p) from None
+            chans = []
+            for _ in range(count):
+                n2, ch = take()
+                if ch not in _VALID_CHANNELS:
+                    raise InputError(f"bad BVH header at line {n2}: unknown channel '{ch}'", p)
+                chans.append(ch)
+            if len(set(chans)) != len(chans):
+                raise InputError(f"bad BVH header at line {cnum}: repeated channel", p)
+            names.append(name)
+            parents.append(parent)
+            offsets.append(offset)
+            channels.append(tuple(chans))
+            stack.append(len(names) - 1)
+        elif key == "END":
+            _, site = take()
+            if site.upper() != "SITE" or not stack or stack[-1] < 0:
+                raise InputError(f"bad BVH header at line {number}: misplaced End Site", p)
+            joint = stack[-1]
+            expect("{")
+            expect("OFFSET")
+            end_offsets.append(read_floats(3))
+            end_parents.append(joint)
+            stack.append(-2)
+            expect("}")
+            stack.pop()
+        elif tok == "}":
+            if not stack:
+                raise InputError(f"bad BVH header at line {number}: unmatched '}}'", p)
+            stack.pop()
+        else:
+            raise InputError(f"bad BVH header at line {number}: unexpected '{tok}'", p)
+    if stack:
+        raise InputError("bad BVH header: unclosed '{' in HIERARCHY", p)
+    if not names:
+        raise InputError("bad BVH header: no joints", p)
+
+    frames_line = motion_line + 1
+    n_declared = _header_value(lines, frames_line, "Frames:", p)
+    frame_time = _header_value(lines, frames_line + 1, "Frame Time:", p)
+    try:
+        n_declared_int = int(n_declared)
+    except ValueError:
+        raise InputError(f"bad BVH header at line {frames_line + 1}: bad frame count '{n_declared}'", p) from None
+    try:
+        dt = float(frame_time)
+    except ValueError:
+        raise InputError(f"bad BVH header at line {frames_line + 2}: bad frame time '{frame_time}'", p) from None
+    if not np.isfinite(dt) or dt <= 0:
+        raise InputError(f"bad BVH header at line {frames_line + 2}: frame time must be > 0", p)
+
+    n_channels = sum(len(c) for c in channels)
+    rows: list[np.ndarray] = []
+    for i in range(frames_line + 2, len(lines)):
+        s = lines[i]
+        if not s.strip():
+            continue
+        try:
+            values = np.array(s.split(), dtype=np.float64)
+        except ValueError:
+            raise InputError(f"frame line {i + 1} has a value that is not a number", p) from None
+        if values.size != n_channels:
+            raise InputError(
+                f"frame line {i + 1} has {values.size} values but the hierarchy declares {n_channels} channels", p
+            )
+        rows.append(values)
+    if not rows:
+        raise InputError("BVH file has no frames", p)
+    frames = np.stack(rows)
+    if not np.all(np.isfinite(frames)):
+        bad = int(np.argwhere(~np.isfinite(frames))[0, 0])
+        raise InputError(f"frame {bad + 1} has a non-finite value", p)
+    if len(rows) != n_declared_int:
+        log.warning("%s: header declares %d frames, file has %d; using %d", p, n_declared_int, len(rows), len(rows))
+
+    return BvhMotion(
+        joint_names=tuple(names),
+        parents=np.array(parents, dtype=np.int64),
+        offsets=np.array(offsets, dtype=np.float64).reshape(-1, 3),
+        channels=tuple(channels),
+        frames=frames,
+        frame_time=dt,
+        end_parents=np.array(end_parents, dtype=np.int64),
+        end_offsets=np.array(end_offsets, dtype=np.float64).reshape(-1, 3),
+        source=str(p),
+    )
+
+
+def _header_value(lines: list[str], index: int, key: str, path: Path) -> str:
+    """The text after `key` on line `index` (0-based) of the MOTION header."""
+    if index >= len(lines) or not lines[index].strip().lower().startswith(key.lower()):
+        raise InputError(f"bad BVH header at line {index + 1}: expected '{key}'", path)
+    return lines[index].strip()[len(key):].strip()
+
+
+def _axis_rotations(axis: int, angles_rad: np.ndarray) -> np.ndarray:
+    """(F,) angles about coordinate axis `axis` -> (F, 3, 3) rotation matrices."""
+    c, s = np.cos(angles_rad), np.sin(angles_rad)
+    R = np.zeros(angles_rad.shape + (3, 3))
+    i, j = [(1, 2), (2, 0), (0, 1)][axis]
+    R[..., axis, axis] = 1.0
+    R[..., i, i] = c
+    R[..., j, j] = c
+    R[..., i, j] = -s
+    R[..., j, i] = s
+    return R
+
+
+def local_transforms(motion: BvhMotion) -> tuple[np.ndarray, np.ndarray]:
+    """Per-frame local rotation and translation of every joint.
+
+    Returns:
+        parent_from_joint rotations (F, J, 3, 3) float64 and translations (F, J, 3) float64
+        (OFFSET plus position channels), file units.
+    """
+    F, J = motion.n_frames, motion.n_joints
+    R = np.broadcast_to(np.eye(3), (F, J, 3, 3)).copy()
+    t = np.broadcast_to(motion.offsets, (F, J, 3)).copy()
+    starts = motion.channel_starts
+    for j, chans in enumerate(motion.channels):
+        for k, ch in enumerate(chans):
+            col = motion.frames[:, starts[j] + k]
+            if ch in _POSITION_CHANNELS:
+                t[:, j, _POSITION_CHANNELS.index(ch)] += col
+            else:
+                R[:, j] = R[:, j] @ _axis_rotations(_ROTATION_CHANNELS.index(ch), np.deg2rad(col))
+    return R, t
+
+
+def forward_kinematics(motion: BvhMotion) -> BvhPose:
+    """Joint and End Site positions and global rotations for every frame (file units, bvh frame)."""
+    R_local, t_local = local_transforms(motion)
+    F, J = motion.n_frames, motion.n_joints
+    R = np.empty((F, J, 3, 3))
+    p = np.empty((F, J, 3))
+    for j in range(J):
+        a = motion.parents[j]
+        if a < 0:
+            R[:, j] = R_local[:, j]
+            p[:, j] = t_local[:, j]
+        else:
+            R[:, j] = R[:, a] @ R_local[:, j]
+            p[:, j] = p[:, a] + np.einsum("fij,fj->fi", R[:, a], t_local[:, j])
+    if motion.end_parents.size:
+        ends = p[:, motion.end_parents] + np.einsum("feij,ej->fei", R[:, motion.end_parents], motion.end_offsets)
+    else:
+        ends = np.zeros((F, 0, 3))
+    return BvhPose(positions=p, rotations=R, end_positions=ends)
+
+
+def joint_positions(motion: BvhMotion) -> np.ndarray:
+    """(F, J, 3) float64 joint positions, file units and axes."""
+    return forward_kinematics(motion).positions
+
+
+def first_frame_is_tpose(motion: BvhMotion) -> bool:
+    """True when frame 1 is a calibration T-pose that does not belong to the motion.
+
+    Detected as all-zero joint rotations in frame 1 (FBX-converted files), or as a jump of the
+    root-relative joint positions between frames 1 and 2 far above the clip's frame-to-frame motion.
+    """
+    if motion.n_frames < 3:
+        return False
+    starts = motion.channel_starts
+    rot_cols = [
+        starts[j] + k
+        for j, chans in enumerate(motion.channels)
+        if motion.parents[j] >= 0
+        for k, ch in enumerate(chans)
+        if ch in _ROTATION_CHANNELS
+    ]
+    if rot_cols and np.all(np.abs(motion.frames[0, rot_cols]) < 1e-3) and np.any(np.abs(motion.frames[1, rot_cols]) > 0.1):
+        return True
+    n = min(motion.n_frames, 60)
+    head = replace(motion, frames=motion.frames[:n])
+    pos = joint_positions(head)
+    rel = pos - pos[:, :1]
+    size = float(np.ptp(rel[0], axis=0).max()) or 1.0
+    step = np.linalg.norm(np.diff(rel, axis=0), axis=-1).max(axis=1) / size
+    first, rest = step[0], np.median(step[1:])
+    return bool(first > 0.05 and first > 20.0 * rest)
+
+
+def drop_first_frames(motion: BvhMotion, n: int) -> BvhMotion:
+    """The clip without its first `n` frames."""
+    if n <= 0:
+        return motion
+    if n >= motion.n_frames:
+        raise InputError(f"cannot drop {n} frames from a clip of {motion.n_frames}", motion.source or None)
+    return replace(motion, frames=motion.frames[n:])
+
+
+def resample_positions(positions: np.ndarray, src_fps: float, times: np.ndarray) -> np.ndarray:
+    """Linearly interpolate per-frame points at new times.
+
+    Args:
+        positions: (F, N, 3) float64 points per source frame (frame i at time i / src_fps).
+        src_fps: source frame rate, frames per second.
+        times: (G,) float64 sample times in seconds, within [0, (F - 1) / src_fps].
+
+    Returns:
+        (G, N, 3) float64 interpolated points.
+    """
+    x = np.asarray(times, dtype=np.float64) * src_fps
+    i0 = np.clip(np.floor(x).astype(np.int64), 0, positions.shape[0] - 1)
+    i1 = np.minimum(i0 + 1, positions.shape[0] - 1)
+    w = np.clip(x - i0, 0.0, 1.0)[:, None, None]
+    return (1.0 - w) * positions[i0] + w * positions[i1]
