@@ -1,0 +1,1 @@
+"""Calibration file formats, one module each; `skintrack.camera.calibration` chooses between them."""
