@@ -28,8 +28,11 @@ log = logging.getLogger(__name__)
 def _open(path: Path) -> cv2.FileStorage:
     try:
         fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
-    except cv2.error as e:
-        raise InputError(f"unreadable OpenCV FileStorage file ({' '.join(str(e).split())[:200]})", path) from None
+    except (cv2.error, SystemError) as e:
+        # OpenCV's Python binding reports YAML parse errors as SystemError chained to a cv2.error.
+        cause = e.__cause__ if isinstance(e, SystemError) and e.__cause__ is not None else e
+        detail = " ".join(str(cause).split())
+        raise InputError(f"unreadable OpenCV FileStorage file ({detail[-160:]})", path) from None
     if not fs.isOpened():
         raise InputError("unreadable OpenCV FileStorage file", path)
     return fs
