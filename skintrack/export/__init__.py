@@ -1,0 +1,78 @@
+"""Exports of a tracked motion: BVH, glTF 2.0 (.glb), CSV and TRC (see docs/exports.md).
+
+`export_motion(out, fmt, path)` writes one format; `export_all(out_dir)` writes the defaults the
+tracker leaves beside motion.npz (BVH and CSV).
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+from skintrack.errors import InputError
+from skintrack.export.motion import Motion, read_motion
+
+log = logging.getLogger(__name__)
+
+#: Formats and their default file names in the output directory.
+FORMATS = {"bvh": "motion.bvh", "glb": "motion.glb", "csv": "joints.csv", "trc": "joints.trc"}
+#: Written by `export_all` (what `skintrack track` leaves by default).
+DEFAULT_FORMATS = ("bvh", "csv")
+
+
+def load_motion_model(motion: Motion):
+    """The `BodyModel` a motion was tracked with (its `model` and `spec` entries)."""
+    from skintrack.model.body import load_model
+
+    return load_model(motion.model, motion.spec or None)
+
+
+def export_motion(
+    out: str | Path, fmt: str, path: str | Path | None = None, *, scale: float = 1.0, order: str = "ZYX",
+    up: str = "z", motion: Motion | None = None, model=None,
+) -> Path:
+    """Write one export of a tracker output.
+
+    Args:
+        out: the output directory (or its motion.npz).
+        fmt: "bvh", "glb", "csv" or "trc".
+        path: the file to write; default the format's name in FORMATS, beside motion.npz.
+        scale: BVH units per metre (1 metres, 100 centimetres).
+        order: BVH rotation channel order.
+        up: the world's up axis ("z" for skintrack's takes).
+        motion, model: already loaded motion and `BodyModel`, to skip reading them again.
+
+    Returns:
+        The path written.
+    """
+    if fmt not in FORMATS:
+        raise InputError(f"unknown export format {fmt!r} (choose from {', '.join(FORMATS)})")
+    motion = motion if motion is not None else read_motion(out)
+    target = Path(path) if path is not None else motion.path.parent / FORMATS[fmt]
+    if fmt == "csv":
+        from skintrack.export.tables import write_csv
+
+        return write_csv(target, motion)
+    if fmt == "trc":
+        from skintrack.export.tables import write_trc
+
+        return write_trc(target, motion, up)
+    model = model if model is not None else load_motion_model(motion)
+    if fmt == "bvh":
+        from skintrack.export.bvh import write_bvh
+
+        return write_bvh(target, model, motion, order=order, scale=scale, up=up)
+    from skintrack.export.gltf import write_glb
+
+    return write_glb(target, model, motion, up)
+
+
+def export_all(out_dir: str | Path, formats: tuple[str, ...] = DEFAULT_FORMATS, model=None) -> tuple[Path, ...]:
+    """Write `formats` (default BVH and CSV) beside `out_dir`/motion.npz; returns the paths written."""
+    motion = read_motion(out_dir)
+    if model is None and any(f in ("bvh", "glb") for f in formats):
+        model = load_motion_model(motion)
+    written = tuple(export_motion(out_dir, f, motion=motion, model=model) for f in formats)
+    for p in written:
+        log.info("wrote %s", p)
+    return written

@@ -1,0 +1,139 @@
+"""Reading the tracker's output, ``OUT/motion.npz``, into a validated `Motion`.
+
+The file (numpy .npz, no pickles) holds: bone_names (B,), bone_heads_world (F, B, 3) float64 metres,
+theta (F, D), dof_names (D,), fps, pde (F, C) percent, world_from_model (4, 4), model (a path or
+"builtin"), spec (a path or ""), take (a path); optionally vertices (F, V, 3) float32 (model frame)
+and camera_names (C,).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from skintrack.errors import InputError, require_file
+
+MOTION_FILE = "motion.npz"
+
+
+@dataclass(frozen=True, eq=False)
+class Motion:
+    """A tracked motion.
+
+    Attributes:
+        bone_names: (B,) names of the model's bones.
+        bone_heads_world: (F, B, 3) float64 bone heads (joints), world frame, metres.
+        theta: (F, D) float64 pose vectors (see `skintrack.conventions`).
+        dof_names: (D,) DoF names, the order of theta's columns.
+        fps: frame rate of the take, frames per second.
+        pde: (F, C) float64 pixel disagreement error per frame and camera, percent (NaN unknown).
+        world_from_model: (4, 4) float64 rigid placement of the model frame in the world.
+        model: the model's path, or "builtin".
+        spec: the DoF spec's path, or "" for the default.
+        take: the take's directory (may be "" when unknown).
+        vertices: (F, V, 3) float32 posed vertices, model frame, or None.
+        camera_names: (C,) camera names (generated "cam0".. when the file has none).
+        path: the file read.
+    """
+
+    bone_names: tuple[str, ...]
+    bone_heads_world: np.ndarray
+    theta: np.ndarray
+    dof_names: tuple[str, ...]
+    fps: float
+    pde: np.ndarray
+    world_from_model: np.ndarray
+    model: str
+    spec: str
+    take: str
+    vertices: np.ndarray | None
+    camera_names: tuple[str, ...]
+    path: Path
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.bone_heads_world.shape[0])
+
+    @property
+    def times(self) -> np.ndarray:
+        """(F,) float64 time of each frame in seconds from the first."""
+        return np.arange(self.n_frames) / self.fps
+
+
+def _string(z, key: str, path: Path, default: str | None = None) -> str:
+    if key not in z.files:
+        if default is not None:
+            return default
+        raise InputError(f"missing array {key!r}", path)
+    return str(np.asarray(z[key]).reshape(-1)[0]) if np.asarray(z[key]).size else ""
+
+
+def motion_path(out: str | Path) -> Path:
+    """`out` itself if it is a file, else `out`/motion.npz."""
+    p = Path(out)
+    return p / MOTION_FILE if p.is_dir() else p
+
+
+def read_motion(out: str | Path) -> Motion:
+    """Read and validate a tracker output (its directory or the motion.npz itself).
+
+    Raises:
+        InputError: missing file or array, wrong shapes, non-finite joints, bad fps or placement.
+    """
+    path = require_file(motion_path(out), "motion file")
+    try:
+        z = np.load(path, allow_pickle=False)
+    except (OSError, ValueError) as e:
+        raise InputError(f"cannot read as .npz: {e}", path) from None
+    with z:
+        for key in ("bone_names", "bone_heads_world", "theta", "dof_names", "fps", "world_from_model"):
+            if key not in z.files:
+                raise InputError(f"missing array {key!r}", path)
+        names = tuple(str(n) for n in z["bone_names"])
+        heads = np.asarray(z["bone_heads_world"], dtype=np.float64)
+        theta = np.asarray(z["theta"], dtype=np.float64)
+        dof_names = tuple(str(n) for n in z["dof_names"])
+        fps = float(np.asarray(z["fps"]).reshape(-1)[0])
+        wfm = np.asarray(z["world_from_model"], dtype=np.float64)
+        if heads.ndim != 3 or heads.shape[1:] != (len(names), 3) or heads.shape[0] == 0:
+            raise InputError(f"bone_heads_world must be (F, {len(names)}, 3) with F > 0, got {heads.shape}", path)
+        n = heads.shape[0]
+        if theta.shape != (n, len(dof_names)):
+            raise InputError(f"theta must be ({n}, {len(dof_names)}), got {theta.shape}", path)
+        if not (np.all(np.isfinite(heads)) and np.all(np.isfinite(theta))):
+            raise InputError("bone_heads_world or theta has non-finite values", path)
+        if not (np.isfinite(fps) and fps > 0):
+            raise InputError(f"fps must be positive, got {fps}", path)
+        if wfm.shape != (4, 4) or not np.allclose(wfm[:3, :3] @ wfm[:3, :3].T, np.eye(3), atol=1e-6):
+            raise InputError("world_from_model must be a rigid (4, 4) transform", path)
+        pde = np.asarray(z["pde"], dtype=np.float64) if "pde" in z.files else np.zeros((n, 0))
+        if pde.ndim != 2 or pde.shape[0] != n:
+            raise InputError(f"pde must be ({n}, C), got {pde.shape}", path)
+        if "camera_names" in z.files:
+            cams = tuple(str(c) for c in z["camera_names"])
+            if len(cams) != pde.shape[1]:
+                raise InputError(f"camera_names has {len(cams)} names for {pde.shape[1]} PDE columns", path)
+        else:
+            cams = tuple(f"cam{c}" for c in range(pde.shape[1]))
+        verts = None
+        if "vertices" in z.files:
+            verts = np.asarray(z["vertices"])
+            if verts.ndim != 3 or verts.shape[0] != n or verts.shape[2] != 3:
+                raise InputError(f"vertices must be ({n}, V, 3), got {verts.shape}", path)
+        return Motion(
+            bone_names=names,
+            bone_heads_world=heads,
+            theta=theta,
+            dof_names=dof_names,
+            fps=fps,
+            pde=pde,
+            world_from_model=wfm,
+            model=_string(z, "model", path, "builtin"),
+            spec=_string(z, "spec", path, ""),
+            take=_string(z, "take", path, ""),
+            vertices=verts,
+            camera_names=cams,
+            path=path,
+        )
