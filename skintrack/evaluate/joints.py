@@ -154,12 +154,12 @@ def _hinge_bones(
     Returns (name, bone, parent, child, dof name) with indices into `names`; the segment of a hinge
     bone ends at its first compared child (the only one for limbs: knee -> ankle, elbow -> wrist).
     """
-    count: dict[str, list] = {}
+    count: dict[int, list] = {}
     for d in dofs:
-        count.setdefault(d.bone, []).append(d)
+        count.setdefault(int(d.bone), []).append(d)
     out = []
     for b, name in enumerate(names):
-        ds = count.get(name, [])
+        ds = count.get(b, [])
         if len(ds) != 1 or ds[0].kind != "rot" or name not in compared:
             continue
         p = int(parents[b])
@@ -193,7 +193,7 @@ def joint_errors(
         gt_names: (G,) ground-truth bone names.
         gt_heads_world: (F, G, 3) ground-truth bone heads, world frame, metres.
         parents: (B,) int64 parent of each tracked bone (-1 root), needed for hinge errors.
-        dofs: the tracked model's `Dof`s (name, bone, kind, ...), needed for hinge errors.
+        dofs: the tracked model's `Dof`s (name, bone index into `pred_names`, kind, ...), for hinge errors.
         pred_theta, pred_dof_names: (F, D) tracked pose vectors and their DoF names.
         gt_theta, gt_dof_names: (F, D') ground-truth pose vectors and names, when known.
         lost_threshold: MPJPE (metres) above which a frame counts as lost.

@@ -1,6 +1,6 @@
 """Per-frame bone transforms of a tracked motion in the Y-up output frame, shared by the exporters.
 
-From the model's forward kinematics (`BodyModel.pose`), placed in the world by world_from_model and
+From the model's forward kinematics (`BodyModel.bone_transforms`, no skinning), placed in the world by world_from_model and
 turned Y-up by `axes.yup_from_world`: ``out_from_bone = out_from_world @ world_from_model @
 model_from_bone(theta)``.
 """
@@ -54,13 +54,12 @@ def pose_skeleton(model, motion: Motion, up: str = "z") -> PosedSkeleton:
     if tuple(model.bone_names) != tuple(motion.bone_names):
         raise InputError("the motion's bone_names differ from the model's (wrong model or spec?)", motion.path)
     out_from_model = yup_from_world(up) @ motion.world_from_model
-    model_from_bone = np.asarray(model.pose(motion.theta).model_from_bone, dtype=np.float64)
+    model_from_bone = np.asarray(model.bone_transforms(motion.theta)[0], dtype=np.float64)
     rest = np.asarray(model.rig.model_from_bone_rest, dtype=np.float64)
     has_t = np.zeros(len(model.bone_names), dtype=bool)
-    index = {n: i for i, n in enumerate(model.bone_names)}
     for d in model.dofs:
         if d.kind == "trans":
-            has_t[index[d.bone]] = True
+            has_t[int(d.bone)] = True
     return PosedSkeleton(
         bone_names=tuple(model.bone_names),
         parents=np.asarray(model.parents, dtype=np.int64),

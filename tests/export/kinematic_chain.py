@@ -21,7 +21,7 @@ from skintrack.model.rig import Rig
 @dataclass(frozen=True)
 class ChainDof:
     name: str
-    bone: str
+    bone: int
     kind: str
     axis: np.ndarray
     lower: float
@@ -51,7 +51,7 @@ class ChainModel:
     def parents(self) -> np.ndarray:
         return self.rig.parents
 
-    def pose(self, theta: np.ndarray) -> ChainPose:
+    def bone_transforms(self, theta: np.ndarray) -> tuple[np.ndarray, None]:
         theta = np.asarray(theta, dtype=np.float64)
         single = theta.ndim == 1
         th = theta[None] if single else theta
@@ -64,7 +64,7 @@ class ChainModel:
             omega = np.zeros((th.shape[0], 3))
             trans = np.zeros((th.shape[0], 3))
             for i, d in enumerate(self.dofs):
-                if d.bone != self.bone_names[b]:
+                if d.bone != b:
                     continue
                 if d.kind == "rot":
                     omega += th[:, i, None] * d.axis
@@ -76,6 +76,14 @@ class ChainModel:
             Rt[:, :3, :3] = so3.exp(omega)
             local = T @ parent_from_rest @ Rt
             M[:, b] = local if p < 0 else M[:, p] @ local
+        return (M[0] if single else M), None
+
+    def pose(self, theta: np.ndarray) -> ChainPose:
+        theta = np.asarray(theta, dtype=np.float64)
+        single = theta.ndim == 1
+        th = theta[None] if single else theta
+        M = self.bone_transforms(th)[0]
+        rest = self.rig.model_from_bone_rest
         skin = M @ np.linalg.inv(rest)
         vh = np.concatenate([self.rig.vertices_rest, np.ones((self.rig.n_vertices, 1))], axis=1)
         K = self.rig.skin_bones.shape[1]
@@ -105,11 +113,10 @@ def chain_model(rng: np.random.Generator) -> ChainModel:
     sw /= sw.sum(axis=1, keepdims=True)
     rig = Rig(names, parents, rest, verts, tris, rng.uniform(0, 1, (n, 2)), sb, sw, "chain")
     e = np.eye(3)
-    dofs = [ChainDof(f"root_t{a}", "root", "trans", e[a], -5, 5) for a in range(3)]
-    dofs += [ChainDof(f"{bn}_r{a}", bn, "rot", e[a], -3, 3) for bn in ("root", "spine", "head", "arm_l", "arm_r")
-             for a in range(3)]
-    dofs.append(ChainDof("forearm_l_flex", "forearm_l", "rot", np.array([0.0, 0.6, 0.8]), -3, 3))
-    dofs.append(ChainDof("head_ty", "head", "trans", np.array([0.0, 1.0, 0.0]), -0.1, 0.1))
+    dofs = [ChainDof(f"root_t{a}", 0, "trans", e[a], -5, 5) for a in range(3)]
+    dofs += [ChainDof(f"{names[b]}_r{a}", b, "rot", e[a], -3, 3) for b in (0, 1, 2, 3, 5) for a in range(3)]
+    dofs.append(ChainDof("forearm_l_flex", 4, "rot", np.array([0.0, 0.6, 0.8]), -3, 3))
+    dofs.append(ChainDof("head_ty", 2, "trans", np.array([0.0, 1.0, 0.0]), -0.1, 0.1))
     return ChainModel(rig, tuple(dofs))
 
 
