@@ -1,0 +1,174 @@
+"""Where a take's files are: skintrack's `take.json` manifest, or the EasyMocap folder layout.
+
+EasyMocap layout (no take.json): ``intri.yml`` + ``extri.yml``; for each calibrated camera either
+``videos/<cam>.mp4`` (or .avi/.mov/.mkv/.webm) or ``images/<cam>/<frame>.jpg|png``; optional
+``mask/<cam>/<frame>.png`` (or ``masks/``); optional ``init.json``.
+
+take.json (all paths relative to the take folder; see docs/take_format.md):
+
+    {"format": "skintrack-take", "version": 1,
+     "calibration": "calibration.toml",            # default: intri.yml/extri.yml in the take folder
+     "fps": 30.0,                                   # optional; required for image sequences
+     "init": "init.json",                           # optional; default: init.json if present
+     "cameras": {"01": {"video": "videos/01.mp4", "frame_offset": 0, "masks": "mask/01"},
+                 "02": {"images": "images/02", "frame_offset": 2}}}
+
+``frame_offset`` (int >= 0) is the index, in that camera's own file, of the take's frame 0 (for
+synchronisation). Without "cameras", each calibrated camera's files are found as in the EasyMocap layout.
+Every camera of the calibration must have files and every camera with files a calibration.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+from skintrack.camera.calibration import read_calibration, read_easymocap_names
+from skintrack.errors import InputError, require_dir
+from skintrack.take.video import VIDEO_EXTENSIONS
+
+MANIFEST = "take.json"
+FORMAT = "skintrack-take"
+VERSION = 1
+MASK_FOLDERS = ("mask", "masks")
+
+
+@dataclass(frozen=True)
+class CameraFiles:
+    """One camera's frames: a video or an image folder, optional masks, and its synchronisation offset."""
+
+    name: str
+    video: Path | None
+    images: Path | None
+    masks: Path | None
+    frame_offset: int = 0
+
+
+@dataclass(frozen=True)
+class TakeLayout:
+    """A take's files.
+
+    Attributes:
+        root: the take folder.
+        calibration: the calibration (a folder with intri.yml/extri.yml, or a .yml/.toml/.json file).
+        cameras: per-camera files, in the calibration's camera order.
+        fps: frame rate from take.json, or None (then the videos' own rate is used).
+        init: init.json path, or None when the take has none.
+        manifest: the take.json read, or None for the EasyMocap layout.
+    """
+
+    root: Path
+    calibration: Path
+    cameras: tuple[CameraFiles, ...]
+    fps: float | None
+    init: Path | None
+    manifest: Path | None
+
+
+def calibration_names(calibration: Path) -> list[str]:
+    """Camera names of a calibration, in order (EasyMocap: without needing image sizes)."""
+    if calibration.is_dir():
+        return read_easymocap_names(calibration / "intri.yml")
+    if calibration.suffix.lower() in (".yml", ".yaml"):
+        return read_easymocap_names(calibration.with_name("intri.yml"))
+    return [c.name for c in read_calibration(calibration)]
+
+
+def _find_files(root: Path, name: str, where: Path) -> CameraFiles:
+    videos = [root / "videos" / f"{name}{ext}" for ext in VIDEO_EXTENSIONS]
+    found = [v for v in videos if v.is_file()]
+    images = root / "images" / name
+    masks = next((root / m / name for m in MASK_FOLDERS if (root / m / name).is_dir()), None)
+    if found:
+        return CameraFiles(name, found[0], None, masks)
+    if images.is_dir():
+        return CameraFiles(name, None, images, masks)
+    raise InputError(f"camera {name} of the calibration has no video (videos/{name}.mp4) or images (images/{name}/)",
+                     where)
+
+
+def _unexpected_files(root: Path, names: list[str], where: Path) -> None:
+    videos = root / "videos"
+    if videos.is_dir():
+        for v in sorted(videos.iterdir()):
+            if v.suffix.lower() in VIDEO_EXTENSIONS and v.stem not in names:
+                raise InputError(f"video has no camera in the calibration {where.name} ({', '.join(names)})", v)
+    images = root / "images"
+    if images.is_dir():
+        for d in sorted(images.iterdir()):
+            if d.is_dir() and d.name not in names:
+                raise InputError(f"image folder has no camera in the calibration {where.name} ({', '.join(names)})", d)
+
+
+def _rel(root: Path, value, key: str, manifest: Path) -> Path:
+    if not isinstance(value, str) or not value:
+        raise InputError(f"'{key}' must be a relative path string", manifest)
+    return root / value
+
+
+def read_layout(root: str | Path) -> TakeLayout:
+    """The files of the take in folder `root` (take.json if present, else the EasyMocap layout)."""
+    root = require_dir(root, "take folder")
+    manifest = root / MANIFEST
+    if not manifest.is_file():
+        calib = root
+        if not (root / "intri.yml").is_file():
+            raise InputError(f"no {MANIFEST} and no intri.yml: not a take folder", root)
+        names = calibration_names(calib)
+        cameras = tuple(_find_files(root, n, root / "intri.yml") for n in names)
+        _unexpected_files(root, names, root / "intri.yml")
+        init = root / "init.json"
+        return TakeLayout(root, calib, cameras, None, init if init.is_file() else None, None)
+    try:
+        data = json.loads(manifest.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise InputError(f"not valid JSON ({e})", manifest) from None
+    if not isinstance(data, dict) or data.get("format") != FORMAT:
+        raise InputError(f"not a take manifest (expected \"format\": \"{FORMAT}\")", manifest)
+    if data.get("version") != VERSION:
+        raise InputError(f"unsupported version {data.get('version')!r} (expected {VERSION})", manifest)
+    calib = _rel(root, data["calibration"], "calibration", manifest) if "calibration" in data else root
+    if not calib.exists():
+        raise InputError(f"calibration {data.get('calibration', 'intri.yml')} does not exist", manifest)
+    fps = data.get("fps")
+    if fps is not None and (not isinstance(fps, (int, float)) or isinstance(fps, bool) or not fps > 0):
+        raise InputError(f"'fps' must be a positive number, got {fps!r}", manifest)
+    names = calibration_names(calib)
+    entries = data.get("cameras")
+    if entries is None:
+        cameras = tuple(_find_files(root, n, manifest) for n in names)
+    else:
+        if not isinstance(entries, dict):
+            raise InputError("'cameras' must be an object mapping camera names to their files", manifest)
+        extra = [n for n in entries if n not in names]
+        if extra:
+            raise InputError(f"cameras {', '.join(extra)} are not in the calibration ({', '.join(names)})", manifest)
+        missing = [n for n in names if n not in entries]
+        if missing:
+            raise InputError(f"calibrated cameras {', '.join(missing)} have no files in 'cameras'", manifest)
+        cams = []
+        for n in names:
+            e = entries[n]
+            if not isinstance(e, dict) or ("video" in e) == ("images" in e):
+                raise InputError(f"camera {n}: give exactly one of 'video' or 'images'", manifest)
+            offset = e.get("frame_offset", 0)
+            if not isinstance(offset, int) or isinstance(offset, bool) or offset < 0:
+                raise InputError(f"camera {n}: 'frame_offset' must be an integer >= 0, got {offset!r}", manifest)
+            cams.append(
+                CameraFiles(
+                    n,
+                    _rel(root, e["video"], f"cameras.{n}.video", manifest) if "video" in e else None,
+                    _rel(root, e["images"], f"cameras.{n}.images", manifest) if "images" in e else None,
+                    _rel(root, e["masks"], f"cameras.{n}.masks", manifest) if "masks" in e else None,
+                    offset,
+                )
+            )
+        cameras = tuple(cams)
+    if "init" in data:
+        init = _rel(root, data["init"], "init", manifest)
+        if not init.is_file():
+            raise InputError(f"init file {data['init']} does not exist", manifest)
+    else:
+        init = root / "init.json" if (root / "init.json").is_file() else None
+    return TakeLayout(root, calib, cameras, None if fps is None else float(fps), init, manifest)

@@ -1,0 +1,295 @@
+"""`open_take`: a multi-view take as calibrated cameras plus synchronised, streamed frames.
+
+`Take.frames(start, stop)` yields one `TakeFrame` per frame index with every camera's image (and mask),
+decoding the cameras in parallel (one thread per camera, plus FFmpeg's own threads) through bounded
+queues, so memory stays at a few frames per camera whatever the take's length.
+"""
+
+from __future__ import annotations
+
+import logging
+import queue
+import threading
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from skintrack.camera.calibration import read_calibration
+from skintrack.camera.camera import Camera
+from skintrack.errors import InputError
+from skintrack.take.images import image_size, list_images, read_images, read_masks
+from skintrack.take.init import Placement, read_init
+from skintrack.take.layout import CameraFiles, TakeLayout, read_layout
+from skintrack.take.video import VideoInfo, decode_video, probe_video
+
+log = logging.getLogger(__name__)
+
+#: Frames buffered per camera between its decoding thread and the consumer.
+QUEUE_DEPTH = 3
+#: Relative disagreement between the cameras' frame rates that raises an error.
+FPS_RTOL = 1e-3
+
+Problem = Callable[[str], None]
+
+
+@dataclass(frozen=True, eq=False)
+class TakeFrame:
+    """All cameras at one frame index.
+
+    Attributes:
+        index: take frame index (0-based, after per-camera offsets).
+        images: per camera, (H, W, 3) uint8 BGR, in `Take.cameras` order.
+        masks: per camera, (H, W) bool (True on the subject) or None for a camera without masks;
+            None when no camera has masks.
+    """
+
+    index: int
+    images: tuple[np.ndarray, ...]
+    masks: tuple[np.ndarray | None, ...] | None
+
+
+@dataclass(frozen=True)
+class _Source:
+    """One camera's frames: a probed video or a list of image files, optional mask files, and offset."""
+
+    files: CameraFiles
+    video: VideoInfo | None
+    images: tuple[Path, ...] | None
+    masks: tuple[Path, ...] | None
+    width: int
+    height: int
+    n_file_frames: int
+
+    @property
+    def where(self) -> Path:
+        return self.files.video if self.files.video is not None else self.files.images
+
+    def frames(self, start: int, stop: int, on_problem: Problem, threads: bool) -> Iterator[tuple]:
+        """(image, mask|None) for take frames [start, stop)."""
+        off = self.files.frame_offset
+        if self.video is not None:
+            images = decode_video(self.video, start + off, stop + off, on_problem, threads)
+        else:
+            images = read_images(self.images, start + off, stop + off, on_problem)
+        masks = read_masks(self.masks, start + off, stop + off, on_problem) if self.masks is not None else None
+        for _, image in images:
+            if image.shape[:2] != (self.height, self.width):
+                raise InputError(
+                    f"frame is {image.shape[1]}x{image.shape[0]}, expected {self.width}x{self.height}", self.where
+                )
+            mask = None
+            if masks is not None:
+                _, mask = next(masks)
+                if mask.shape != (self.height, self.width):
+                    raise InputError(f"mask is {mask.shape[1]}x{mask.shape[0]}, expected {self.width}x{self.height}",
+                                     self.files.masks)
+            yield image, mask
+
+
+class Take:
+    """An opened take (use `open_take`). Holds no decoded frames; `frames` streams them.
+
+    Attributes:
+        path: the take folder.
+        cameras: calibrated cameras (metres, cam_from_world), in calibration order.
+        fps: frames per second (take.json, else the videos' rate; None for image sequences without it).
+        n_frames: number of synchronised frames (the common length when opened with truncate=True).
+        init: the subject's placement at frame 0 (init.json), or None.
+        layout: the files the take was read from.
+    """
+
+    def __init__(self, path: Path, cameras: tuple[Camera, ...], fps: float | None, n_frames: int,
+                 init: Placement | None, layout: TakeLayout, sources: tuple[_Source, ...]):
+        self.path = path
+        self.cameras = cameras
+        self.fps = fps
+        self.n_frames = n_frames
+        self.init = init
+        self.layout = layout
+        self._sources = sources
+
+    @property
+    def camera_names(self) -> tuple[str, ...]:
+        return tuple(c.name for c in self.cameras)
+
+    @property
+    def image_sizes(self) -> tuple[tuple[int, int], ...]:
+        """(width, height) per camera."""
+        return tuple((c.width, c.height) for c in self.cameras)
+
+    @property
+    def image_size(self) -> tuple[int, int]:
+        """(width, height) shared by all cameras (InputError if they differ: use `image_sizes`)."""
+        sizes = set(self.image_sizes)
+        if len(sizes) != 1:
+            raise InputError("cameras have different image sizes; use image_sizes", self.path)
+        return next(iter(sizes))
+
+    @property
+    def has_masks(self) -> bool:
+        return any(s.masks is not None for s in self._sources)
+
+    def frames(
+        self, start: int = 0, stop: int | None = None, on_problem: Problem | None = None, parallel: bool = True
+    ) -> Iterator[TakeFrame]:
+        """Synchronised frames [start, stop) (stop None: to the end), one `TakeFrame` at a time.
+
+        Args:
+            start, stop: take frame indices, 0 <= start <= stop <= n_frames.
+            on_problem: called with a one-line message per problem (corrupt or missing frame: the
+                previous good frame is repeated); default: log a warning.
+            parallel: decode each camera in its own thread (else all in the calling thread).
+        """
+        stop = self.n_frames if stop is None else stop
+        if not (0 <= start <= stop <= self.n_frames):
+            raise InputError(f"frame range {start}-{stop} is outside 0-{self.n_frames}", self.path)
+        if start == stop:
+            return
+        report = on_problem if on_problem is not None else log.warning
+        factories = [
+            (lambda s=s: s.frames(start, stop, report, threads=True)) for s in self._sources
+        ]
+        rows = _zip_threaded(factories) if parallel else zip(*(f() for f in factories))
+        with_masks = self.has_masks
+        for offset, row in enumerate(rows):
+            yield TakeFrame(
+                start + offset,
+                tuple(image for image, _ in row),
+                tuple(mask for _, mask in row) if with_masks else None,
+            )
+
+
+class _End:
+    pass
+
+
+@dataclass(frozen=True)
+class _Failure:
+    error: BaseException
+
+
+def _zip_threaded(factories: list[Callable[[], Iterator]], depth: int = QUEUE_DEPTH) -> Iterator[tuple]:
+    """Zip iterators, each produced by its own thread into a bounded queue; stops at the shortest.
+
+    An exception in a thread is re-raised in the consumer; closing the generator stops the threads.
+    """
+    stop = threading.Event()
+    queues = [queue.Queue(maxsize=depth) for _ in factories]
+
+    def put(q: queue.Queue, item) -> bool:
+        while not stop.is_set():
+            try:
+                q.put(item, timeout=0.05)
+                return True
+            except queue.Full:
+                continue
+        return False
+
+    def work(factory, q: queue.Queue) -> None:
+        it = None
+        try:
+            it = factory()
+            for item in it:
+                if not put(q, item):
+                    return
+            put(q, _End)
+        except BaseException as e:  # handed to the consumer, which re-raises it
+            put(q, _Failure(e))
+        finally:
+            if it is not None and hasattr(it, "close"):
+                it.close()
+
+    threads = [threading.Thread(target=work, args=(f, q), daemon=True) for f, q in zip(factories, queues)]
+    for t in threads:
+        t.start()
+    try:
+        while True:
+            row = []
+            for q in queues:
+                item = q.get()
+                if item is _End:
+                    return
+                if isinstance(item, _Failure):
+                    raise item.error
+                row.append(item)
+            yield tuple(row)
+    finally:
+        stop.set()
+        for t in threads:
+            t.join()
+
+
+def _probe(files: CameraFiles) -> _Source:
+    if files.video is not None:
+        info = probe_video(files.video)
+        images, width, height, n = None, info.width, info.height, info.n_frames
+    else:
+        info = None
+        images = list_images(files.images)
+        (width, height), n = image_size(images[0]), len(images)
+    masks = None
+    if files.masks is not None:
+        masks = list_images(files.masks)
+        if len(masks) < n:
+            raise InputError(f"{len(masks)} masks for {n} frames of camera {files.name}", files.masks)
+        mw, mh = image_size(masks[0])
+        if (mw, mh) != (width, height):
+            raise InputError(f"masks are {mw}x{mh}, camera {files.name}'s frames {width}x{height}", masks[0])
+    if files.frame_offset >= n:
+        raise InputError(f"frame_offset {files.frame_offset} of camera {files.name} >= its {n} frames",
+                         files.video or files.images)
+    return _Source(files, info, images, masks, width, height, n)
+
+
+def open_take(path: str | Path, truncate: bool = False) -> Take:
+    """Open the take in folder `path` (take.json manifest or EasyMocap layout; docs/take_format.md).
+
+    Reads the calibration (image sizes from the videos/images where the calibration has none), probes
+    every camera's files and init.json, and checks them against each other. Decodes nothing.
+
+    Args:
+        path: the take folder.
+        truncate: if the cameras have different frame counts, use the common (shortest) length
+            instead of raising InputError.
+
+    Raises:
+        InputError: one line naming the file and problem: missing or unreadable video, camera in the
+            calibration without files or the reverse, image size differing from the calibration,
+            different frame counts (without truncate), frame rates that disagree, invalid init.json.
+    """
+    layout = read_layout(path)
+    sources = tuple(_probe(f) for f in layout.cameras)
+    sizes = {s.files.name: (s.width, s.height) for s in sources}
+    cameras = read_calibration(layout.calibration, image_sizes=sizes)
+    by_name = {c.name: c for c in cameras}
+    for s in sources:
+        c = by_name[s.files.name]
+        if (c.width, c.height) != (s.width, s.height):
+            raise InputError(
+                f"image size {s.width}x{s.height} differs from the calibration's {c.width}x{c.height} "
+                f"for camera {c.name}", s.where
+            )
+    cameras = tuple(by_name[s.files.name] for s in sources)
+
+    counts = {s.files.name: s.n_file_frames - s.files.frame_offset for s in sources}
+    n_frames = min(counts.values())
+    if len(set(counts.values())) > 1:
+        listing = ", ".join(f"{n}: {k}" for n, k in counts.items())
+        if not truncate:
+            raise InputError(
+                f"cameras have different frame counts ({listing}); use truncate=True (CLI --truncate) "
+                f"to read the common {n_frames} frames", layout.root
+            )
+        log.info("%s: cameras have different frame counts (%s); truncated to %d", layout.root, listing, n_frames)
+
+    fps = layout.fps
+    rates = {s.files.name: s.video.fps for s in sources if s.video is not None}
+    if fps is None and rates:
+        fps = next(iter(rates.values()))
+        if any(abs(r - fps) > FPS_RTOL * fps for r in rates.values()):
+            listing = ", ".join(f"{n}: {r:g}" for n, r in rates.items())
+            raise InputError(f"videos have different frame rates ({listing}); set 'fps' in take.json", layout.root)
+    init = read_init(layout.init) if layout.init is not None else None
+    return Take(layout.root, cameras, fps, n_frames, init, layout, sources)

@@ -1,0 +1,313 @@
+"""Video files through PyAV: probing, bounded-memory sequential decoding with seeking, and writing.
+
+Decoding yields one BGR frame at a time (never a whole video in memory). Frame indices come from the
+presentation timestamps (index = round((pts - start) * time_base * fps)), so a frame lost to a corrupt
+packet is detected as a gap: the problem is reported with its index and the previous good frame is
+repeated (or, before the first good frame, the next good one), keeping every camera on the same index.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fractions
+import logging
+import os
+import shutil
+import tempfile
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import av
+import cv2
+import numpy as np
+
+from skintrack.errors import InputError
+
+log = logging.getLogger(__name__)
+
+#: Video file extensions recognised in a take's videos/ folder.
+VIDEO_EXTENSIONS = (".mp4", ".avi", ".mov", ".mkv", ".webm")
+
+Problem = Callable[[str], None]
+
+
+def _av_message(e: Exception) -> str:
+    return " ".join(str(e).split())
+
+
+@dataclass(frozen=True)
+class VideoInfo:
+    """What a video file holds.
+
+    Attributes:
+        path: the file.
+        width, height: frame size in pixels.
+        fps: average frame rate (frames per second).
+        n_frames: number of frames (from the container, or by counting packets when it has none).
+        codec: decoder name.
+    """
+
+    path: Path
+    width: int
+    height: int
+    fps: float
+    n_frames: int
+    codec: str
+
+
+def _open(path: Path) -> av.container.InputContainer:
+    if not path.exists():
+        raise InputError("video does not exist", path)
+    if not path.is_file():
+        raise InputError("video is not a file", path)
+    try:
+        container = av.open(str(path))
+    except (av.error.FFmpegError, OSError) as e:
+        raise InputError(f"unreadable video ({_av_message(e)})", path) from None
+    if not container.streams.video:
+        container.close()
+        raise InputError("no video stream", path)
+    return container
+
+
+def probe_video(path: str | Path) -> VideoInfo:
+    """Size, frame rate and frame count of a video, without decoding it; InputError if unreadable."""
+    path = Path(path)
+    container = _open(path)
+    try:
+        stream = container.streams.video[0]
+        rate = stream.average_rate or stream.guessed_rate or stream.base_rate
+        if not rate:
+            raise InputError("video has no frame rate", path)
+        n = int(stream.frames or 0)
+        if n <= 0:
+            try:
+                n = sum(1 for packet in container.demux(stream) if packet.size > 0)
+            except av.error.FFmpegError as e:
+                raise InputError(f"unreadable video ({_av_message(e)})", path) from None
+        width, height = stream.codec_context.width, stream.codec_context.height
+        if n <= 0 or width <= 0 or height <= 0:
+            raise InputError("video has no frames", path)
+        return VideoInfo(path, int(width), int(height), float(rate), n, stream.codec_context.name)
+    finally:
+        container.close()
+
+
+def _decoded(container, stream, path: Path, on_problem: Problem) -> Iterator[av.VideoFrame]:
+    """Decoded frames of `stream`, skipping (and reporting) packets the decoder rejects."""
+    try:
+        for packet in container.demux(stream):
+            try:
+                yield from packet.decode()
+            except av.error.InvalidDataError as e:
+                where = "" if packet.pts is None else f" (pts {packet.pts})"
+                on_problem(f"{path}: corrupt packet{where} skipped: {_av_message(e)}")
+    except av.error.FFmpegError as e:
+        on_problem(f"{path}: reading stopped early: {_av_message(e)}")
+
+
+def decode_video(
+    info: VideoInfo,
+    start: int = 0,
+    stop: int | None = None,
+    on_problem: Problem = log.warning,
+    threads: bool = True,
+) -> Iterator[tuple[int, np.ndarray]]:
+    """Frames [start, stop) of a video, each as (index, (H, W, 3) uint8 BGR), one at a time.
+
+    Seeks to the key frame at or before `start`, then decodes forward (from the first frame instead if
+    the seek lands past `start`). Every index in the range is produced exactly once: missing or
+    undecodable frames are reported through `on_problem` (with their indices) and replaced by the last
+    good frame (the next good one at the start of the range).
+
+    Args:
+        info: from `probe_video`.
+        start, stop: frame index range, 0 <= start < stop <= info.n_frames (stop None: to the end).
+        on_problem: called with a one-line message for each problem (default: log a warning).
+        threads: let FFmpeg decode with its own threads (``thread_type = "AUTO"``).
+
+    Raises:
+        InputError: the file cannot be opened, or no frame of the range can be decoded.
+    """
+    stop = info.n_frames if stop is None else min(stop, info.n_frames)
+    if start >= stop:
+        return
+    overshot = yield from _decode_range(info, start, stop, on_problem, threads, seek=start > 0)
+    if overshot:
+        yield from _decode_range(info, start, stop, on_problem, threads, seek=False)
+
+
+def _decode_range(info: VideoInfo, start: int, stop: int, on_problem: Problem, threads: bool, seek: bool):
+    """Generator behind `decode_video`; returns True, having produced nothing, if a seek overshot."""
+    container = _open(info.path)
+    try:
+        stream = container.streams.video[0]
+        if threads:
+            stream.thread_type = "AUTO"
+        time_base = stream.time_base
+        start_pts = stream.start_time or 0
+        if seek:
+            try:
+                container.seek(start_pts + int(start / info.fps / time_base), stream=stream, backward=True)
+            except av.error.FFmpegError as e:
+                on_problem(f"{info.path}: seek to frame {start} failed ({_av_message(e)}); decoding from the start")
+                return True
+        expected = start  # the next index to produce
+        last: np.ndarray | None = None
+        for frame in _decoded(container, stream, info.path, on_problem):
+            if frame.pts is None:
+                if seek:
+                    return True
+                index = expected
+            else:
+                index = int(round(float((frame.pts - start_pts) * time_base) * info.fps))
+            if index < expected:
+                continue
+            if index >= stop:
+                break
+            if seek and last is None and index > start:
+                return True
+            image = frame.to_ndarray(format="bgr24")
+            if index > expected:
+                on_problem(
+                    f"{info.path}: frames {expected}-{index - 1} missing or corrupt; repeating the "
+                    f"{'previous' if last is not None else 'next'} good frame"
+                )
+                fill = last if last is not None else image
+                for missing in range(expected, index):
+                    yield missing, fill
+            yield index, image
+            last = image
+            expected = index + 1
+        if expected < stop:
+            if last is None:
+                raise InputError(f"no decodable frame in frames {start}-{stop - 1}", info.path)
+            on_problem(f"{info.path}: frames {expected}-{stop - 1} missing at the end; repeating frame {expected - 1}")
+            for missing in range(expected, stop):
+                yield missing, last
+        return False
+    finally:
+        container.close()
+
+
+class VideoWriter:
+    """Write frames to a video file (H.264, yuv420p) or to numbered PNG images, atomically.
+
+    Use as a context manager; frames go to a temporary name beside the target, renamed over it when the
+    block ends without error (deleted otherwise), so no half-written take is left behind.
+
+    Args:
+        path: codec "h264": the video file (e.g. videos/01.mp4); codec "png": the image folder
+            (e.g. images/01), receiving 000000.png, 000001.png, ...
+        fps: frames per second (stored in the video).
+        codec: "h264" or "png".
+        crf: H.264 constant rate factor (0 lossless ... 51 worst; 18 visually lossless).
+        preset: x264 speed preset.
+        keyframe_interval: frames between key frames (None: x264's default); small values make seeking cheap.
+    """
+
+    def __init__(
+        self,
+        path: str | Path,
+        fps: float,
+        codec: str = "h264",
+        crf: int = 18,
+        preset: str = "medium",
+        keyframe_interval: int | None = None,
+    ):
+        if codec not in ("h264", "png"):
+            raise InputError(f"codec must be 'h264' or 'png', got {codec!r}")
+        if not fps > 0:
+            raise InputError(f"fps must be positive, got {fps}")
+        self.path = Path(path)
+        self.fps = float(fps)
+        self.codec = codec
+        self.crf = int(crf)
+        self.preset = preset
+        self.keyframe_interval = keyframe_interval
+        self.n_written = 0
+        self._size: tuple[int, int] | None = None
+        self._container = None
+        self._stream = None
+        self._tmp: Path | None = None
+
+    def __enter__(self) -> "VideoWriter":
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        if self.codec == "h264":
+            fd, tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=self.path.suffix, dir=self.path.parent)
+            os.close(fd)
+            self._tmp = Path(tmp)
+        else:
+            self._tmp = Path(tempfile.mkdtemp(prefix=f".{self.path.name}.", dir=self.path.parent))
+        return self
+
+    def write(self, image: np.ndarray) -> None:
+        """Append one frame: image (H, W, 3) uint8 BGR, the same size for every frame."""
+        image = np.asarray(image)
+        if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
+            raise ValueError(f"frames must be (H, W, 3) uint8 BGR, got {image.shape} {image.dtype}")
+        height, width = image.shape[:2]
+        if self._size is None:
+            self._size = (width, height)
+            if self.codec == "h264":
+                self._open_video(width, height)
+        elif self._size != (width, height):
+            raise ValueError(f"frame {self.n_written} is {width}x{height}, earlier frames {self._size[0]}x{self._size[1]}")
+        if self.codec == "h264":
+            frame = av.VideoFrame.from_ndarray(np.ascontiguousarray(image), format="bgr24")
+            for packet in self._stream.encode(frame):
+                self._container.mux(packet)
+        else:
+            target = self._tmp / f"{self.n_written:06d}.png"
+            if not cv2.imwrite(str(target), image):
+                raise InputError("cannot write image", target)
+        self.n_written += 1
+
+    def _open_video(self, width: int, height: int) -> None:
+        if width % 2 or height % 2:
+            raise InputError(f"H.264 yuv420p needs an even width and height, got {width}x{height}", self.path)
+        self._container = av.open(str(self._tmp), mode="w")
+        rate = fractions.Fraction(self.fps).limit_denominator(1001)
+        stream = self._container.add_stream("libx264", rate=rate)
+        stream.width, stream.height, stream.pix_fmt = width, height, "yuv420p"
+        options = {"crf": str(self.crf), "preset": self.preset}
+        if self.keyframe_interval is not None:
+            options["g"] = str(int(self.keyframe_interval))
+        stream.options = options
+        self._stream = stream
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        ok = False
+        try:
+            if self._container is not None:
+                try:
+                    if exc_type is None:
+                        for packet in self._stream.encode():
+                            self._container.mux(packet)
+                finally:
+                    self._container.close()
+            if exc_type is None:
+                if self.n_written == 0:
+                    raise ValueError(f"{self.path}: no frames written")
+                if self.codec == "h264":
+                    os.replace(self._tmp, self.path)
+                else:
+                    self._replace_dir()
+                ok = True
+        finally:
+            if not ok:
+                if self.codec == "h264":
+                    with contextlib.suppress(FileNotFoundError):
+                        self._tmp.unlink()
+                else:
+                    shutil.rmtree(self._tmp, ignore_errors=True)
+
+    def _replace_dir(self) -> None:
+        old = None
+        if self.path.exists():
+            old = Path(tempfile.mkdtemp(prefix=f".{self.path.name}.old.", dir=self.path.parent))
+            os.replace(self.path, old / "dir")
+        os.replace(self._tmp, self.path)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
