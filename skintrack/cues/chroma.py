@@ -1,0 +1,229 @@
+"""HLS chroma keying (Ballan & Cortelazzo 2008): a pixel is background when its hue is close to the key
+colour's and its saturation and lightness lie in the key's range.
+
+Hue is handled on OpenCV's full 8-bit HLS scale (`cv2.COLOR_BGR2HLS_FULL`: hue in [0, 256) for the whole
+circle, lightness and saturation in [0, 255]); configuration and results state hue in degrees.
+
+The key (`ChromaKey`) is either given or estimated from sample images of one camera
+(`estimate_chroma_key`): the dominant hue of well-saturated pixels in a band along the image border,
+then robust percentiles of the saturation and lightness of the border pixels of that hue.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import cv2
+import numpy as np
+
+from skintrack.errors import InputError
+
+#: Hue units per degree on OpenCV's full-range 8-bit HLS scale.
+_HUE_PER_DEG = 256.0 / 360.0
+
+
+@dataclass(frozen=True)
+class ChromaConfig:
+    """Chroma keying thresholds. `None` for hue, saturation or lightness bounds means: estimate it.
+
+    Attributes:
+        key_hue_deg: hue of the key colour in degrees [0, 360) (blue ~ 230-240), or None to estimate.
+        hue_tolerance_deg: largest circular hue distance of a background pixel from the key hue.
+        saturation_min: smallest saturation (0-255) of a background pixel, or None to estimate.
+        lightness_min: smallest lightness (0-255) of a background pixel, or None to estimate.
+        lightness_max: largest lightness (0-255) of a background pixel, or None to estimate.
+        border_fraction: width of the band along the image border sampled for estimation, as a
+            fraction of the smaller image side.
+        vote_saturation_min: pixels less saturated than this do not vote for the key hue.
+        estimate_percentile: lower/upper percentile of the key pixels' saturation and lightness
+            taken as their range (robust to the few subject pixels in the band).
+        saturation_margin: subtracted from the estimated saturation lower bound.
+        lightness_margin: widens the estimated lightness range on both sides (uneven lighting).
+        outlier_sigmas: border pixels of the key hue farther than this many robust standard deviations
+            (1.4826 MAD) from the median saturation or lightness are ignored by the estimation.
+    """
+
+    key_hue_deg: float | None = None
+    hue_tolerance_deg: float = 25.0
+    saturation_min: float | None = None
+    lightness_min: float | None = None
+    lightness_max: float | None = None
+    border_fraction: float = 0.05
+    vote_saturation_min: float = 60.0
+    estimate_percentile: float = 1.0
+    saturation_margin: float = 35.0
+    lightness_margin: float = 35.0
+    outlier_sigmas: float = 4.0
+
+    def __post_init__(self) -> None:
+        if self.key_hue_deg is not None and not np.isfinite(self.key_hue_deg):
+            raise InputError(f"chroma key hue must be finite, got {self.key_hue_deg}")
+        if not 0.0 < self.hue_tolerance_deg < 180.0:
+            raise InputError(f"chroma hue tolerance must be in (0, 180) degrees, got {self.hue_tolerance_deg}")
+        for name in ("saturation_min", "lightness_min", "lightness_max"):
+            value = getattr(self, name)
+            if value is not None and not 0.0 <= value <= 255.0:
+                raise InputError(f"chroma {name} must be in [0, 255], got {value}")
+        if not 0.0 < self.border_fraction <= 0.5:
+            raise InputError(f"chroma border_fraction must be in (0, 0.5], got {self.border_fraction}")
+        if not 0.0 <= self.estimate_percentile < 50.0:
+            raise InputError(f"chroma estimate_percentile must be in [0, 50), got {self.estimate_percentile}")
+
+
+@dataclass(frozen=True)
+class ChromaKey:
+    """A resolved chroma key: background iff hue within tolerance and S, L inside their ranges.
+
+    Attributes:
+        hue_deg: key hue, degrees [0, 360).
+        hue_tolerance_deg: circular hue tolerance, degrees.
+        saturation_min: background saturation lower bound (0-255).
+        lightness_min, lightness_max: background lightness range (0-255).
+    """
+
+    hue_deg: float
+    hue_tolerance_deg: float
+    saturation_min: float
+    lightness_min: float
+    lightness_max: float
+
+    def ranges(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """The inclusive (lower, upper) HLS_FULL bounds for `cv2.inRange`, one or two (hue wrapping)."""
+        centre = self.hue_deg * _HUE_PER_DEG
+        half = self.hue_tolerance_deg * _HUE_PER_DEG
+        lo_h, hi_h = int(np.ceil(centre - half)), int(np.floor(centre + half))
+        l_lo, l_hi = int(np.ceil(self.lightness_min)), int(np.floor(self.lightness_max))
+        s_lo = int(np.ceil(self.saturation_min))
+        spans = []
+        if lo_h < 0:
+            spans += [(lo_h + 256, 255), (0, hi_h)]
+        elif hi_h > 255:
+            spans += [(lo_h, 255), (0, hi_h - 256)]
+        else:
+            spans.append((lo_h, hi_h))
+        return [
+            (np.array([a, l_lo, s_lo], dtype=np.uint8), np.array([b, l_hi, 255], dtype=np.uint8))
+            for a, b in spans
+        ]
+
+
+def to_hls(image_bgr: np.ndarray) -> np.ndarray:
+    """(H, W, 3) uint8 BGR -> (H, W, 3) uint8 HLS on OpenCV's full hue scale (hue 0-255 = 0-360 deg)."""
+    return cv2.cvtColor(image_bgr, cv2.COLOR_BGR2HLS_FULL)
+
+
+def _border_band(image: np.ndarray, fraction: float) -> np.ndarray:
+    """(N, C) pixels of the band of width fraction * min(H, W) along all four image sides."""
+    h, w = image.shape[:2]
+    b = max(1, int(round(fraction * min(h, w))))
+    parts = [image[:b].reshape(-1, image.shape[2]), image[h - b :].reshape(-1, image.shape[2])]
+    if h > 2 * b:
+        parts += [image[b : h - b, :b].reshape(-1, image.shape[2]), image[b : h - b, w - b :].reshape(-1, image.shape[2])]
+    return np.concatenate(parts, axis=0)
+
+
+def _check_image(image: np.ndarray, what: str = "image") -> None:
+    if not isinstance(image, np.ndarray) or image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] != 3:
+        shape = getattr(image, "shape", None)
+        dtype = getattr(image, "dtype", None)
+        raise InputError(f"{what} must be an (H, W, 3) uint8 BGR array, got shape {shape} dtype {dtype}")
+
+
+def estimate_chroma_key(images_bgr: Sequence[np.ndarray], config: ChromaConfig = ChromaConfig()) -> ChromaKey:
+    """Estimate one camera's chroma key from sample images of it.
+
+    The key hue (unless given) is the peak of a circularly smoothed hue histogram of the saturated
+    pixels in the image-border band, refined by the circular mean of the votes within the tolerance.
+    Unset saturation and lightness bounds come from percentiles of the band pixels of that hue.
+
+    Args:
+        images_bgr: one or more (H, W, 3) uint8 BGR images of the same camera.
+        config: thresholds; given values are kept as they are.
+
+    Raises:
+        InputError: no images, or the border shows no saturated colour to key on.
+    """
+    if len(images_bgr) == 0:
+        raise InputError("chroma key estimation needs at least one image")
+    bands = []
+    for image in images_bgr:
+        _check_image(image)
+        bands.append(_border_band(to_hls(image), config.border_fraction))
+    band = np.concatenate(bands, axis=0)
+    hue = band[:, 0].astype(np.float64)
+    light = band[:, 1].astype(np.float64)
+    sat = band[:, 2].astype(np.float64)
+    voters = (sat >= config.vote_saturation_min) & (light > 10.0) & (light < 245.0)
+    tol = config.hue_tolerance_deg * _HUE_PER_DEG
+    if config.key_hue_deg is not None:
+        centre = (config.key_hue_deg % 360.0) * _HUE_PER_DEG
+    else:
+        if np.count_nonzero(voters) < 0.05 * band.shape[0]:
+            raise InputError(
+                "cannot estimate the chroma key: the image border shows no saturated colour; "
+                "give the key hue or use background subtraction"
+            )
+        hist = np.bincount(band[voters, 0], minlength=256).astype(np.float64)
+        kernel_half = 4
+        padded = np.concatenate([hist[-kernel_half:], hist, hist[:kernel_half]])
+        smooth = np.convolve(padded, np.ones(2 * kernel_half + 1), mode="valid")
+        peak = float(np.argmax(smooth))
+        near = voters & (_circular_distance(hue, peak) <= tol)
+        angles = hue[near] * (2.0 * np.pi / 256.0)
+        centre = float(np.arctan2(np.sin(angles).mean(), np.cos(angles).mean()) * 256.0 / (2.0 * np.pi)) % 256.0
+    keyed = voters & (_circular_distance(hue, centre) <= tol)
+    if np.count_nonzero(keyed) < 100 and (
+        config.saturation_min is None or config.lightness_min is None or config.lightness_max is None
+    ):
+        raise InputError("cannot estimate the chroma key range: too few border pixels have the key hue")
+    # Subject pixels of a similar hue (dark denim against a blue room) are outliers of the key's
+    # saturation/lightness distribution: keep the pixels within a robust band around its median.
+    for channel in (sat, light):
+        values = channel[keyed]
+        med = np.median(values)
+        sigma = max(1.4826 * np.median(np.abs(values - med)), 1.0)
+        keyed &= np.abs(channel - med) <= config.outlier_sigmas * sigma
+    q = config.estimate_percentile
+    if config.saturation_min is not None:
+        s_min = float(config.saturation_min)
+    else:
+        s_min = float(np.clip(np.percentile(sat[keyed], q) - config.saturation_margin, 1.0, 255.0))
+    if config.lightness_min is not None:
+        l_min = float(config.lightness_min)
+    else:
+        l_min = float(np.clip(np.percentile(light[keyed], q) - config.lightness_margin, 1.0, 255.0))
+    if config.lightness_max is not None:
+        l_max = float(config.lightness_max)
+    else:
+        l_max = float(np.clip(np.percentile(light[keyed], 100.0 - q) + config.lightness_margin, 0.0, 254.0))
+    if l_max < l_min:
+        raise InputError(f"chroma lightness range is empty: [{l_min}, {l_max}]")
+    return ChromaKey(
+        hue_deg=centre / _HUE_PER_DEG,
+        hue_tolerance_deg=config.hue_tolerance_deg,
+        saturation_min=s_min,
+        lightness_min=l_min,
+        lightness_max=l_max,
+    )
+
+
+def _circular_distance(hue: np.ndarray, centre: float) -> np.ndarray:
+    """Circular distance on the 256-unit hue circle."""
+    d = np.abs(hue - centre) % 256.0
+    return np.minimum(d, 256.0 - d)
+
+
+def chroma_foreground(image_bgr: np.ndarray, key: ChromaKey) -> np.ndarray:
+    """Raw (uncleaned) foreground of one image: (H, W) uint8 {0, 255}, 255 where the pixel is not key.
+
+    Args:
+        image_bgr: (H, W, 3) uint8 BGR.
+        key: the camera's chroma key.
+    """
+    hls = to_hls(image_bgr)
+    background = None
+    for lower, upper in key.ranges():
+        part = cv2.inRange(hls, lower, upper)
+        background = part if background is None else cv2.bitwise_or(background, part)
+    return cv2.bitwise_not(background)
