@@ -16,16 +16,24 @@ def value_noise(size: int, cells: int, rng: np.random.Generator) -> np.ndarray:
 
     Args:
         size: output side S in texels.
-        cells: number of random lattice cells across the tile (frequency), 1 <= cells <= size.
+        cells: number of random lattice cells across the tile (frequency); lowered to the nearest
+            divisor of `size`.
         rng: random generator.
 
     Returns:
         (S, S) float32, zero mean, unit standard deviation, periodic in both directions.
     """
+    # An integer number of texels per cell keeps the tile exactly periodic.
+    cells = max(c for c in range(1, min(cells, size) + 1) if size % c == 0)
     grid = rng.standard_normal((cells, cells)).astype(np.float32)
-    tiled = np.tile(grid, (3, 3))
-    big = cv2.resize(tiled, (3 * size, 3 * size), interpolation=cv2.INTER_CUBIC)
-    out = big[size : 2 * size, size : 2 * size]
+    # Wrap-pad by 2 cells (the cubic kernel's reach), enlarge, crop the central tile: periodic result.
+    pad = 2
+    tiled = np.pad(grid, pad, mode="wrap")
+    scale = size // cells
+    full = (cells + 2 * pad) * scale
+    big = cv2.resize(tiled, (full, full), interpolation=cv2.INTER_CUBIC)
+    start = pad * scale
+    out = big[start : start + size, start : start + size]
     out = out - out.mean()
     return (out / max(float(out.std()), 1e-6)).astype(np.float32)
 
