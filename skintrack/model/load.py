@@ -1,0 +1,50 @@
+"""`load_model`: a BodyModel from a glTF file (with a DoF spec) or from the built-in procedural subject."""
+
+from __future__ import annotations
+
+import importlib
+from pathlib import Path
+
+from skintrack.errors import InputError, require_file
+from skintrack.model.body import BodyModel
+from skintrack.model.spec import default_spec_path, read_spec
+
+#: The name that selects the built-in procedural subject instead of a file.
+BUILTIN = "builtin"
+
+
+def builtin_spec_path() -> Path:
+    """Path of the built-in subject's packaged DoF spec (``skintrack/data/builtin_46dof.yaml``)."""
+    return Path(__file__).resolve().parents[1] / "data" / "builtin_46dof.yaml"
+
+
+def load_model(path_or_builtin: str | Path, spec_path: str | Path | None = None) -> BodyModel:
+    """Load a body model.
+
+    Args:
+        path_or_builtin: a .glb/.gltf file, or ``"builtin"`` for the procedural built-in subject.
+        spec_path: DoF spec YAML; default: the packaged ``anny_46dof.yaml`` for a file,
+            ``builtin_46dof.yaml`` for the built-in subject.
+    Returns:
+        The BodyModel (rig reduced to the spec's tracked bones).
+    Raises:
+        InputError: bad model file or spec, or the built-in subject is not available.
+    """
+    if str(path_or_builtin) == BUILTIN:
+        try:
+            builtin = importlib.import_module("skintrack.model.builtin")
+        except ModuleNotFoundError as e:
+            if e.name != "skintrack.model.builtin":
+                raise
+            raise InputError("the built-in subject is not available in this installation (no skintrack.model.builtin)") from None
+        rig = builtin.build_builtin_rig()
+        spec = read_spec(spec_path if spec_path is not None else require_file(builtin_spec_path(), "built-in DoF spec"))
+    else:
+        from skintrack.model.gltf import read_gltf
+
+        p = require_file(path_or_builtin, "model")
+        if p.suffix.lower() not in (".glb", ".gltf"):
+            raise InputError("unsupported model format: expected a .glb or .gltf file (or 'builtin')", p)
+        rig = read_gltf(p)
+        spec = read_spec(spec_path if spec_path is not None else default_spec_path())
+    return BodyModel.from_rig(rig, spec)

@@ -1,0 +1,173 @@
+"""Linear blend skinning and its Jacobian: numba kernels and slow, obviously right numpy references.
+
+Notation: B bones, V (or N) vertices, K influences per vertex, D degrees of freedom, F frames.
+``skin_from_rest`` (B, 3, 4) float64 is the top 3 rows of ``model_from_bone(theta) @ inv(model_from_bone_rest)``
+per bone: it maps a rest vertex (model frame) to where bone b alone would carry it (model frame).
+
+LBS: ``v_i = sum_k w_ik skin_from_rest[b_ik] @ [v_i(0); 1]``.
+
+Jacobian: for DoF j on bone b_j with world axis ``axis_world[j]`` (for a rotation u_j, the angular axis in
+the model frame; for a translation e_j, the direction in the model frame),
+
+    dv_i/dtheta_j = sum_{k: b_j ancestor-or-self of b_ik} w_ik (u_j x (v_ik - head_j))   (rotation)
+                  = sum_{k: b_j ancestor-or-self of b_ik} w_ik e_j                       (translation)
+
+with v_ik = skin_from_rest[b_ik] @ [v_i(0); 1] and head_j the posed head of bone b_j.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+
+@numba.njit(cache=True)
+def _skin_frames(skin_from_rest, bones, weights, vertices_rest, out):
+    F = skin_from_rest.shape[0]
+    V, K = bones.shape
+    for f in range(F):
+        for i in range(V):
+            x = vertices_rest[i, 0]
+            y = vertices_rest[i, 1]
+            z = vertices_rest[i, 2]
+            ox = 0.0
+            oy = 0.0
+            oz = 0.0
+            for k in range(K):
+                w = weights[i, k]
+                if w == 0.0:
+                    continue
+                M = skin_from_rest[f, bones[i, k]]
+                ox += w * (M[0, 0] * x + M[0, 1] * y + M[0, 2] * z + M[0, 3])
+                oy += w * (M[1, 0] * x + M[1, 1] * y + M[1, 2] * z + M[1, 3])
+                oz += w * (M[2, 0] * x + M[2, 1] * y + M[2, 2] * z + M[2, 3])
+            out[f, i, 0] = ox
+            out[f, i, 1] = oy
+            out[f, i, 2] = oz
+
+
+def skin_vertices(skin_from_rest: np.ndarray, bones: np.ndarray, weights: np.ndarray, vertices_rest: np.ndarray) -> np.ndarray:
+    """LBS for F frames (numba).
+
+    Args:
+        skin_from_rest: (F, B, 3, 4) float64 per-frame bone skinning transforms (model frame).
+        bones: (V, K) int64 bone index per influence; weights: (V, K) float64 rows summing to 1.
+        vertices_rest: (V, 3) float64 rest positions, model frame.
+    Returns:
+        (F, V, 3) float64 posed vertices, model frame.
+    """
+    out = np.empty((skin_from_rest.shape[0], vertices_rest.shape[0], 3))
+    _skin_frames(
+        np.ascontiguousarray(skin_from_rest, dtype=np.float64),
+        np.ascontiguousarray(bones, dtype=np.int64),
+        np.ascontiguousarray(weights, dtype=np.float64),
+        np.ascontiguousarray(vertices_rest, dtype=np.float64),
+        out,
+    )
+    return out
+
+
+def skin_vertices_reference(skin_from_rest: np.ndarray, bones: np.ndarray, weights: np.ndarray, vertices_rest: np.ndarray) -> np.ndarray:
+    """Same as `skin_vertices` (one frame: skin_from_rest (B, 3, 4) -> (V, 3)), plain numpy, for tests."""
+    homog = np.concatenate([vertices_rest, np.ones((len(vertices_rest), 1))], axis=1)
+    out = np.zeros((len(vertices_rest), 3))
+    for k in range(bones.shape[1]):
+        out += weights[:, k, None] * np.einsum("nij,nj->ni", skin_from_rest[bones[:, k]], homog)
+    return out
+
+
+@numba.njit(cache=True)
+def _skin_jacobian(skin_from_rest, bones, weights, vertices_rest, ancestor, dof_bone, dof_is_rot, axis_world, heads, out_v, out_J):
+    N, K = bones.shape
+    D = dof_bone.shape[0]
+    for i in range(N):
+        x = vertices_rest[i, 0]
+        y = vertices_rest[i, 1]
+        z = vertices_rest[i, 2]
+        for k in range(K):
+            w = weights[i, k]
+            if w == 0.0:
+                continue
+            c = bones[i, k]
+            M = skin_from_rest[c]
+            vx = M[0, 0] * x + M[0, 1] * y + M[0, 2] * z + M[0, 3]
+            vy = M[1, 0] * x + M[1, 1] * y + M[1, 2] * z + M[1, 3]
+            vz = M[2, 0] * x + M[2, 1] * y + M[2, 2] * z + M[2, 3]
+            out_v[i, 0] += w * vx
+            out_v[i, 1] += w * vy
+            out_v[i, 2] += w * vz
+            for j in range(D):
+                b = dof_bone[j]
+                if not ancestor[b, c]:
+                    continue
+                ax = axis_world[j, 0]
+                ay = axis_world[j, 1]
+                az = axis_world[j, 2]
+                if dof_is_rot[j]:
+                    dx = vx - heads[b, 0]
+                    dy = vy - heads[b, 1]
+                    dz = vz - heads[b, 2]
+                    out_J[i, 0, j] += w * (ay * dz - az * dy)
+                    out_J[i, 1, j] += w * (az * dx - ax * dz)
+                    out_J[i, 2, j] += w * (ax * dy - ay * dx)
+                else:
+                    out_J[i, 0, j] += w * ax
+                    out_J[i, 1, j] += w * ay
+                    out_J[i, 2, j] += w * az
+
+
+def skin_vertices_and_jacobian(
+    skin_from_rest: np.ndarray,
+    bones: np.ndarray,
+    weights: np.ndarray,
+    vertices_rest: np.ndarray,
+    ancestor: np.ndarray,
+    dof_bone: np.ndarray,
+    dof_is_rot: np.ndarray,
+    axis_world: np.ndarray,
+    heads: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Posed vertices and d vertices / d theta for N chosen vertices (numba).
+
+    Args:
+        skin_from_rest: (B, 3, 4) float64; bones, weights: (N, K) of the chosen vertices;
+        vertices_rest: (N, 3) float64 model frame; ancestor: (B, B) bool, [b, c] = b is c or an ancestor of c;
+        dof_bone: (D,) int64; dof_is_rot: (D,) bool; axis_world: (D, 3) float64 model-frame axes (see the
+        module docstring); heads: (B, 3) float64 posed bone heads, model frame.
+    Returns:
+        (vertices (N, 3), J (N, 3, D)) float64, model frame.
+    """
+    N = vertices_rest.shape[0]
+    out_v = np.zeros((N, 3))
+    out_J = np.zeros((N, 3, dof_bone.shape[0]))
+    _skin_jacobian(
+        np.ascontiguousarray(skin_from_rest, dtype=np.float64),
+        np.ascontiguousarray(bones, dtype=np.int64),
+        np.ascontiguousarray(weights, dtype=np.float64),
+        np.ascontiguousarray(vertices_rest, dtype=np.float64),
+        np.ascontiguousarray(ancestor, dtype=np.bool_),
+        np.ascontiguousarray(dof_bone, dtype=np.int64),
+        np.ascontiguousarray(dof_is_rot, dtype=np.bool_),
+        np.ascontiguousarray(axis_world, dtype=np.float64),
+        np.ascontiguousarray(heads, dtype=np.float64),
+        out_v,
+        out_J,
+    )
+    return out_v, out_J
+
+
+def skin_vertices_and_jacobian_reference(skin_from_rest, bones, weights, vertices_rest, ancestor, dof_bone, dof_is_rot, axis_world, heads):
+    """Same as `skin_vertices_and_jacobian`, vectorised numpy with an ancestor mask, for tests."""
+    homog = np.concatenate([vertices_rest, np.ones((len(vertices_rest), 1))], axis=1)
+    v_ik = np.einsum("nkij,nj->nki", skin_from_rest[bones], homog)  # (N, K, 3)
+    vertices = np.einsum("nk,nki->ni", weights, v_ik)
+    mask = ancestor[:, bones].transpose(1, 2, 0)  # (N, K, B): bone b is ancestor-or-self of b_ik
+    S = np.einsum("nk,nkb->nb", weights, mask)  # (N, B) weight carried by subtree(b)
+    Q = np.einsum("nk,nkb,nki->nbi", weights, mask, v_ik)  # (N, B, 3)
+    r = Q - S[:, :, None] * heads[None]
+    J = np.where(
+        dof_is_rot[None, None, :],
+        np.cross(axis_world[None], r[:, dof_bone]).transpose(0, 2, 1),
+        (S[:, dof_bone, None] * axis_world[None]).transpose(0, 2, 1),
+    )
+    return vertices, J
