@@ -18,6 +18,7 @@ from skintrack.errors import InputError
 
 #: Command modules under skintrack.commands, in the order `--help` lists them.
 COMMAND_MODULES: tuple[str, ...] = (
+    "take",
 )
 
 
