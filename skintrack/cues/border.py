@@ -1,0 +1,173 @@
+"""Silhouette borders: border pixels with outward normals and an O(1) nearest-border-pixel lookup.
+
+A border pixel is a silhouette pixel with a 4-neighbour outside the silhouette. Pixels on the image
+edge are not border pixels because of the edge alone (the silhouette may continue beyond the image).
+Its outward normal is minus the normalised gradient (Sobel) of the Gaussian-smoothed mask. The lookup is
+a label map from `cv2.distanceTransformWithLabels` (DIST_LABEL_PIXEL) on the image whose zeros are the
+border pixels: each pixel stores the index of its nearest border pixel (5x5 chamfer approximation,
+refined at query time by the exact closest of the labels in the query's 3x3 neighbourhood). The map
+covers the silhouette's bounding box grown by `lookup_margin_px`; a query outside it is looked up at the
+closest pixel of the map, and the distance returned is always the exact one to the pixel chosen.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from skintrack.errors import InputError
+
+_CROSS = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
+_NEIGHBOURS = tuple((du, dv) for dv in (-1, 0, 1) for du in (-1, 0, 1))
+
+
+@dataclass(frozen=True, eq=False)
+class BorderMap:
+    """The border of one observed silhouette.
+
+    Attributes:
+        points: (M, 2) float64 border pixel centres (u, v), pixels (`skintrack.conventions`).
+        normals: (M, 2) float64 unit outward normals, image axes (u right, v down).
+        index_map: (h, w) int32 index into `points` of the nearest border pixel of each pixel of the
+            lookup box, -1 everywhere when M = 0.
+        origin: (u0, v0) image pixel of index_map[0, 0].
+        image_size: (W, H) of the image.
+    """
+
+    points: np.ndarray
+    normals: np.ndarray
+    index_map: np.ndarray
+    origin: tuple[int, int]
+    image_size: tuple[int, int]
+
+    @property
+    def width(self) -> int:
+        return self.image_size[0]
+
+    @property
+    def height(self) -> int:
+        return self.image_size[1]
+
+    @property
+    def n_points(self) -> int:
+        return int(self.points.shape[0])
+
+    @classmethod
+    def from_mask(cls, mask: np.ndarray, normal_sigma_px: float = 1.5, lookup_margin_px: int = 128) -> "BorderMap":
+        """Border of a silhouette mask.
+
+        Args:
+            mask: (H, W) bool or uint8 (nonzero = silhouette).
+            normal_sigma_px: standard deviation of the Gaussian smoothing before the gradient, pixels.
+            lookup_margin_px: the nearest-border map covers the silhouette's box grown by this margin.
+
+        Border pixels where the smoothed gradient vanishes (a one-pixel-wide line, symmetric about its
+        centre) have no outward direction and are left out.
+        """
+        if not isinstance(mask, np.ndarray) or mask.ndim != 2 or mask.size == 0:
+            raise InputError(f"mask must be a non-empty (H, W) array, got shape {getattr(mask, 'shape', None)}")
+        if normal_sigma_px <= 0.0:
+            raise InputError(f"normal_sigma_px must be > 0, got {normal_sigma_px}")
+        if lookup_margin_px < 0:
+            raise InputError(f"lookup_margin_px must be >= 0, got {lookup_margin_px}")
+        binary = np.where(mask != 0, 255, 0).astype(np.uint8)
+        h, w = binary.shape
+        x, y, bw, bh = cv2.boundingRect(binary)
+        if bw == 0:
+            return cls.empty(w, h)
+        # Work on the silhouette's box grown by a margin that holds the smoothing and the erosion.
+        pad = int(np.ceil(3.0 * normal_sigma_px)) + 2
+        x0, y0, x1, y1 = max(x - pad, 0), max(y - pad, 0), min(x + bw + pad, w), min(y + bh + pad, h)
+        crop = binary[y0:y1, x0:x1]
+        inner = cv2.erode(crop, _CROSS, borderType=cv2.BORDER_REPLICATE)
+        edge = cv2.subtract(crop, inner)
+        vs, us = np.nonzero(edge)
+        smooth = cv2.GaussianBlur(crop.astype(np.float32) * (1.0 / 255.0), (0, 0), normal_sigma_px, borderType=cv2.BORDER_REPLICATE)
+        gu = cv2.Sobel(smooth, cv2.CV_32F, 1, 0, ksize=3, borderType=cv2.BORDER_REPLICATE)[vs, us].astype(np.float64)
+        gv = cv2.Sobel(smooth, cv2.CV_32F, 0, 1, ksize=3, borderType=cv2.BORDER_REPLICATE)[vs, us].astype(np.float64)
+        norm = np.hypot(gu, gv)
+        good = norm > 1e-6
+        vs, us, gu, gv, norm = vs[good], us[good], gu[good], gv[good], norm[good]
+        points = np.stack([us + x0, vs + y0], axis=1).astype(np.float64)
+        normals = np.stack([-gu / norm, -gv / norm], axis=1)
+        if points.shape[0] == 0:
+            return cls.empty(w, h)
+        m = int(lookup_margin_px)
+        lx0, ly0, lx1, ly1 = max(x - m, 0), max(y - m, 0), min(x + bw + m, w), min(y + bh + m, h)
+        src = np.full((ly1 - ly0, lx1 - lx0), 255, dtype=np.uint8)
+        pu, pv = us + (x0 - lx0), vs + (y0 - ly0)
+        src[pv, pu] = 0
+        _, labels = cv2.distanceTransformWithLabels(src, cv2.DIST_L2, 5, labelType=cv2.DIST_LABEL_PIXEL)
+        lut = np.zeros(points.shape[0] + 1, dtype=np.int32)
+        lut[labels[pv, pu]] = np.arange(points.shape[0], dtype=np.int32)
+        return cls(points=points, normals=normals, index_map=lut[labels], origin=(lx0, ly0), image_size=(w, h))
+
+    @classmethod
+    def empty(cls, width: int, height: int) -> "BorderMap":
+        """The border of an empty silhouette: no points; every lookup answers -1."""
+        return cls(
+            points=np.zeros((0, 2)),
+            normals=np.zeros((0, 2)),
+            index_map=np.full((1, 1), -1, dtype=np.int32),
+            origin=(0, 0),
+            image_size=(int(width), int(height)),
+        )
+
+    def nearest(self, points_px: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Nearest border pixel of each query point, O(1) per point.
+
+        Args:
+            points_px: (N, 2) float (u, v) image points, pixels; points outside the image are looked up
+                at the closest image pixel; non-finite points get no match.
+
+        Returns:
+            index: (N,) int64 into `points`, -1 where there is no border or the point is not finite.
+            distance: (N,) float64 Euclidean distance from the query to that border pixel, inf for -1.
+        """
+        q = np.asarray(points_px, dtype=np.float64)
+        if q.ndim != 2 or q.shape[1] != 2:
+            raise InputError(f"query points must be (N, 2), got shape {q.shape}")
+        index = np.full(q.shape[0], -1, dtype=np.int64)
+        distance = np.full(q.shape[0], np.inf)
+        finite = np.all(np.isfinite(q), axis=1)
+        if self.n_points == 0 or not finite.any():
+            return index, distance
+        qf = q[finite]
+        mh, mw = self.index_map.shape
+        u = np.clip(np.rint(qf[:, 0]) - self.origin[0], 0, mw - 1).astype(np.intp)
+        v = np.clip(np.rint(qf[:, 1]) - self.origin[1], 0, mh - 1).astype(np.intp)
+        best = np.full(qf.shape[0], -1, dtype=np.int64)
+        best_d2 = np.full(qf.shape[0], np.inf)
+        for du, dv in _NEIGHBOURS:
+            cand = self.index_map[np.clip(v + dv, 0, mh - 1), np.clip(u + du, 0, mw - 1)].astype(np.int64)
+            d2 = np.sum((qf - self.points[cand]) ** 2, axis=1)
+            better = d2 < best_d2
+            best[better], best_d2[better] = cand[better], d2[better]
+        index[finite] = best
+        distance[finite] = np.sqrt(best_d2)
+        return index, distance
+
+    def match(
+        self, points_px: np.ndarray, normals: np.ndarray, max_distance_px: float, min_cos: float
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Nearest border pixel with a compatible normal (the paper's "similar local characteristics").
+
+        Args:
+            points_px: (N, 2) float64 (u, v) query points, e.g. projected model contour points.
+            normals: (N, 2) float64 unit outward normals of the query points, image axes.
+            max_distance_px: matches farther than this are rejected.
+            min_cos: smallest cosine between the query's and the border pixel's normal.
+
+        Returns:
+            index: (N,) int64 as in `nearest`; distance: (N,) float64; ok: (N,) bool accepted matches.
+        """
+        n = np.asarray(normals, dtype=np.float64)
+        if n.shape != np.shape(points_px):
+            raise InputError(f"normals {n.shape} must match points {np.shape(points_px)}")
+        index, distance = self.nearest(points_px)
+        ok = (index >= 0) & (distance <= max_distance_px)
+        cos = np.zeros(index.shape[0])
+        cos[ok] = np.einsum("ij,ij->i", n[ok], self.normals[index[ok]])
+        return index, distance, ok & (cos >= min_cos)
