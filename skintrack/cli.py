@@ -20,6 +20,7 @@ from skintrack.errors import InputError
 COMMAND_MODULES: tuple[str, ...] = (
     "take",
     "model",
+    "eval", "export",
 )
 
 

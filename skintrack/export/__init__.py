@@ -22,7 +22,7 @@ DEFAULT_FORMATS = ("bvh", "csv")
 
 def load_motion_model(motion: Motion):
     """The `BodyModel` a motion was tracked with (its `model` and `spec` entries)."""
-    from skintrack.model.body import load_model
+    from skintrack.model.load import load_model
 
     return load_model(motion.model, motion.spec or None)
 

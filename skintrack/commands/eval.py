@@ -1,0 +1,32 @@
+"""`skintrack eval OUT [--gt GT.npz]`: metrics table, OUT/metrics.json and OUT/report.html."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "eval",
+        help="evaluate a capture: PDE table, joint errors, metrics.json and report.html",
+        description="Print the paper's Table 1 (frames, mean and st. dev. of the PDE per camera) and, with "
+        "--gt, MPJPE / PA-MPJPE / hinge angle errors; write OUT/metrics.json and a self-contained OUT/report.html.",
+    )
+    p.add_argument("out", help="the tracker's output directory (with motion.npz)")
+    p.add_argument("--gt", default=None, help="ground-truth .npz (bone_names, bone_heads_world [, theta, dof_names])")
+    p.add_argument("--take", default=None, help="the take's directory (default: the one recorded in motion.npz)")
+    p.add_argument("--stride", type=int, default=1, help="re-measure the PDE on every N-th frame (default 1: all)")
+    p.add_argument("--no-measure", action="store_true",
+                   help="use the PDE stored in motion.npz instead of re-measuring it on the take (no images)")
+    p.add_argument("--video", action="store_true",
+                   help="also write OUT/overlay_<camera>.mp4: model outline and skeleton over the input")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from skintrack.evaluate.report import run_eval, table_text
+
+    ev = run_eval(args.out, gt=args.gt, take=args.take, stride=args.stride, measure=not args.no_measure,
+                  video=args.video)
+    print(table_text(ev))
+    return 0

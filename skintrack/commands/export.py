@@ -1,0 +1,38 @@
+"""`skintrack export OUT --format bvh|glb|csv|trc [-o FILE]`: the tracked motion for other tools."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def register(subparsers) -> None:
+    from skintrack.export import FORMATS
+    from skintrack.export.axes import UP_AXES
+    from skintrack.export.euler import ORDERS
+
+    p = subparsers.add_parser(
+        "export",
+        help="export a tracked motion as BVH, glTF (.glb), CSV or TRC",
+        description="Write the tracked motion of OUT/motion.npz for animation or biomechanics tools "
+        "(units and axes: docs/exports.md).",
+    )
+    p.add_argument("out", help="the tracker's output directory (with motion.npz)")
+    p.add_argument("--format", "-f", required=True, choices=tuple(FORMATS), help="output format")
+    p.add_argument("-o", "--output", default=None,
+                   help="file to write (default: OUT/" + ", OUT/".join(FORMATS.values()) + " by format)")
+    p.add_argument("--cm", action="store_true", help="BVH in centimetres instead of metres")
+    p.add_argument("--order", default="ZYX", choices=ORDERS, help="BVH rotation channel order (default ZYX)")
+    p.add_argument("--up", default="z", choices=UP_AXES,
+                   help="the take's world up axis, turned to +Y in BVH/glTF/TRC (default z, skintrack's takes)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    import logging
+
+    from skintrack.export import export_motion
+
+    path = export_motion(args.out, args.format, args.output, scale=100.0 if args.cm else 1.0, order=args.order,
+                         up=args.up)
+    logging.getLogger("skintrack.export").info("wrote %s", path)
+    return 0

@@ -1,0 +1,172 @@
+"""Silhouettes of a tracked motion against its take: PDE and IoU per frame and camera, report images
+and overlay videos, in one streaming pass over the take.
+
+For each frame: the observed silhouette of each camera (`skintrack.cues.silhouette`, against a
+background model prepared from sample frames of that camera), the model silhouette (the posed mesh
+rasterised in that camera), their PDE and IoU; on chosen frames the comparison image (the paper's
+Fig. 7) and the model drawn over the input (outline + skeleton); optionally the overlay of every
+frame into one video per camera.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from skintrack.evaluate.images import draw_overlay, silhouette_comparison
+from skintrack.evaluate.silhouette import iou, pde
+from skintrack.export.motion import Motion
+
+log = logging.getLogger(__name__)
+
+#: Sample frames per camera used to prepare its background model.
+BACKGROUND_SAMPLES = 8
+
+
+def model_silhouette(vertices_world: np.ndarray, triangles: np.ndarray, camera) -> np.ndarray:
+    """(H, W) bool silhouette of the mesh (vertices (V, 3) float64 world, triangles (T, 3)) in `camera`."""
+    from skintrack.render.raster import rasterize
+    from skintrack.render.visibility import silhouette_mask
+
+    cam_from_world = camera.cam_from_world
+    z = vertices_world @ cam_from_world[2, :3] + cam_from_world[2, 3]
+    verts_px = np.column_stack([camera.project(vertices_world), z])
+    return silhouette_mask(rasterize(verts_px, triangles, camera.width, camera.height))
+
+
+def project_joints(joints_world: np.ndarray, camera) -> np.ndarray:
+    """(B, 2) pixels of joints (B, 3) world in `camera`; NaN for joints not in front of it."""
+    cam_from_world = camera.cam_from_world
+    z = joints_world @ cam_from_world[2, :3] + cam_from_world[2, 3]
+    uv = camera.project(joints_world)
+    return np.where((z > 1e-3)[:, None], uv, np.nan)
+
+
+@dataclass(frozen=True, eq=False)
+class FrameImages:
+    """Report images of one frame.
+
+    Attributes:
+        frame: frame index.
+        comparison: per camera (H, W, 3) uint8 BGR silhouette comparison.
+        overlay: per camera (H, W, 3) uint8 BGR input frame with the model's outline and skeleton.
+        pde: (C,) float64 PDE of this frame per camera, percent.
+    """
+
+    frame: int
+    comparison: tuple[np.ndarray, ...]
+    overlay: tuple[np.ndarray, ...]
+    pde: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class SilhouetteMeasurement:
+    """PDE and IoU of a motion measured against its take.
+
+    Attributes:
+        camera_names: (C,) the take's cameras.
+        pde: (F, C) float64 percent, NaN on frames not measured (stride) or with an empty observation.
+        iou: (F, C) float64, NaN likewise.
+        images: report images of the chosen frames.
+        videos: overlay videos written (one per camera), possibly empty.
+    """
+
+    camera_names: tuple[str, ...]
+    pde: np.ndarray
+    iou: np.ndarray
+    images: tuple[FrameImages, ...]
+    videos: tuple[Path, ...]
+
+
+def _backgrounds(take, config) -> list:
+    from skintrack.cues.silhouette import prepare_background
+
+    n = take.n_frames
+    picks = np.unique(np.linspace(0, n - 1, min(BACKGROUND_SAMPLES, n)).round().astype(int))
+    samples: list[list[np.ndarray]] = [[] for _ in take.cameras]
+    for f in picks:
+        frame = next(iter(take.frames(int(f), int(f) + 1)))
+        for c, image in enumerate(frame.images):
+            samples[c].append(image)
+    method = config.method
+    if method == "auto":
+        method = "take" if take.has_masks else "chroma"
+    return [prepare_background(s, config, method=method) for s in samples]
+
+
+def measure_silhouettes(
+    motion: Motion,
+    model,
+    take,
+    image_frames: Sequence[int] = (),
+    stride: int = 1,
+    video_dir: Path | None = None,
+    silhouette_config=None,
+) -> SilhouetteMeasurement:
+    """Measure PDE/IoU of every `stride`-th frame of `motion` against `take` (motion frame f = take frame f).
+
+    Args:
+        motion: the tracked motion.
+        model: its `BodyModel` (for the mesh; motion.vertices are used when present).
+        take: the opened take (`skintrack.take.take.open_take`).
+        image_frames: frames to keep report images of (measured whatever the stride).
+        stride: measure every stride-th frame (1: all).
+        video_dir: if given, write overlay_<camera>.mp4 there for every frame.
+        silhouette_config: `SilhouetteConfig` for the observed silhouettes (default: its defaults).
+    """
+    from skintrack.cues.silhouette import SilhouetteConfig, silhouette
+
+    config = silhouette_config if silhouette_config is not None else SilhouetteConfig()
+    n = min(motion.n_frames, take.n_frames)
+    if n < motion.n_frames:
+        log.warning("the take has %d frames, the motion %d: measuring the first %d", take.n_frames,
+                    motion.n_frames, n)
+    cams = take.cameras
+    C = len(cams)
+    backgrounds = _backgrounds(take, config)
+    tris = np.asarray(model.rig.triangles)
+    wfm = motion.world_from_model
+    parents = np.asarray(model.parents)
+    table = np.full((motion.n_frames, C), np.nan)
+    ious = np.full((motion.n_frames, C), np.nan)
+    keep = {int(f) for f in image_frames if 0 <= f < n}
+    kept: list[FrameImages] = []
+    videos = [Path(video_dir) / f"overlay_{cam.name}.mp4" for cam in cams] if video_dir is not None else []
+    with contextlib.ExitStack() as stack:
+        writers = []
+        if videos:
+            from skintrack.take.video import VideoWriter
+
+            writers = [stack.enter_context(VideoWriter(v, motion.fps)) for v in videos]
+        for frame in take.frames(0, n):
+            f = frame.index
+            measure = f % stride == 0 or f in keep
+            if not (measure or writers):
+                continue
+            verts_model = (motion.vertices[f].astype(np.float64) if motion.vertices is not None
+                           else model.pose(motion.theta[f]).vertices)
+            verts = verts_model @ wfm[:3, :3].T + wfm[:3, 3]
+            comparisons, overlays = [], []
+            for c, cam in enumerate(cams):
+                mod = model_silhouette(verts, tris, cam)
+                if measure:
+                    given = frame.masks[c] if frame.masks is not None else None
+                    obs = silhouette(frame.images[c], backgrounds[c], config, given) > 0
+                    table[f, c] = pde(obs, mod)
+                    ious[f, c] = iou(obs, mod)
+                    if f in keep:
+                        comparisons.append(silhouette_comparison(obs, mod))
+                if f in keep or writers:
+                    over = draw_overlay(frame.images[c], mod, project_joints(motion.bone_heads_world[f], cam), parents)
+                    if f in keep:
+                        overlays.append(over)
+                    if writers:
+                        writers[c].write(over)
+            if f in keep:
+                kept.append(FrameImages(f, tuple(comparisons), tuple(overlays), table[f].copy()))
+    return SilhouetteMeasurement(tuple(c.name for c in cams), table, ious, tuple(kept), tuple(videos))
