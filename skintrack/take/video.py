@@ -94,15 +94,23 @@ def probe_video(path: str | Path) -> VideoInfo:
         container.close()
 
 
-def _decoded(container, stream, path: Path, on_problem: Problem) -> Iterator[av.VideoFrame]:
+def _span(first: int, last: int) -> str:
+    return f"frame {first}" if first == last else f"frames {first}-{last}"
+
+
+def _decoded(container, stream, path: Path, fps: float, on_problem: Problem) -> Iterator[av.VideoFrame]:
     """Decoded frames of `stream`, skipping (and reporting) packets the decoder rejects."""
+    start_pts = stream.start_time or 0
     try:
         for packet in container.demux(stream):
             try:
                 yield from packet.decode()
             except av.error.InvalidDataError as e:
-                where = "" if packet.pts is None else f" (pts {packet.pts})"
-                on_problem(f"{path}: corrupt packet{where} skipped: {_av_message(e)}")
+                # With frame threading the decoder reports an error a few packets late: "near".
+                where = "" if packet.pts is None else (
+                    f" near frame {int(round(float((packet.pts - start_pts) * stream.time_base) * fps))}"
+                )
+                on_problem(f"{path}: corrupt data{where} skipped: {_av_message(e)}")
     except av.error.FFmpegError as e:
         on_problem(f"{path}: reading stopped early: {_av_message(e)}")
 
@@ -155,7 +163,7 @@ def _decode_range(info: VideoInfo, start: int, stop: int, on_problem: Problem, t
                 return True
         expected = start  # the next index to produce
         last: np.ndarray | None = None
-        for frame in _decoded(container, stream, info.path, on_problem):
+        for frame in _decoded(container, stream, info.path, info.fps, on_problem):
             if frame.pts is None:
                 if seek:
                     return True
@@ -171,7 +179,7 @@ def _decode_range(info: VideoInfo, start: int, stop: int, on_problem: Problem, t
             image = frame.to_ndarray(format="bgr24")
             if index > expected:
                 on_problem(
-                    f"{info.path}: frames {expected}-{index - 1} missing or corrupt; repeating the "
+                    f"{info.path}: {_span(expected, index - 1)} missing or corrupt; repeating the "
                     f"{'previous' if last is not None else 'next'} good frame"
                 )
                 fill = last if last is not None else image
@@ -183,7 +191,7 @@ def _decode_range(info: VideoInfo, start: int, stop: int, on_problem: Problem, t
         if expected < stop:
             if last is None:
                 raise InputError(f"no decodable frame in frames {start}-{stop - 1}", info.path)
-            on_problem(f"{info.path}: frames {expected}-{stop - 1} missing at the end; repeating frame {expected - 1}")
+            on_problem(f"{info.path}: {_span(expected, stop - 1)} missing at the end; repeating frame {expected - 1}")
             for missing in range(expected, stop):
                 yield missing, last
         return False
