@@ -1,0 +1,170 @@
+"""Per-frame cues of all cameras: silhouette, border map and KLT flow, cameras computed in parallel.
+
+`CueExtractor` is fed a take's frames in order. OpenCV releases the GIL, so one thread per camera
+runs the cameras concurrently. A jump in the frame index resets the flow (no tracks for that frame).
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import cv2
+import numpy as np
+
+from skintrack.cues.border import BorderMap
+from skintrack.cues.flow import FlowTracks, KltConfig, KltTracker
+from skintrack.cues.silhouette import CameraBackground, SilhouetteConfig, prepare_background, silhouette
+from skintrack.errors import InputError
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class CueConfig:
+    """Configuration of all image cues.
+
+    Attributes:
+        silhouette: how silhouettes are obtained and cleaned.
+        klt: KLT flow parameters.
+        flow: compute KLT flow at all.
+        normal_sigma_px: smoothing of the mask before the border normals, pixels.
+        lookup_margin_px: margin of the nearest-border map around the silhouette, pixels.
+        n_workers: threads running the cameras (0: min(cameras, CPUs)).
+    """
+
+    silhouette: SilhouetteConfig = field(default_factory=SilhouetteConfig)
+    klt: KltConfig = field(default_factory=KltConfig)
+    flow: bool = True
+    normal_sigma_px: float = 1.5
+    lookup_margin_px: int = 128
+    n_workers: int = 0
+
+    def __post_init__(self) -> None:
+        if self.n_workers < 0:
+            raise InputError(f"n_workers must be >= 0, got {self.n_workers}")
+
+
+@dataclass(frozen=True, eq=False)
+class CameraCues:
+    """One camera's cues at one frame.
+
+    Attributes:
+        mask: (H, W) uint8 {0, 255} observed silhouette.
+        border: its border map.
+        flow: KLT tracks from the previous frame to this one, None on the first frame fed (or after a
+            jump) or with flow off.
+    """
+
+    mask: np.ndarray
+    border: BorderMap
+    flow: FlowTracks | None
+
+
+@dataclass(frozen=True, eq=False)
+class FrameCues:
+    """All cameras' cues at take frame `index`, in the take's camera order."""
+
+    index: int
+    cameras: tuple[CameraCues, ...]
+
+
+class CueExtractor:
+    """Computes `FrameCues` for consecutive frames of a take with C cameras.
+
+    Args:
+        config: cue configuration.
+        n_cameras: C.
+        backgrounds: one `CameraBackground` per camera; None to call `prepare` (or to let the first
+            frame fed estimate the chroma keys from itself).
+    """
+
+    def __init__(self, config: CueConfig, n_cameras: int, backgrounds: Sequence[CameraBackground] | None = None):
+        if n_cameras < 1:
+            raise InputError(f"n_cameras must be >= 1, got {n_cameras}")
+        if backgrounds is not None and len(backgrounds) != n_cameras:
+            raise InputError(f"got {len(backgrounds)} camera backgrounds for {n_cameras} cameras")
+        self.config = config
+        self.n_cameras = n_cameras
+        self.backgrounds: tuple[CameraBackground, ...] | None = None if backgrounds is None else tuple(backgrounds)
+        self._trackers = [KltTracker(config.klt) for _ in range(n_cameras)]
+        self._last_index: int | None = None
+        workers = config.n_workers or min(n_cameras, os.cpu_count() or 1)
+        self._pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="cues")
+
+    def prepare(
+        self, samples_bgr: Sequence[Sequence[np.ndarray]], plates_bgr: Sequence[np.ndarray | None] | None = None
+    ) -> tuple[CameraBackground, ...]:
+        """Resolve every camera's background (chroma key, plate, static matte) from sample frames.
+
+        Args:
+            samples_bgr: per camera, (H, W, 3) uint8 BGR sample frames, best spread over the take.
+            plates_bgr: per camera, an (H, W, 3) uint8 BGR image of the empty studio or None.
+        """
+        if len(samples_bgr) != self.n_cameras:
+            raise InputError(f"got samples for {len(samples_bgr)} cameras, expected {self.n_cameras}")
+        plates = [None] * self.n_cameras if plates_bgr is None else list(plates_bgr)
+        if len(plates) != self.n_cameras:
+            raise InputError(f"got {len(plates)} plates for {self.n_cameras} cameras")
+        method = None if self.config.silhouette.method != "auto" else "chroma"
+        jobs = [
+            self._pool.submit(prepare_background, list(s), self.config.silhouette, p, method)
+            for s, p in zip(samples_bgr, plates)
+        ]
+        self.backgrounds = tuple(j.result() for j in jobs)
+        return self.backgrounds
+
+    def close(self) -> None:
+        self._pool.shutdown(wait=True)
+
+    def __enter__(self) -> "CueExtractor":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def process(
+        self, index: int, images_bgr: Sequence[np.ndarray], masks: Sequence[np.ndarray | None] | None = None
+    ) -> FrameCues:
+        """Cues of one frame.
+
+        Args:
+            index: take frame index; flow is computed when it follows the previous call's index.
+            images_bgr: C images (H, W, 3) uint8 BGR, in camera order.
+            masks: C take masks ((H, W) bool/uint8, or None per camera), or None.
+        """
+        if len(images_bgr) != self.n_cameras:
+            raise InputError(f"frame {index} has {len(images_bgr)} images, expected {self.n_cameras}")
+        masks = [None] * self.n_cameras if masks is None else list(masks)
+        if len(masks) != self.n_cameras:
+            raise InputError(f"frame {index} has {len(masks)} masks, expected {self.n_cameras}")
+        needs_background = self.config.silhouette.method != "take" and any(m is None for m in masks)
+        if self.backgrounds is None and needs_background:
+            log.info("no sample frames given: estimating the chroma keys from frame %d alone", index)
+            self.prepare([[im] for im in images_bgr])
+        consecutive = self._last_index is not None and index == self._last_index + 1
+        if not consecutive and self._last_index is not None:
+            log.debug("frame %d does not follow %d: flow restarts", index, self._last_index)
+        if not consecutive:
+            for t in self._trackers:
+                t.reset()
+        self._last_index = index
+        backgrounds = self.backgrounds or tuple(CameraBackground(None, None, None) for _ in range(self.n_cameras))
+        jobs = [
+            self._pool.submit(self._camera, c, images_bgr[c], backgrounds[c], masks[c]) for c in range(self.n_cameras)
+        ]
+        return FrameCues(index=index, cameras=tuple(j.result() for j in jobs))
+
+    def _camera(
+        self, c: int, image_bgr: np.ndarray, background: CameraBackground, given: np.ndarray | None
+    ) -> CameraCues:
+        cfg = self.config
+        mask = silhouette(image_bgr, background, cfg.silhouette, given)
+        border = BorderMap.from_mask(mask, cfg.normal_sigma_px, cfg.lookup_margin_px)
+        flow = None
+        if cfg.flow:
+            flow = self._trackers[c].step(cv2.cvtColor(image_bgr, cv2.COLOR_BGR2GRAY), mask)
+        return CameraCues(mask=mask, border=border, flow=flow)

@@ -1,0 +1,63 @@
+"""Cues of an opened take (`skintrack.take.take.Take`): sample frames, backgrounds, one frame's cues."""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+
+from skintrack.cues.extract import CueConfig, CueExtractor, FrameCues
+from skintrack.errors import InputError
+from skintrack.take.take import Take, TakeFrame
+
+log = logging.getLogger(__name__)
+
+
+def sample_take_images(take: Take, n_samples: int = 12) -> list[list[np.ndarray]]:
+    """Per camera, up to `n_samples` (H, W, 3) uint8 BGR frames spread evenly over the take.
+
+    The take is decoded once from the start to the last sample (bounded memory: only samples kept).
+    """
+    if n_samples < 1:
+        raise InputError(f"n_samples must be >= 1, got {n_samples}")
+    if take.n_frames == 0:
+        raise InputError("the take has no frames", take.path)
+    wanted = set(np.unique(np.linspace(0, take.n_frames - 1, min(n_samples, take.n_frames)).round().astype(int)).tolist())
+    samples: list[list[np.ndarray]] = [[] for _ in take.cameras]
+    for frame in take.frames(0, max(wanted) + 1):
+        if frame.index in wanted:
+            for c, image in enumerate(frame.images):
+                samples[c].append(image)
+    return samples
+
+
+def extractor_for_take(take: Take, config: CueConfig = CueConfig(), n_samples: int = 12) -> CueExtractor:
+    """A `CueExtractor` for `take` with backgrounds prepared from sample frames (unless masks are used)."""
+    extractor = CueExtractor(config, len(take.cameras))
+    method = config.silhouette.method
+    if method == "take" and not take.has_masks:
+        raise InputError("silhouette method 'take' needs masks, and the take has none", take.path)
+    if method == "take" or (method == "auto" and take.has_masks):
+        return extractor
+    extractor.prepare(sample_take_images(take, n_samples))
+    return extractor
+
+
+def cues_at_frame(
+    take: Take, frame: int, config: CueConfig = CueConfig(), n_samples: int = 12
+) -> tuple[TakeFrame, FrameCues]:
+    """The take frame `frame` and its cues, flow from frame - 1 (no flow at frame 0).
+
+    Args:
+        take: an opened take.
+        frame: take frame index, 0 <= frame < take.n_frames.
+    """
+    if not 0 <= frame < take.n_frames:
+        raise InputError(f"frame {frame} is outside 0-{take.n_frames - 1}", take.path)
+    with extractor_for_take(take, config, n_samples) as extractor:
+        result = None
+        for tf in take.frames(max(frame - 1, 0), frame + 1):
+            result = (tf, extractor.process(tf.index, tf.images, tf.masks))
+    if result is None:
+        raise InputError(f"frame {frame} could not be read", take.path)
+    return result
