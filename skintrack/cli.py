@@ -19,6 +19,7 @@ from skintrack.errors import InputError
 #: Command modules under skintrack.commands, in the order `--help` lists them.
 COMMAND_MODULES: tuple[str, ...] = (
     "take",
+    "cues",
     "model",
     "eval", "export",
 )
