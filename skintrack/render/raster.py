@@ -111,7 +111,7 @@ def _owns_edge(dx: int, dy: int) -> bool:
     return dy < 0 or (dy == 0 and dx > 0)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _raster_kernel(verts, tris, near, cull, depth, tri_id, bary):
     height, width = depth.shape
     n_tri = tris.shape[0]
@@ -174,21 +174,25 @@ def _raster_kernel(verts, tris, near, cull, depth, tri_id, bary):
         step_xb, step_yb = -dyb * SUBPIXEL, dxb * SUBPIXEL
         step_xc, step_yc = -dyc * SUBPIXEL, dxc * SUBPIXEL
         inv_area = 1.0 / area
+        # Perspective weights per unit edge function: q_k = w_k * (1 / area) / z_k.
+        ca = inv_area / za
+        cb = inv_area / zb
+        cc = inv_area / zc
         for py in range(py_min, py_max + 1):
             wa, wb, wc = row_a, row_b, row_c
             for px in range(px_min, px_max + 1):
                 if wa + bias_a >= 0 and wb + bias_b >= 0 and wc + bias_c >= 0:
-                    qa = wa * inv_area / za
-                    qb = wb * inv_area / zb
-                    qc = wc * inv_area / zc
-                    s = qa + qb + qc
-                    z = np.float32(1.0 / s)
+                    qa = wa * ca
+                    qb = wb * cb
+                    qc = wc * cc
+                    inv_s = 1.0 / (qa + qb + qc)
+                    z = np.float32(inv_s)
                     if z < depth[py, px]:
                         depth[py, px] = z
                         tri_id[py, px] = t
-                        bary[py, px, ka] = qa / s
-                        bary[py, px, kb] = qb / s
-                        bary[py, px, kc] = qc / s
+                        bary[py, px, ka] = qa * inv_s
+                        bary[py, px, kb] = qb * inv_s
+                        bary[py, px, kc] = qc * inv_s
                 wa += step_xa
                 wb += step_xb
                 wc += step_xc

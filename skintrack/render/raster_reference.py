@@ -69,11 +69,12 @@ def rasterize(
             & _inside(w[c], x[b] - x[a], y[b] - y[a])
         )
         for row, col in zip(*np.nonzero(inside)):
-            q = {k: float(w[k][row, col]) * (1.0 / area) / p[k, 2] for k in (a, b, c)}
-            s = q[a] + q[b] + q[c]
-            z = np.float32(1.0 / s)
+            # 1/z is affine in the image: 1/z = sum_k l_k / z_k with l_k = w_k / area.
+            q = {k: float(w[k][row, col]) * ((1.0 / area) / p[k, 2]) for k in (a, b, c)}
+            inv_s = 1.0 / (q[a] + q[b] + q[c])
+            z = np.float32(inv_s)
             if z < depth[row, col]:
                 depth[row, col] = z
                 tri_id[row, col] = t
-                bary[row, col] = [q[0] / s, q[1] / s, q[2] / s]
+                bary[row, col] = [q[0] * inv_s, q[1] * inv_s, q[2] * inv_s]
     return Raster(depth=depth, tri_id=tri_id, bary=bary)

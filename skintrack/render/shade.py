@@ -162,11 +162,24 @@ def _check_factor(shape: tuple[int, ...], s: int) -> int:
     return s
 
 
+@numba.njit(cache=True)
+def _box_sum(img, s, out):
+    h, w, c = out.shape
+    for y in range(h):
+        for sy in range(s):
+            row = y * s + sy
+            for x in range(w):
+                for sx in range(s):
+                    col = x * s + sx
+                    for k in range(c):
+                        out[y, x, k] += img[row, col, k]
+
+
 def downsample(image: np.ndarray, s: int) -> np.ndarray:
     """Box-filter an image rendered at s times the resolution back to the output size.
 
     Args:
-        image: (s H, s W, C) or (s H, s W) uint8 (rounded to nearest) or float (averaged).
+        image: (s H, s W, C) or (s H, s W); uint8 (the block mean rounded half up) or float (the mean).
         s: integer factor >= 1.
 
     Returns:
@@ -175,13 +188,21 @@ def downsample(image: np.ndarray, s: int) -> np.ndarray:
     img = np.asarray(image)
     if img.ndim not in (2, 3):
         raise InputError(f"image must have shape (H, W) or (H, W, C), got {img.shape}")
+    if img.dtype != np.uint8 and not np.issubdtype(img.dtype, np.floating):
+        raise InputError(f"image must be uint8 or float, got {img.dtype}")
     s = _check_factor(img.shape, s)
-    h, w = img.shape[0] // s, img.shape[1] // s
-    blocks = img.reshape((h, s, w, s) + img.shape[2:]).astype(np.float64)
-    mean = blocks.mean(axis=(1, 3))
+    img3 = np.ascontiguousarray(img.reshape(img.shape[0], img.shape[1], -1))
+    h, w, c = img3.shape[0] // s, img3.shape[1] // s, img3.shape[2]
+    n = s * s
     if img.dtype == np.uint8:
-        return np.clip(np.floor(mean + 0.5), 0, 255).astype(np.uint8)
-    return mean.astype(img.dtype)
+        acc = np.zeros((h, w, c), dtype=np.int64)
+        _box_sum(img3, s, acc)
+        out = ((acc + n // 2) // n).astype(np.uint8)
+    else:
+        acc = np.zeros((h, w, c), dtype=np.float64)
+        _box_sum(img3, s, acc)
+        out = (acc / n).astype(img.dtype)
+    return out.reshape((h, w) + img.shape[2:])
 
 
 def coverage(raster_hi: Raster, s: int) -> np.ndarray:
@@ -194,4 +215,4 @@ def coverage(raster_hi: Raster, s: int) -> np.ndarray:
     Returns:
         (H, W) float32 in [0, 1].
     """
-    return downsample((raster_hi.tri_id >= 0).astype(np.float32), s)
+    return downsample((raster_hi.tri_id >= 0).view(np.uint8).astype(np.float32), s)

@@ -152,8 +152,41 @@ class ContourVertices:
 
 
 @numba.njit(cache=True)
-def _outline_kernel(verts, ids, mask, max_dist, normal_radius, keep, normals):
-    height, width = mask.shape
+def _silhouette_edge_vertices(verts, tris, halfedge_edge, edges, weld, visible, near):
+    """Visible (welded) end points of edges between a front- and a back-facing triangle, or of one."""
+    n_edges = edges.shape[0]
+    n_front = np.zeros(n_edges, dtype=np.int32)
+    n_back = np.zeros(n_edges, dtype=np.int32)
+    n_all = np.zeros(n_edges, dtype=np.int32)
+    for t in range(tris.shape[0]):
+        i0, i1, i2 = tris[t, 0], tris[t, 1], tris[t, 2]
+        area = (verts[i1, 0] - verts[i0, 0]) * (verts[i2, 1] - verts[i0, 1]) - (verts[i1, 1] - verts[i0, 1]) * (
+            verts[i2, 0] - verts[i0, 0]
+        )
+        valid = verts[i0, 2] > near and verts[i1, 2] > near and verts[i2, 2] > near and np.isfinite(area)
+        for k in range(3):
+            e = halfedge_edge[3 * t + k]
+            n_all[e] += 1
+            if valid and area < 0:
+                n_front[e] += 1
+            elif valid and area > 0:
+                n_back[e] += 1
+    vis_welded = np.zeros(weld.shape[0], dtype=np.bool_)
+    for i in range(visible.shape[0]):
+        if visible[i]:
+            vis_welded[weld[i]] = True
+    chosen = np.zeros(weld.shape[0], dtype=np.bool_)
+    for e in range(n_edges):
+        if (n_front[e] > 0 and n_back[e] > 0) or (n_all[e] == 1 and n_front[e] + n_back[e] == 1):
+            for k in range(2):
+                if vis_welded[edges[e, k]]:
+                    chosen[edges[e, k]] = True
+    return np.nonzero(chosen)[0]
+
+
+@numba.njit(cache=True)
+def _outline_kernel(verts, ids, tri_id, max_dist, normal_radius, keep, normals):
+    height, width = tri_id.shape
     reach = int(np.ceil(max_dist))
     r2_normal = normal_radius * normal_radius
     for j in range(ids.shape[0]):
@@ -168,7 +201,7 @@ def _outline_kernel(verts, ids, mask, max_dist, normal_radius, keep, normals):
         near_bg = False
         for y in range(max(cv - reach, 0), min(cv + reach + 1, height)):
             for x in range(max(cu - reach, 0), min(cu + reach + 1, width)):
-                if not mask[y, x] and (x - u) ** 2 + (y - v) ** 2 <= max_dist * max_dist:
+                if tri_id[y, x] < 0 and (x - u) ** 2 + (y - v) ** 2 <= max_dist * max_dist:
                     near_bg = True
         if not near_bg:
             continue
@@ -182,7 +215,7 @@ def _outline_kernel(verts, ids, mask, max_dist, normal_radius, keep, normals):
                 dv = y - v
                 if du * du + dv * dv > r2_normal:
                     continue
-                sign = -1.0 if mask[y, x] else 1.0
+                sign = -1.0 if tri_id[y, x] >= 0 else 1.0
                 nu += sign * du
                 nv += sign * dv
         n = np.sqrt(nu * nu + nv * nv)
@@ -237,25 +270,10 @@ def contour_vertices(
         adjacency = edge_adjacency(tris, verts)
     elif adjacency.halfedge_edge.shape[0] != 3 * tris.shape[0] or adjacency.weld.shape[0] < verts.shape[0]:
         raise InputError("adjacency was built for another mesh")
-    p = verts[tris]
-    area = (p[:, 1, 0] - p[:, 0, 0]) * (p[:, 2, 1] - p[:, 0, 1]) - (p[:, 1, 1] - p[:, 0, 1]) * (
-        p[:, 2, 0] - p[:, 0, 0]
+    candidates = _silhouette_edge_vertices(
+        verts, tris, adjacency.halfedge_edge, adjacency.edges, adjacency.weld, vis, float(near)
     )
-    valid = np.all(p[:, :, 2] > near, axis=1) & np.isfinite(area) & (area != 0)
-    front = np.repeat(valid & (area < 0), 3)
-    back = np.repeat(valid & (area > 0), 3)
-    n_edges = adjacency.edges.shape[0]
-    n_front = np.bincount(adjacency.halfedge_edge, weights=front, minlength=n_edges)
-    n_back = np.bincount(adjacency.halfedge_edge, weights=back, minlength=n_edges)
-    n_all = np.bincount(adjacency.halfedge_edge, minlength=n_edges)
-    silhouette = ((n_front > 0) & (n_back > 0)) | ((n_all == 1) & (n_front + n_back == 1))
-    candidates = np.unique(adjacency.edges[silhouette])
-    vis_welded = np.zeros(adjacency.weld.shape[0], dtype=bool)
-    vis_welded[adjacency.weld[: verts.shape[0]][vis]] = True
-    candidates = candidates[vis_welded[candidates]]
     keep = np.zeros(candidates.shape[0], dtype=np.bool_)
     normals = np.zeros((candidates.shape[0], 2), dtype=np.float64)
-    _outline_kernel(
-        verts, candidates, silhouette_mask(raster), float(max_dist_px), float(normal_radius_px), keep, normals
-    )
+    _outline_kernel(verts, candidates, raster.tri_id, float(max_dist_px), float(normal_radius_px), keep, normals)
     return ContourVertices(ids=candidates[keep], normals_px=normals[keep])
