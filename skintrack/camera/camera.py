@@ -210,7 +210,7 @@ class Camera:
         A[:, 1, 0] = m10 * inv_z
         A[:, 1, 1] = m11 * inv_z
         A[:, 1, 2] = -(m10 * x + m11 * y) * inv_z
-        J = A @ self.R
+        J = (A.reshape(2 * n, 3) @ self.R).reshape(n, 2, 3)  # one (2N, 3) x (3, 3) product: fast
         return uv, J, z
 
     def unproject(self, uv: np.ndarray, z_cam: np.ndarray) -> np.ndarray:
