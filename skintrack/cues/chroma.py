@@ -45,7 +45,7 @@ class ChromaConfig:
     """
 
     key_hue_deg: float | None = None
-    hue_tolerance_deg: float = 25.0
+    hue_tolerance_deg: float = 40.0
     saturation_min: float | None = None
     lightness_min: float | None = None
     lightness_max: float | None = None
