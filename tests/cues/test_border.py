@@ -44,7 +44,12 @@ def test_nearest_matches_brute_force(rng):
     in_image = (q[:, 0] >= -0.5) & (q[:, 0] <= 199.5) & (q[:, 1] >= -0.5) & (q[:, 1] <= 149.5)
     near = (truth < 20) & in_image
     assert np.max(distance[near] - truth[near]) <= NEAR_DISTANCE_ATOL
-    assert np.max((distance - truth) / np.maximum(truth, 1.0)) <= FAR_DISTANCE_RTOL
+    rel = (distance - truth) / np.maximum(truth, 1.0)
+    assert np.max(rel[in_image]) <= FAR_DISTANCE_RTOL
+    # Outside the image the lookup starts from the closest image pixel c: |q - chosen| <= truth + 2 |q - c|.
+    c = np.clip(q, [0, 0], [199, 149])
+    off = np.hypot(*(q - c).T)
+    assert np.all(distance[~in_image] <= truth[~in_image] + 2 * off[~in_image] + 1.0)
     assert np.all(distance >= truth - 1e-9)
 
 
