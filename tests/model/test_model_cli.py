@@ -1,5 +1,3 @@
-import importlib.util
-
 import pytest
 import yaml
 
@@ -45,8 +43,10 @@ def test_model_info_bad_spec(tmp_path, capsys):
     _expect_error(capsys, ["model", "info", str(model), "--rig", str(spec)], str(spec), "min 10 > max -10")
 
 
-@pytest.mark.skipif(importlib.util.find_spec("skintrack.model.builtin") is not None, reason="built-in subject present")
-def test_model_info_builtin_missing(capsys):
+def test_model_info_builtin_missing(monkeypatch, capsys):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "skintrack.model.builtin", None)  # makes the import fail
     _expect_error(capsys, ["model", "info", "builtin"], "built-in subject is not available")
 
 
