@@ -61,8 +61,11 @@ def body_mesh() -> tuple[np.ndarray, np.ndarray, np.ndarray | None, str]:
 
 
 def project_front(verts_model: np.ndarray, f: float, dist: float) -> np.ndarray:
-    """(V, 3) [u, v, z_cam]: a camera `dist` m in front of the subject (facing +Z), image up = +Y."""
-    pc = np.column_stack([-verts_model[:, 0], -verts_model[:, 1], dist - verts_model[:, 2]])
+    """(V, 3) [u, v, z_cam]: a camera `dist` m in front of the subject (facing +Z), image up = +Y.
+
+    cam_from_model = [diag(1, -1, -1) | (0, 0, dist)]: the camera looks along -Z with +Y up.
+    """
+    pc = np.column_stack([verts_model[:, 0], -verts_model[:, 1], dist - verts_model[:, 2]])
     return np.column_stack([f * pc[:, 0] / pc[:, 2] + (WIDTH - 1) / 2, f * pc[:, 1] / pc[:, 2] + (HEIGHT - 1) / 2, pc[:, 2]])
 
 
@@ -98,7 +101,7 @@ def main() -> None:
     s = 2
     if uvs is None:
         uvs = np.zeros((len(verts), 2))
-    normals_cam = shade.vertex_normals(verts, tris) * [-1.0, -1.0, -1.0]
+    normals_cam = shade.vertex_normals(verts, tris) * [1.0, -1.0, -1.0]
     rng = np.random.default_rng(0)
     tex = rng.integers(0, 256, (512, 512, 3), dtype=np.uint8)
     bg = np.zeros((HEIGHT * s, WIDTH * s, 3), dtype=np.uint8)

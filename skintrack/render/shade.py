@@ -10,6 +10,7 @@ v down; texel (x, y) has its centre at ((x + 0.5) / Wt, (y + 0.5) / Ht). Lookups
 
 from __future__ import annotations
 
+import cv2
 import numba
 import numpy as np
 
@@ -162,46 +163,29 @@ def _check_factor(shape: tuple[int, ...], s: int) -> int:
     return s
 
 
-@numba.njit(cache=True)
-def _box_sum(img, s, out):
-    h, w, c = out.shape
-    for y in range(h):
-        for sy in range(s):
-            row = y * s + sy
-            for x in range(w):
-                for sx in range(s):
-                    col = x * s + sx
-                    for k in range(c):
-                        out[y, x, k] += img[row, col, k]
-
-
 def downsample(image: np.ndarray, s: int) -> np.ndarray:
     """Box-filter an image rendered at s times the resolution back to the output size.
 
+    OpenCV's INTER_AREA resize, which for an integer factor is the mean of each s x s block
+    (uint8: rounded to nearest, exact halves may round either way for s > 3).
+
     Args:
-        image: (s H, s W, C) or (s H, s W); uint8 (the block mean rounded half up) or float (the mean).
+        image: (s H, s W, C) with C <= 4, or (s H, s W); uint8, float32 or float64.
         s: integer factor >= 1.
 
     Returns:
-        (H, W, C) or (H, W), the mean of each s x s block, same dtype as `image`.
+        (H, W, C) or (H, W), same dtype as `image`.
     """
     img = np.asarray(image)
-    if img.ndim not in (2, 3):
-        raise InputError(f"image must have shape (H, W) or (H, W, C), got {img.shape}")
-    if img.dtype != np.uint8 and not np.issubdtype(img.dtype, np.floating):
-        raise InputError(f"image must be uint8 or float, got {img.dtype}")
+    if img.ndim not in (2, 3) or (img.ndim == 3 and not 1 <= img.shape[2] <= 4):
+        raise InputError(f"image must have shape (H, W) or (H, W, C <= 4), got {img.shape}")
+    if img.dtype not in (np.uint8, np.float32, np.float64):
+        raise InputError(f"image must be uint8, float32 or float64, got {img.dtype}")
     s = _check_factor(img.shape, s)
-    img3 = np.ascontiguousarray(img.reshape(img.shape[0], img.shape[1], -1))
-    h, w, c = img3.shape[0] // s, img3.shape[1] // s, img3.shape[2]
-    n = s * s
-    if img.dtype == np.uint8:
-        acc = np.zeros((h, w, c), dtype=np.int64)
-        _box_sum(img3, s, acc)
-        out = ((acc + n // 2) // n).astype(np.uint8)
-    else:
-        acc = np.zeros((h, w, c), dtype=np.float64)
-        _box_sum(img3, s, acc)
-        out = (acc / n).astype(img.dtype)
+    h, w = img.shape[0] // s, img.shape[1] // s
+    if s == 1:
+        return img.copy()
+    out = cv2.resize(np.ascontiguousarray(img), (w, h), interpolation=cv2.INTER_AREA)
     return out.reshape((h, w) + img.shape[2:])
 
 

@@ -95,12 +95,18 @@ def test_downsample_box_filter():
     expected = img.reshape(2, 2, 3, 2, 3).astype(float).mean(axis=(1, 3))
     np.testing.assert_array_equal(out, np.floor(expected + 0.5).astype(np.uint8))
     np.testing.assert_array_equal(shade.downsample(img, 1), img)
+    rng = np.random.default_rng(5)
+    big = rng.integers(0, 256, (8, 12, 3), dtype=np.uint8)
+    mean4 = big.reshape(2, 4, 3, 4, 3).astype(float).mean(axis=(1, 3))
+    assert np.max(np.abs(shade.downsample(big, 4) - mean4)) <= 0.5 + 1e-9
     f = np.array([[0.0, 1.0], [1.0, 1.0]], dtype=np.float32)
     assert shade.downsample(f, 2)[0, 0] == pytest.approx(0.75)
     with pytest.raises(InputError):
         shade.downsample(img, 4)
     with pytest.raises(InputError):
         shade.downsample(img, 0)
+    with pytest.raises(InputError):
+        shade.downsample(img.astype(np.int32), 2)
 
 
 def test_vertex_normals_of_a_sphere_are_radial_and_welded():
