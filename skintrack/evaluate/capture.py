@@ -18,7 +18,7 @@ from typing import Sequence
 
 import numpy as np
 
-from skintrack.evaluate.images import draw_overlay, silhouette_comparison
+from skintrack.evaluate.images import crop_box, draw_overlay, silhouette_comparison
 from skintrack.evaluate.silhouette import iou, pde
 from skintrack.export.motion import Motion
 
@@ -53,14 +53,17 @@ class FrameImages:
 
     Attributes:
         frame: frame index.
-        comparison: per camera (H, W, 3) uint8 BGR silhouette comparison.
-        overlay: per camera (H, W, 3) uint8 BGR input frame with the model's outline and skeleton.
+        comparison: per camera (h, w, 3) uint8 BGR silhouette comparison, cropped to the subject.
+        overlay: per camera (h, w, 3) uint8 BGR input frame with the model's outline and skeleton,
+            the same crop.
+        boxes: per camera the crop (x0, y0, x1, y1) in image pixels.
         pde: (C,) float64 PDE of this frame per camera, percent.
     """
 
     frame: int
     comparison: tuple[np.ndarray, ...]
     overlay: tuple[np.ndarray, ...]
+    boxes: tuple[tuple[int, int, int, int], ...]
     pde: np.ndarray
 
 
@@ -83,16 +86,20 @@ class SilhouetteMeasurement:
     videos: tuple[Path, ...]
 
 
-def _backgrounds(take, config) -> list:
+def _backgrounds(take, config, n: int) -> list:
+    """Each camera's background model, from BACKGROUND_SAMPLES frames spread over frames [0, n).
+
+    The samples are gathered in one sequential pass (seeking in long-GOP H.264 decodes from the
+    last key frame each time, which costs far more than decoding straight through).
+    """
     from skintrack.cues.silhouette import prepare_background
 
-    n = take.n_frames
-    picks = np.unique(np.linspace(0, n - 1, min(BACKGROUND_SAMPLES, n)).round().astype(int))
+    picks = set(np.unique(np.linspace(0, n - 1, min(BACKGROUND_SAMPLES, n)).round().astype(int)).tolist())
     samples: list[list[np.ndarray]] = [[] for _ in take.cameras]
-    for f in picks:
-        frame = next(iter(take.frames(int(f), int(f) + 1)))
-        for c, image in enumerate(frame.images):
-            samples[c].append(image)
+    for frame in take.frames(0, max(picks) + 1):
+        if frame.index in picks:
+            for c, image in enumerate(frame.images):
+                samples[c].append(image)
     method = config.method
     if method == "auto":
         method = "take" if take.has_masks else "chroma"
@@ -128,7 +135,7 @@ def measure_silhouettes(
                     motion.n_frames, n)
     cams = take.cameras
     C = len(cams)
-    backgrounds = _backgrounds(take, config)
+    backgrounds = _backgrounds(take, config, n)
     tris = np.asarray(model.rig.triangles)
     wfm = motion.world_from_model
     parents = np.asarray(model.parents)
@@ -151,7 +158,7 @@ def measure_silhouettes(
             verts_model = (motion.vertices[f].astype(np.float64) if motion.vertices is not None
                            else model.pose(motion.theta[f]).vertices)
             verts = verts_model @ wfm[:3, :3].T + wfm[:3, 3]
-            comparisons, overlays = [], []
+            comparisons, overlays, boxes = [], [], []
             for c, cam in enumerate(cams):
                 mod = model_silhouette(verts, tris, cam)
                 if measure:
@@ -160,13 +167,16 @@ def measure_silhouettes(
                     table[f, c] = pde(obs, mod)
                     ious[f, c] = iou(obs, mod)
                     if f in keep:
-                        comparisons.append(silhouette_comparison(obs, mod))
+                        boxes.append(crop_box(obs | mod))
+                        x0, y0, x1, y1 = boxes[-1]
+                        comparisons.append(silhouette_comparison(obs[y0:y1, x0:x1], mod[y0:y1, x0:x1]))
                 if f in keep or writers:
                     over = draw_overlay(frame.images[c], mod, project_joints(motion.bone_heads_world[f], cam), parents)
                     if f in keep:
-                        overlays.append(over)
+                        x0, y0, x1, y1 = boxes[-1]
+                        overlays.append(over[y0:y1, x0:x1].copy())
                     if writers:
                         writers[c].write(over)
             if f in keep:
-                kept.append(FrameImages(f, tuple(comparisons), tuple(overlays), table[f].copy()))
+                kept.append(FrameImages(f, tuple(comparisons), tuple(overlays), tuple(boxes), table[f].copy()))
     return SilhouetteMeasurement(tuple(c.name for c in cams), table, ious, tuple(kept), tuple(videos))

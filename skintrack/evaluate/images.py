@@ -16,9 +16,9 @@ MODEL_ONLY = (60, 170, 40)  # green: model, not observed
 BOTH = (150, 150, 150)  # grey: agreement
 NEITHER = (255, 255, 255)
 #: Overlay colours (BGR).
-OUTLINE = (0, 230, 255)
-BONE = (255, 120, 0)
-JOINT = (0, 0, 255)
+OUTLINE = (0, 230, 255)  # yellow
+BONE = (255, 0, 255)  # magenta
+JOINT = (255, 255, 255)
 
 
 def silhouette_comparison(observed: np.ndarray, model: np.ndarray) -> np.ndarray:
@@ -64,6 +64,22 @@ def draw_overlay(
     for b in np.flatnonzero(ok):
         cv2.circle(out, tuple(map(int, pts[b])), 3 * 16, JOINT, -1, cv2.LINE_AA, shift=4)
     return out
+
+
+def crop_box(mask: np.ndarray, margin: float = 0.15, min_size: int = 64) -> tuple[int, int, int, int]:
+    """(x0, y0, x1, y1) pixel box around the True pixels of `mask` (H, W), grown by `margin` of its size.
+
+    The whole image when the mask is empty.
+    """
+    h, w = mask.shape
+    ys, xs = np.nonzero(mask)
+    if xs.size == 0:
+        return 0, 0, w, h
+    x0, x1, y0, y1 = xs.min(), xs.max() + 1, ys.min(), ys.max() + 1
+    grow = int(margin * max(x1 - x0, y1 - y0)) + 1
+    half = max(min_size, max(x1 - x0, y1 - y0) + 2 * grow) // 2
+    cx, cy = (x0 + x1) // 2, (y0 + y1) // 2
+    return max(0, cx - half), max(0, cy - half), min(w, cx + half), min(h, cy + half)
 
 
 def label(image_bgr: np.ndarray, text: str) -> np.ndarray:

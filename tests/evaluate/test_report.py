@@ -90,12 +90,15 @@ def test_measure_silhouettes_pde_images_and_video(tmp_path):
     (kept,) = m.images
     assert kept.frame == 2
     cmp_b = kept.comparison[1]
-    obs, mod = take.masks[2][1], model_masks[2][1]
+    x0, y0, x1, y1 = kept.boxes[1]
+    obs, mod = take.masks[2][1][y0:y1, x0:x1], model_masks[2][1][y0:y1, x0:x1]
+    assert obs.sum() == take.masks[2][1].sum() and mod.sum() == model_masks[2][1].sum()
     assert np.all(cmp_b[obs & ~mod] == report_images.OBSERVED_ONLY)
     assert np.all(cmp_b[mod & ~obs] == report_images.MODEL_ONLY)
     assert np.all(cmp_b[obs & mod] == report_images.BOTH)
     assert np.all(cmp_b[~obs & ~mod] == report_images.NEITHER)
-    assert np.any(kept.overlay[0] != take.images[2][0])
+    assert kept.overlay[0].shape == kept.comparison[0].shape
+    assert np.any(kept.overlay[0] != 90)
     assert [p.name for p in m.videos] == ["overlay_a.mp4", "overlay_b.mp4"]
     with av.open(str(m.videos[0])) as container:
         frames = list(container.decode(video=0))
