@@ -61,8 +61,11 @@ def line_plot_svg(
     y_lo = min(0.0, float(finite.min())) if finite.size else 0.0
     y_hi = float(finite.max()) if finite.size else 1.0
     yt = nice_ticks(y_lo, y_hi)
-    xt = nice_ticks(float(x.min()), float(x.max())) if x.size else np.array([0.0, 1.0])
-    x0, x1 = float(xt[0]), float(xt[-1])
+    x0, x1 = (float(x.min()), float(x.max())) if x.size else (0.0, 1.0)
+    if x1 <= x0:
+        x1 = x0 + 1.0
+    xt = nice_ticks(x0, x1)
+    xt = xt[(xt >= x0 - 1e-9) & (xt <= x1 + 1e-9)]
     y0, y1 = float(yt[0]), float(yt[-1])
 
     def px(v):

@@ -147,7 +147,7 @@ def make_motion(model, theta: np.ndarray, world_from_model: np.ndarray, fps: flo
     from skintrack.export.motion import read_motion
     from skintrack.io_utils import save_npz_atomic
 
-    M = np.asarray(model.pose(theta).model_from_bone)
+    M = np.asarray(model.bone_transforms(theta)[0])
     heads_model = M[..., :3, 3]
     heads_world = heads_model @ world_from_model[:3, :3].T + world_from_model[:3, 3]
     save_npz_atomic(
