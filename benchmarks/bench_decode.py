@@ -23,12 +23,13 @@ from skintrack.take import open_take  # noqa: E402
 DEFAULT_TAKE = Path(__file__).resolve().parents[2] / "shared" / "data" / "takes" / "walk_131_01"
 
 
-def measure(take, n_frames: int, parallel: bool) -> float:
-    t0 = time.perf_counter()
+def measure(take, n_frames: int, parallel: bool) -> tuple[float, float]:
+    """(camera-frames per wall-clock second, camera-frames per CPU second of this process)."""
+    t0, c0 = time.perf_counter(), time.process_time()
     count = 0
     for frame in take.frames(0, n_frames, parallel=parallel):
         count += len(frame.images)
-    return count / (time.perf_counter() - t0)
+    return count / (time.perf_counter() - t0), count / (time.process_time() - c0)
 
 
 def main() -> None:
@@ -41,11 +42,16 @@ def main() -> None:
     n = take.n_frames if args.frames is None else min(args.frames, take.n_frames)
     w, h = take.image_sizes[0]
     print(f"take {take.path}: {len(take.cameras)} cameras {w}x{h}, {n} frames, {os.cpu_count()} CPUs")
+    print(f"load average {os.getloadavg()[0]:.1f}: wall-clock rates are shared with other processes; the CPU "
+          "rate x 2 is what 2 otherwise idle cores would reach")
     for parallel in (True, False):
-        rates = [measure(take, n, parallel) for _ in range(args.repeats)]
+        runs = [measure(take, n, parallel) for _ in range(args.repeats)]
+        wall = [r[0] for r in runs]
+        cpu = statistics.median(r[1] for r in runs)
         mode = "parallel (thread per camera)" if parallel else "sequential (one thread)"
-        print(f"{mode:30s} median {statistics.median(rates):7.1f} camera-frames/s "
-              f"(runs: {', '.join(f'{r:.1f}' for r in rates)})")
+        print(f"{mode:30s} median {statistics.median(wall):7.1f} camera-frames/s wall "
+              f"(runs: {', '.join(f'{r:.1f}' for r in wall)}); {cpu:.1f} per CPU-second, "
+              f"x2 cores = {2 * cpu:.1f}")
 
 
 if __name__ == "__main__":
