@@ -9,6 +9,7 @@ from __future__ import annotations
 from typing import Callable
 
 import numpy as np
+import scipy.sparse
 
 #: Signed distance field at points: (N, 3) float64 -> (N,) float64, negative inside.
 FieldFn = Callable[[np.ndarray], np.ndarray]
@@ -168,28 +169,26 @@ def vertex_neighbours(triangles: np.ndarray, n_vertices: int) -> tuple[np.ndarra
     return key // n_vertices, key % n_vertices
 
 
-def umbrella_average(values: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
-    """Mean of each vertex's neighbours' `values` (V, C) float64 over the edges (rows, cols)."""
-    n = values.shape[0]
-    deg = np.bincount(rows, minlength=n).astype(np.float64)
-    out = np.empty_like(values)
-    for c in range(values.shape[1]):
-        out[:, c] = np.bincount(rows, weights=values[cols, c], minlength=n)
-    return out / np.maximum(deg, 1.0)[:, None]
+def umbrella_operator(triangles: np.ndarray, n_vertices: int) -> scipy.sparse.csr_matrix:
+    """(V, V) sparse matrix whose product with per-vertex values (V, C) averages each vertex's neighbours."""
+    rows, cols = vertex_neighbours(triangles, n_vertices)
+    degree = np.bincount(rows, minlength=n_vertices).astype(np.float64)
+    weights = 1.0 / np.maximum(degree, 1.0)[rows]
+    return scipy.sparse.csr_matrix((weights, (rows, cols)), shape=(n_vertices, n_vertices))
 
 
 def project_to_surface(points: np.ndarray, field: FieldFn, step: float, iterations: int = 3) -> np.ndarray:
     """Move `points` (N, 3) float64 onto the zero level set by Newton steps along the field gradient.
 
-    The gradient is taken by central differences with spacing `step`. Each step is clamped to
+    The gradient is taken by forward differences with spacing `step`. Each step is clamped to
     `4 * step` so that a point never jumps onto another part of the surface.
     """
-    offsets = np.concatenate([np.eye(3), -np.eye(3)]) * step
+    offsets = np.concatenate([np.zeros((1, 3)), np.eye(3) * step])
     p = points.copy()
     for _ in range(iterations):
-        samples = field((p[:, None, :] + offsets[None]).reshape(-1, 3)).reshape(-1, 6)
-        grad = (samples[:, :3] - samples[:, 3:]) / (2.0 * step)
-        f = field(p)
+        samples = field((p[:, None, :] + offsets[None]).reshape(-1, 3)).reshape(-1, 4)
+        f = samples[:, 0]
+        grad = (samples[:, 1:] - f[:, None]) / step
         g2 = np.maximum(np.sum(grad * grad, axis=1), 1e-12)
         move = -(f / g2)[:, None] * grad
         length = np.linalg.norm(move, axis=1)
@@ -213,10 +212,10 @@ def smooth_on_surface(vertices: np.ndarray, triangles: np.ndarray, field: FieldF
     Returns:
         (V, 3) float64 positions on the surface.
     """
-    rows, cols = vertex_neighbours(triangles, vertices.shape[0])
+    average = umbrella_operator(triangles, vertices.shape[0])
     v = project_to_surface(vertices, field, step)
     for _ in range(rounds):
-        v = v + relax * (umbrella_average(v, rows, cols) - v)
+        v = v + relax * (average @ v - v)
         v = project_to_surface(v, field, step)
     return v
 

@@ -219,9 +219,9 @@ def skin_weights_from_primitives(prims, parents: np.ndarray, vertices: np.ndarra
     mask = allowed[owner]
     w = np.where(mask, np.exp(-np.maximum(dist, 0.0) / _WEIGHT_FALLOFF), 0.0)
     w /= w.sum(axis=1, keepdims=True)
-    rows, cols = mesh.vertex_neighbours(triangles, vertices.shape[0])
+    average = mesh.umbrella_operator(triangles, vertices.shape[0])
     for _ in range(_WEIGHT_DIFFUSION_ROUNDS):
-        w = np.where(mask, 0.5 * w + 0.5 * mesh.umbrella_average(w, rows, cols), 0.0)
+        w = np.where(mask, 0.5 * w + 0.5 * (average @ w), 0.0)
         w /= w.sum(axis=1, keepdims=True)
     order = np.argsort(-w, axis=1, kind="stable")[:, :MAX_INFLUENCES]
     top = np.take_along_axis(w, order, axis=1)
