@@ -383,3 +383,35 @@ def resample_positions(positions: np.ndarray, src_fps: float, times: np.ndarray)
     i1 = np.minimum(i0 + 1, positions.shape[0] - 1)
     w = np.clip(x - i0, 0.0, 1.0)[:, None, None]
     return (1.0 - w) * positions[i0] + w * positions[i1]
+
+
+def resample_rotations(rotations: np.ndarray, src_fps: float, times: np.ndarray) -> np.ndarray:
+    """Interpolate per-frame rotation matrices at new times (blend of the neighbours, made orthonormal).
+
+    Args:
+        rotations: (F, N, 3, 3) float64 rotations per source frame.
+        src_fps: source frame rate.
+        times: (G,) float64 sample times in seconds.
+
+    Returns:
+        (G, N, 3, 3) float64 rotation matrices (the nearest rotation to the linear blend, by SVD;
+        equal to spherical interpolation to second order in the angle between neighbours).
+    """
+    x = np.asarray(times, dtype=np.float64) * src_fps
+    i0 = np.clip(np.floor(x).astype(np.int64), 0, rotations.shape[0] - 1)
+    i1 = np.minimum(i0 + 1, rotations.shape[0] - 1)
+    w = np.clip(x - i0, 0.0, 1.0)[:, None, None, None]
+    M = (1.0 - w) * rotations[i0] + w * rotations[i1]
+    U, _, Vt = np.linalg.svd(M)
+    d = np.sign(np.linalg.det(U @ Vt))
+    U[..., :, 2] *= d[..., None]
+    return U @ Vt
+
+
+def resample_pose(pose: BvhPose, src_fps: float, times: np.ndarray) -> BvhPose:
+    """`BvhPose` at new times (seconds from the clip's first frame): positions, rotations, End Sites."""
+    return BvhPose(
+        positions=resample_positions(pose.positions, src_fps, times),
+        rotations=resample_rotations(pose.rotations, src_fps, times),
+        end_positions=resample_positions(pose.end_positions, src_fps, times),
+    )
