@@ -48,7 +48,8 @@ def main() -> None:
     n = np.ceil((hi - lo) / cell).astype(int) + 1
     grid = np.stack(np.meshgrid(*[lo[i] + cell * np.arange(n[i]) for i in range(3)], indexing="ij"), -1).reshape(-1, 3)
     values = shape.field_at(packed, grid).reshape(tuple(n))
-    print(f"  field on {grid.shape[0]} grid points: median {median_seconds(lambda: shape.field_at(packed, grid), 3):.3f} s")
+    field_s = median_seconds(lambda: shape.field_at(packed, grid), 3)
+    print(f"  field on {grid.shape[0]} grid points: median {field_s:.3f} s")
     fixed = mesh.disambiguate(values)
     print(f"  disambiguate: median {median_seconds(lambda: mesh.disambiguate(values), 3):.3f} s")
     print(f"  surface nets: median {median_seconds(lambda: mesh.surface_nets(fixed, lo, cell), 3):.3f} s")

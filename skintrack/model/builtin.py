@@ -155,7 +155,8 @@ def _build(height: float, resolution: float) -> Rig:
     )
 
 
-def _polygonise(prims, field: mesh.FieldFn, cell: float) -> tuple[np.ndarray, np.ndarray]:
+def _polygonise(prims: tuple[shape.Primitive, ...], field: mesh.FieldFn,
+                cell: float) -> tuple[np.ndarray, np.ndarray]:
     """Closed mesh (vertices (V, 3), triangles (T, 3)) of the body plan's surface, grid cell `cell`."""
     lo = np.min([p.bounds()[0] for p in prims], axis=0) - 3.0 * cell - 0.03
     hi = np.max([p.bounds()[1] for p in prims], axis=0) + 3.0 * cell + 0.03
@@ -192,7 +193,7 @@ def bone_frames(landmarks: dict[str, np.ndarray]) -> np.ndarray:
     return out
 
 
-def skin_weights_from_primitives(prims, parents: np.ndarray, vertices: np.ndarray,
+def skin_weights_from_primitives(prims: tuple[shape.Primitive, ...], parents: np.ndarray, vertices: np.ndarray,
                                  triangles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Smooth skin weights from the distances to each bone's primitives.
 
