@@ -137,20 +137,13 @@ def test_evaluate_stored_pde_with_ground_truth(tmp_path):
     assert html.count("<svg") == 3  # PDE, joint error per frame, per joint
 
 
-def test_run_eval_writes_report_with_images(tmp_path):
-    model, motion, take, _ = _scene(tmp_path)
-    gt = _with_gt(tmp_path, motion)
+def test_run_eval_writes_report_with_images(tmp_path, monkeypatch):
     import skintrack.take.take as take_module
 
-    def fake_open(path, truncate=False):
-        return take
-
-    monkey = pytest.MonkeyPatch()
-    monkey.setattr(take_module, "open_take", fake_open)
-    try:
-        ev = run_eval(tmp_path, gt=gt, take=tmp_path, model=model)
-    finally:
-        monkey.undo()
+    model, motion, take, _ = _scene(tmp_path)
+    gt = _with_gt(tmp_path, motion)
+    monkeypatch.setattr(take_module, "open_take", lambda path, truncate=False: take)
+    ev = run_eval(tmp_path, gt=gt, take=tmp_path, model=model)
     assert ev.pde_source == "take"
     metrics = json.loads((tmp_path / "metrics.json").read_text())
     assert metrics["pde"]["summary"][0]["camera"] == "a"

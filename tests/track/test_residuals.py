@@ -1,0 +1,64 @@
+import numpy as np
+import pytest
+
+from skintrack.track.correspondence import Correspondences
+from skintrack.track.residuals import prior_residuals, projection_residuals, robust_sqrt_weights
+from tests.tolerances import FD_STEP, JACOBIAN_RTOL, relative_error
+from tests.track.conftest import is_rotation_dof
+
+
+def _corr(model, cameras, rng, n=60, point_to_line=False):
+    V = model.n_vertices
+    vids = rng.integers(0, V, size=(n, 3))
+    bary = rng.dirichlet(np.ones(3), size=n)
+    cams = rng.integers(0, len(cameras), size=n)
+    targets = rng.uniform(50, 300, size=(n, 2))
+    normals = None
+    if point_to_line:
+        a = rng.uniform(0, 2 * np.pi, n)
+        normals = np.column_stack([np.cos(a), np.sin(a)])
+    return Correspondences(vids, bary, cams, targets, rng.uniform(0.5, 2.0, n), normals)
+
+
+def _fd(fun, theta):
+    cols = []
+    for k in range(len(theta)):
+        e = np.zeros_like(theta)
+        e[k] = FD_STEP
+        cols.append((fun(theta + e) - fun(theta - e)) / (2 * FD_STEP))
+    return np.stack(cols, axis=1)
+
+
+@pytest.mark.parametrize("point_to_line", [False, True])
+@pytest.mark.parametrize("where", ["random", "zero", "near_pi"])
+def test_projection_jacobian_matches_finite_differences(builtin_model, cameras, world_from_model, rng,
+                                                        point_to_line, where):
+    m = builtin_model
+    rot = is_rotation_dof(m)
+    if where == "zero":
+        theta = np.zeros(m.n_dofs)
+    elif where == "random":
+        theta = m.clip(rng.normal(0, 0.3, m.n_dofs) * rot)
+    else:
+        # The root turned by almost pi about the vertical: exp-map coordinates near the singular shell.
+        theta = np.zeros(m.n_dofs)
+        i = m.dof_names.index("root.ry")
+        theta[i] = np.pi - 1e-3
+    corr = _corr(m, cameras, rng, point_to_line=point_to_line)
+    r, J = projection_residuals(m, theta, world_from_model, cameras, corr)
+    assert r.shape == (len(corr) * corr.residuals_per_point,)
+    num = _fd(lambda x: projection_residuals(m, x, world_from_model, cameras, corr, False)[0], theta)
+    assert relative_error(J, num) < JACOBIAN_RTOL
+
+
+def test_prior_and_robust_weights(rng):
+    theta, ref, sigma = rng.normal(size=(3, 5))
+    sigma = np.abs(sigma) + 0.1
+    r, J = prior_residuals(theta, ref, sigma)
+    assert np.allclose(r, (theta - ref) / sigma) and np.allclose(J, np.diag(1 / sigma))
+    e = np.array([0.0, 0.5, 1.0, 4.0])
+    assert np.allclose(robust_sqrt_weights(e, "l2", 1.0), 1.0)
+    assert np.allclose(robust_sqrt_weights(e, "huber", 1.0) ** 2, [1, 1, 1, 0.25])
+    assert np.allclose(robust_sqrt_weights(e, "cauchy", 1.0) ** 2, 1 / (1 + e**2))
+    with pytest.raises(ValueError):
+        robust_sqrt_weights(e, "tukey", 1.0)
