@@ -25,7 +25,7 @@ class LMConfig:
     """Stopping rules and damping schedule of `minimize_bounded_lm`."""
 
     max_iterations: int = 30
-    #: Initial damping, relative to the largest diagonal entry of J^T J.
+    #: Initial damping (dimensionless: the system is damped by mu * diag(J^T J), Marquardt's scaling).
     initial_damping: float = 1e-3
     #: Stop when the step is this small relative to |x| (+ this value).
     step_tol: float = 1e-10
@@ -90,7 +90,7 @@ def minimize_bounded_lm(
         return LMResult(x, cost, initial_cost, 0, evaluations, "no_residuals")
     A = J.T @ J
     g = J.T @ r
-    mu = config.initial_damping * max(float(np.max(np.diag(A))), 1e-12)
+    mu = config.initial_damping
     nu = 2.0
     rejections = 0
     reason = "max_iterations"

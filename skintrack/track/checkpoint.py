@@ -1,0 +1,108 @@
+"""Resumable tracking state: the finished frames, saved atomically after every frame.
+
+A run is identified by a fingerprint of everything that determines its result (the resolved
+configuration, the take, model, spec and initial placement). Re-running with the same arguments
+finds `OUT/checkpoint.npz` with the same fingerprint and continues after its last finished frame;
+a different fingerprint is refused rather than mixed in. The file is replaced atomically, so a run
+killed at any point leaves either the previous or the new checkpoint, never a half-written one.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from skintrack.errors import InputError
+from skintrack.io_utils import save_npz_atomic
+
+CHECKPOINT_NAME = "checkpoint.npz"
+
+
+def fingerprint(resolved: dict) -> str:
+    """sha256 of the JSON of `resolved` (keys sorted)."""
+    return hashlib.sha256(json.dumps(resolved, sort_keys=True, default=str).encode()).hexdigest()
+
+
+@dataclass(frozen=True, eq=False)
+class Checkpoint:
+    """Finished frames of a run.
+
+    Attributes:
+        fingerprint: the run's fingerprint.
+        frame_indices: (k,) int64 take frame index of each finished frame, consecutive.
+        theta: (k, D) float64 poses; pde: (k, C) float64 percent.
+        iterations: (k,) int64; cost: (k,) float64; n_flow, n_silhouette: (k, C) int64.
+        seconds: (k,) float64 wall time per frame.
+    """
+
+    fingerprint: str
+    frame_indices: np.ndarray
+    theta: np.ndarray
+    pde: np.ndarray
+    iterations: np.ndarray
+    cost: np.ndarray
+    n_flow: np.ndarray
+    n_silhouette: np.ndarray
+    seconds: np.ndarray
+
+    @staticmethod
+    def empty(fp: str, n_dofs: int, n_cameras: int) -> "Checkpoint":
+        return Checkpoint(fp, np.zeros(0, np.int64), np.zeros((0, n_dofs)), np.zeros((0, n_cameras)),
+                          np.zeros(0, np.int64), np.zeros(0), np.zeros((0, n_cameras), np.int64),
+                          np.zeros((0, n_cameras), np.int64), np.zeros(0))
+
+    def __len__(self) -> int:
+        return int(self.frame_indices.shape[0])
+
+    def appended(self, frame_index: int, theta, pde, iterations, cost, n_flow, n_silhouette, seconds):
+        """A new checkpoint with one more finished frame."""
+        return Checkpoint(
+            self.fingerprint,
+            np.append(self.frame_indices, frame_index),
+            np.vstack([self.theta, np.asarray(theta)[None]]),
+            np.vstack([self.pde, np.asarray(pde, dtype=np.float64)[None]]),
+            np.append(self.iterations, iterations),
+            np.append(self.cost, cost),
+            np.vstack([self.n_flow, np.asarray(n_flow, dtype=np.int64)[None]]),
+            np.vstack([self.n_silhouette, np.asarray(n_silhouette, dtype=np.int64)[None]]),
+            np.append(self.seconds, seconds),
+        )
+
+    def save(self, out_dir: Path) -> None:
+        save_npz_atomic(
+            Path(out_dir) / CHECKPOINT_NAME,
+            fingerprint=np.array(self.fingerprint),
+            frame_indices=self.frame_indices,
+            theta=self.theta,
+            pde=self.pde,
+            iterations=self.iterations,
+            cost=self.cost,
+            n_flow=self.n_flow,
+            n_silhouette=self.n_silhouette,
+            seconds=self.seconds,
+        )
+
+
+def load_checkpoint(out_dir: Path, fp: str) -> Checkpoint | None:
+    """The checkpoint in `out_dir` if there is one with fingerprint `fp`; None if there is none.
+
+    Raises InputError when `out_dir` holds the checkpoint of a different run.
+    """
+    path = Path(out_dir) / CHECKPOINT_NAME
+    if not path.exists():
+        return None
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            ck = Checkpoint(str(z["fingerprint"]), z["frame_indices"], z["theta"], z["pde"], z["iterations"],
+                            z["cost"], z["n_flow"], z["n_silhouette"], z["seconds"])
+    except (OSError, KeyError, ValueError) as e:
+        raise InputError(f"unreadable checkpoint ({e}); delete it to start over", path) from None
+    if ck.fingerprint != fp:
+        raise InputError(
+            "holds a run with other arguments; use another output folder, or delete it to start over", path
+        )
+    return ck

@@ -1,0 +1,113 @@
+"""Residual blocks. Each returns (residuals, Jacobian with respect to theta) and is tested alone.
+
+* `projection_residuals`: reprojection of model surface points into their cameras against observed
+  pixels, point-to-point (2 residuals each) or point-to-line along a normal (1 each); Jacobian =
+  d projection / d world point  x  world_from_model rotation  x  d skinned point / d theta.
+* `prior_residuals`: (theta - theta_ref) / sigma, a Tikhonov pull towards a reference pose.
+* `robust_sqrt_weights`: iteratively-reweighted least-squares weights of the Huber and Cauchy losses.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+
+from skintrack.track.correspondence import Correspondences
+
+
+def model_points_and_jacobian(model, theta: np.ndarray, corr: Correspondences) -> tuple[np.ndarray, np.ndarray]:
+    """Skinned model points of `corr` and their Jacobian, model frame.
+
+    Returns:
+        points_model: (N, 3) float64; jac: (N, 3, D) float64 = d points_model / d theta.
+    """
+    unique, inverse = np.unique(corr.vertex_ids.ravel(), return_inverse=True)
+    verts, jac_v = model.vertices_and_jacobian(theta, unique)
+    inverse = inverse.reshape(corr.vertex_ids.shape)
+    points = np.einsum("nk,nkc->nc", corr.bary, verts[inverse])
+    jac = np.einsum("nk,nkcd->ncd", corr.bary, jac_v[inverse])
+    return points, jac
+
+
+def projection_residuals(
+    model,
+    theta: np.ndarray,
+    world_from_model: np.ndarray,
+    cameras: Sequence,
+    corr: Correspondences,
+    with_jacobian: bool = True,
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """Weighted reprojection residuals of `corr` at pose `theta`.
+
+    Args:
+        model: a `BodyModel`; theta: (D,) float64.
+        world_from_model: (4, 4) float64 placement of the model in the world.
+        cameras: the take's cameras (`Camera.project_with_jacobian`), indexed by corr.camera_ids.
+    Returns:
+        r: (N * p,) float64 with p = corr.residuals_per_point, in pixels times weight;
+        J: (N * p, D) float64, or None when not asked for.
+    """
+    n = len(corr)
+    p = corr.residuals_per_point
+    d = len(theta)
+    if n == 0:
+        return np.zeros(0), (np.zeros((0, d)) if with_jacobian else None)
+    points_model, jac_model = model_points_and_jacobian(model, theta, corr)
+    R = world_from_model[:3, :3]
+    points_world = points_model @ R.T + world_from_model[:3, 3]
+    r = np.zeros((n, p))
+    J = np.zeros((n, p, d)) if with_jacobian else None
+    for c in np.unique(corr.camera_ids):
+        sel = np.flatnonzero(corr.camera_ids == c)
+        uv, juv, z = cameras[c].project_with_jacobian(points_world[sel])
+        w = corr.weights[sel] * (z > 1e-6)
+        err = uv - corr.targets_px[sel]
+        if corr.normals_px is not None:
+            nrm = corr.normals_px[sel]
+            r[sel, 0] = w * np.sum(nrm * err, axis=1)
+            if with_jacobian:
+                # d(n . uv)/dtheta = n^T (J_uv R J_model)
+                row = np.einsum("nc,nck->nk", nrm, juv) @ R  # (n, 3) in model frame
+                J[sel, 0] = w[:, None] * np.einsum("nk,nkd->nd", row, jac_model[sel])
+        else:
+            r[sel] = w[:, None] * err
+            if with_jacobian:
+                jr = juv @ R  # (n, 2, 3): d uv / d point_model
+                J[sel] = w[:, None, None] * np.einsum("nck,nkd->ncd", jr, jac_model[sel])
+    return r.reshape(-1), (J.reshape(n * p, d) if with_jacobian else None)
+
+
+def prior_residuals(
+    theta: np.ndarray, theta_ref: np.ndarray, sigma: np.ndarray, with_jacobian: bool = True
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """(theta - theta_ref) / sigma and its Jacobian diag(1 / sigma); sigma (D,) > 0 (inf disables a DoF)."""
+    inv = 1.0 / np.asarray(sigma, dtype=np.float64)
+    r = (theta - theta_ref) * inv
+    return r, (np.diag(inv) if with_jacobian else None)
+
+
+def robust_sqrt_weights(residual_norms: np.ndarray, loss: str, scale: float) -> np.ndarray:
+    """IRLS weights (applied to residuals, i.e. the square roots of the loss weights).
+
+    Args:
+        residual_norms: (N,) float64 length of each correspondence's residual, pixels.
+        loss: "l2" (all ones), "huber" or "cauchy"; scale: the loss's scale in pixels.
+    """
+    e = np.asarray(residual_norms, dtype=np.float64) / scale
+    if loss == "l2":
+        return np.ones_like(e)
+    if loss == "huber":
+        return np.sqrt(np.where(e <= 1.0, 1.0, 1.0 / np.maximum(e, 1e-12)))
+    if loss == "cauchy":
+        return np.sqrt(1.0 / (1.0 + e * e))
+    raise ValueError(f"unknown robust loss {loss!r} (choose l2, huber or cauchy)")
+
+
+def stack(blocks: Sequence[tuple[np.ndarray, np.ndarray | None]], n_dofs: int, with_jacobian: bool):
+    """Concatenate residual blocks into one (r (M,), J (M, D) or None)."""
+    r = np.concatenate([b[0] for b in blocks]) if blocks else np.zeros(0)
+    if not with_jacobian:
+        return r, None
+    J = np.concatenate([b[1] for b in blocks], axis=0) if blocks else np.zeros((0, n_dofs))
+    return r, J

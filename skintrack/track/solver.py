@@ -1,0 +1,162 @@
+"""One frame's pose estimate: alternate correspondences and bounded LM (ICP-style outer loop).
+
+At each outer iteration the model is rendered at the current pose, silhouette correspondences are
+recomputed, cue weights, per-camera balance and robust IRLS weights are applied, and a few LM steps
+run on the stacked residuals (flow, silhouette, temporal prior) with the correspondences held fixed.
+Flow correspondences are fixed for the frame (they are attached at theta(t-1)); those whose residual
+stays far above the rest after the first round are pruned as outliers.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+
+from skintrack.track.correspondence import Correspondences
+from skintrack.track.lm import LMConfig, minimize_bounded_lm
+from skintrack.track.matching import SilhouetteMatchConfig, silhouette_correspondences
+from skintrack.track.residuals import prior_residuals, projection_residuals, robust_sqrt_weights, stack
+from skintrack.track.views import ModelView, render_views
+
+
+@dataclass(frozen=True)
+class SolverConfig:
+    """Weights, robust losses and iteration counts of the per-frame minimisation."""
+
+    #: ICP-style rounds (silhouette correspondences recomputed each round).
+    outer_iterations: int = 5
+    #: LM iterations per round.
+    inner_iterations: int = 6
+    #: Weight of each cue on its squared residuals (the paper weights flow x10 against silhouettes).
+    flow_weight: float = 10.0
+    silhouette_weight: float = 1.0
+    #: Give each camera the same total weight per cue (instead of per correspondence).
+    balance_cameras: bool = True
+    #: Robust loss on each correspondence's residual: "l2", "huber" or "cauchy", and its scale (px).
+    robust_loss: str = "huber"
+    robust_scale_px: float = 4.0
+    #: Flow outlier pruning after the first round: drop residuals above max(k x median, floor) px.
+    flow_outlier_factor: float = 4.0
+    flow_outlier_floor_px: float = 3.0
+    #: Temporal prior towards the start pose, per DoF: sigma in radians / metres (per frame).
+    prior_sigma_rotation: float = 0.5
+    prior_sigma_translation: float = 0.3
+    #: Raster resolution for silhouette correspondences, relative to the image.
+    raster_scale: float = 0.5
+    #: Stop the outer loop when the pose changes less than this (max abs over DoFs).
+    outer_tol: float = 1e-4
+    silhouette: SilhouetteMatchConfig = field(default_factory=SilhouetteMatchConfig)
+
+
+@dataclass(frozen=True, eq=False)
+class FrameSolution:
+    """Result of `solve_frame`.
+
+    Attributes:
+        theta: (D,) float64 estimated pose.
+        cost: final weighted cost; iterations: LM iterations over all rounds; rounds: outer rounds.
+        n_flow: (C,) int flow correspondences used per camera; n_silhouette: (C,) int in the last round.
+    """
+
+    theta: np.ndarray
+    cost: float
+    iterations: int
+    rounds: int
+    n_flow: np.ndarray
+    n_silhouette: np.ndarray
+
+
+def _camera_balance(camera_ids: np.ndarray, n_cameras: int) -> np.ndarray:
+    """Per-correspondence factor giving every camera the same total squared weight."""
+    counts = np.bincount(camera_ids, minlength=n_cameras).astype(np.float64)
+    present = counts > 0
+    if not np.any(present):
+        return np.ones(len(camera_ids))
+    mean = counts[present].mean()
+    return np.sqrt(mean / np.maximum(counts[camera_ids], 1.0))
+
+
+def _residual_norms(model, theta, world_from_model, cameras, corr: Correspondences) -> np.ndarray:
+    unweighted = corr.with_weights(np.ones(len(corr)))
+    r, _ = projection_residuals(model, theta, world_from_model, cameras, unweighted, with_jacobian=False)
+    return np.linalg.norm(r.reshape(len(corr), -1), axis=1)
+
+
+def _weighted(model, theta, world_from_model, cameras, corr, cue_weight, config: SolverConfig):
+    if len(corr) == 0:
+        return corr
+    w = np.full(len(corr), np.sqrt(cue_weight))
+    if config.balance_cameras:
+        w *= _camera_balance(corr.camera_ids, len(cameras))
+    norms = _residual_norms(model, theta, world_from_model, cameras, corr)
+    w *= robust_sqrt_weights(norms, config.robust_loss, config.robust_scale_px)
+    return corr.with_weights(w)
+
+
+def solve_frame(
+    model,
+    cameras: Sequence,
+    world_from_model: np.ndarray,
+    theta_start: np.ndarray,
+    flow: Correspondences,
+    borders: Sequence,
+    config: SolverConfig = SolverConfig(),
+    theta_prior: np.ndarray | None = None,
+    adjacency=None,
+) -> FrameSolution:
+    """Estimate the pose for one frame.
+
+    Args:
+        model: `BodyModel`; cameras: the take's cameras; world_from_model: (4, 4) float64.
+        theta_start: (D,) float64 start pose (theta(t-1) or a prediction).
+        flow: flow correspondences attached at theta(t-1) (may be empty).
+        borders: per camera the observed `BorderMap` (or None).
+        theta_prior: (D,) pose the temporal prior pulls towards (default theta_start).
+        adjacency: the mesh's `EdgeAdjacency` for contour extraction (built here when None).
+    """
+    lower, upper = model.lower, model.upper
+    theta = np.clip(np.asarray(theta_start, dtype=np.float64), lower, upper)
+    ref = theta.copy() if theta_prior is None else np.asarray(theta_prior, dtype=np.float64)
+    sigma = np.where(np.array([d.kind == "trans" for d in model.dofs]),
+                     config.prior_sigma_translation, config.prior_sigma_rotation)
+    n_cam = len(cameras)
+    total_iterations = 0
+    cost = 0.0
+    sil = Correspondences.empty(config.silhouette.point_to_line)
+    rounds = 0
+    for rounds in range(1, config.outer_iterations + 1):
+        views = render_views(model, theta, world_from_model, cameras, scale=config.raster_scale,
+                             adjacency=adjacency)
+        sil = silhouette_correspondences(views, borders, config.silhouette)
+        if rounds == 2 and len(flow) > 0:
+            norms = _residual_norms(model, theta, world_from_model, cameras, flow)
+            limit = max(config.flow_outlier_factor * float(np.median(norms)), config.flow_outlier_floor_px)
+            flow = flow.subset(norms <= limit)
+        flow_w = _weighted(model, theta, world_from_model, cameras, flow, config.flow_weight, config)
+        sil_w = _weighted(model, theta, world_from_model, cameras, sil, config.silhouette_weight, config)
+
+        def fun(x, with_jacobian, flow_w=flow_w, sil_w=sil_w):
+            blocks = [
+                projection_residuals(model, x, world_from_model, cameras, flow_w, with_jacobian),
+                projection_residuals(model, x, world_from_model, cameras, sil_w, with_jacobian),
+                prior_residuals(x, ref, sigma, with_jacobian),
+            ]
+            return stack(blocks, len(x), with_jacobian)
+
+        result = minimize_bounded_lm(fun, theta, lower, upper, LMConfig(max_iterations=config.inner_iterations))
+        total_iterations += result.iterations
+        change = float(np.max(np.abs(result.x - theta)))
+        theta = result.x
+        cost = result.cost
+        if change < config.outer_tol:
+            break
+    return FrameSolution(
+        theta=theta,
+        cost=cost,
+        iterations=total_iterations,
+        rounds=rounds,
+        n_flow=np.bincount(flow.camera_ids, minlength=n_cam),
+        n_silhouette=np.bincount(sil.camera_ids, minlength=n_cam),
+    )

@@ -1,0 +1,260 @@
+"""The frame-to-frame tracker: theta(t) from theta(t-1), the images at t-1 and t, and the model.
+
+For every frame after the first: cues (silhouette, border map, KLT tracks from t-1 to t) are
+extracted for all cameras; the tracks are attached to the model rendered at theta(t-1) (flow
+correspondences); the start pose is predicted; `solve_frame` alternates silhouette correspondences
+and bounded LM. The first frame is refined from the initial placement with silhouettes only.
+The model rendered at the final pose gives the PDE and the next frame's flow correspondences.
+
+State is checkpointed after each frame (`checkpoint.py`); outputs are written atomically at the end.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Sequence
+
+import numpy as np
+
+from skintrack import __version__
+from skintrack.cues.extract import CueConfig
+from skintrack.cues.from_take import extractor_for_take
+from skintrack.errors import InputError
+from skintrack.evaluate.silhouette import pde as pde_percent
+from skintrack.io_utils import save_npz_atomic, write_json_atomic
+from skintrack.render.visibility import edge_adjacency
+from skintrack.track.checkpoint import Checkpoint, fingerprint, load_checkpoint
+from skintrack.track.correspondence import Correspondences
+from skintrack.track.matching import FlowMatchConfig, flow_correspondences
+from skintrack.track.solver import SolverConfig, solve_frame
+from skintrack.track.views import ModelView, render_views
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class TrackConfig:
+    """Everything that determines a tracking run's result (saved as OUT/config.json)."""
+
+    solver: SolverConfig = field(default_factory=SolverConfig)
+    flow_match: FlowMatchConfig = field(default_factory=FlowMatchConfig)
+    cues: CueConfig = field(default_factory=CueConfig)
+    #: Use the flow and the silhouette cues (ablations switch one off).
+    use_flow: bool = True
+    use_silhouettes: bool = True
+    #: Start pose of each frame: "previous" (theta(t-1), the paper) or "constant_velocity".
+    prediction: str = "constant_velocity"
+    #: Outer rounds for the first frame (silhouettes only, from the initial placement).
+    first_frame_rounds: int = 12
+    #: Camera names to use (empty: all).
+    cameras: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        if self.prediction not in ("previous", "constant_velocity"):
+            raise InputError(f"prediction must be 'previous' or 'constant_velocity', got {self.prediction!r}")
+        if not (self.use_flow or self.use_silhouettes):
+            raise InputError("at least one cue (flow or silhouettes) must be used")
+
+
+@dataclass(frozen=True, eq=False)
+class TrackResult:
+    """A finished run: the checkpoint's arrays plus where the outputs went."""
+
+    out_dir: Path
+    frames: Checkpoint
+    bone_heads_world: np.ndarray
+    seconds_total: float
+
+
+def config_dict(config: TrackConfig) -> dict:
+    return dataclasses.asdict(config)
+
+
+def _predict(ck: Checkpoint, mode: str, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    prev = ck.theta[-1]
+    if mode == "constant_velocity" and len(ck) >= 2:
+        return np.clip(prev + (prev - ck.theta[-2]), lower, upper)
+    return prev
+
+
+def _frame_pde(views: Sequence[ModelView], masks: Sequence[np.ndarray]) -> np.ndarray:
+    return np.array([pde_percent(m > 0, v.mask()) for v, m in zip(views, masks)], dtype=np.float64)
+
+
+def track(
+    take,
+    model,
+    out_dir: str | Path,
+    world_from_model: np.ndarray,
+    theta_init: np.ndarray | None = None,
+    config: TrackConfig = TrackConfig(),
+    start: int = 0,
+    stop: int | None = None,
+    identity: dict | None = None,
+    progress: bool = True,
+    on_frame: Callable[[int, float, float], None] | None = None,
+) -> TrackResult:
+    """Track frames [start, stop) of `take` with `model`; resumable in `out_dir`.
+
+    Args:
+        take: an opened `Take`; model: a `BodyModel`.
+        out_dir: output folder (created); holds checkpoint.npz while running.
+        world_from_model: (4, 4) float64 placement of the model frame at frame `start`.
+        theta_init: (D,) float64 pose at frame `start` (default the rest pose, zeros).
+        identity: what else identifies the run (paths of take, model, spec, init) for the fingerprint.
+        on_frame: called after each frame with (frame index, mean PDE, frames per second).
+    """
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    stop = take.n_frames if stop is None else stop
+    if not 0 <= start < stop <= take.n_frames:
+        raise InputError(f"frame range {start}-{stop} is outside the take's 0-{take.n_frames}", take.path)
+    names = take.camera_names
+    if config.cameras:
+        missing = [c for c in config.cameras if c not in names]
+        if missing:
+            raise InputError(f"no camera named {', '.join(missing)} (the take has {', '.join(names)})", take.path)
+        cam_idx = [names.index(c) for c in config.cameras]
+    else:
+        cam_idx = list(range(len(names)))
+    cameras = [take.cameras[i] for i in cam_idx]
+    theta0 = np.zeros(model.n_dofs) if theta_init is None else np.asarray(theta_init, dtype=np.float64)
+    resolved = {
+        "config": config_dict(config),
+        "start": start,
+        "stop": stop,
+        "world_from_model": np.asarray(world_from_model).round(12).tolist(),
+        "theta_init": theta0.round(12).tolist(),
+        **(identity or {}),
+    }
+    fp = fingerprint(resolved)
+    write_json_atomic(out_dir / "config.json", {"skintrack_version": __version__, **resolved})
+    ck = load_checkpoint(out_dir, fp)
+    if ck is None:
+        ck = Checkpoint.empty(fp, model.n_dofs, len(cameras))
+    elif len(ck):
+        log.info("resuming %s after frame %d (%d frames done)", out_dir, int(ck.frame_indices[-1]), len(ck))
+    first_todo = start + len(ck)
+
+    adjacency = edge_adjacency(model.rig.triangles, model.rig.vertices_rest)
+    tris = model.rig.triangles
+    solver_cfg = config.solver
+    lower, upper = model.lower, model.upper
+    t_begin = time.perf_counter()
+    bar = None
+    if progress and first_todo < stop:
+        from tqdm import tqdm
+
+        bar = tqdm(total=stop - start, initial=len(ck), unit="frame", desc="track", dynamic_ncols=True)
+
+    def views_at(theta, scale=1.0):
+        return render_views(model, theta, world_from_model, cameras, scale=scale, adjacency=adjacency)
+
+    if first_todo < stop:
+        decode_from = max(start, first_todo - 1)
+        views_prev = views_at(ck.theta[-1]) if len(ck) else None
+        with extractor_for_take(take, config.cues) as extractor:
+            for tf in take.frames(decode_from, stop):
+                t0 = time.perf_counter()
+                images = [tf.images[i] for i in cam_idx]
+                masks = None if tf.masks is None else [tf.masks[i] for i in cam_idx]
+                cues = extractor.process(tf.index, images, masks)
+                if tf.index < first_todo:
+                    continue  # decoded only to start the flow from the last finished frame
+                borders = [c.border for c in cues.cameras] if config.use_silhouettes else [None] * len(cameras)
+                if tf.index == start:
+                    first = dataclasses.replace(
+                        solver_cfg, outer_iterations=config.first_frame_rounds, prior_sigma_rotation=1.0,
+                    )
+                    sol = solve_frame(model, cameras, world_from_model, theta0, Correspondences.empty(),
+                                      [c.border for c in cues.cameras], first, theta_prior=theta0,
+                                      adjacency=adjacency)
+                else:
+                    flow = Correspondences.empty()
+                    if config.use_flow:
+                        flow = flow_correspondences(views_prev, tris, [_valid(c.flow) for c in cues.cameras],
+                                                    config.flow_match)
+                    theta_start = _predict(ck, config.prediction, lower, upper)
+                    sol = solve_frame(model, cameras, world_from_model, theta_start, flow, borders, solver_cfg,
+                                      theta_prior=theta_start, adjacency=adjacency)
+                views_prev = views_at(sol.theta)
+                frame_pde = _frame_pde(views_prev, [c.mask for c in cues.cameras])
+                seconds = time.perf_counter() - t0
+                ck = ck.appended(tf.index, sol.theta, frame_pde, sol.iterations, sol.cost, sol.n_flow,
+                                 sol.n_silhouette, seconds)
+                ck.save(out_dir)
+                mean_pde = float(np.nanmean(frame_pde)) if np.any(np.isfinite(frame_pde)) else float("nan")
+                if bar is not None:
+                    done_recent = ck.seconds[-10:]
+                    bar.set_postfix(fps=f"{1.0 / max(np.mean(done_recent), 1e-9):.2f}", pde=f"{mean_pde:.1f}%")
+                    bar.update(1)
+                if on_frame is not None:
+                    on_frame(tf.index, mean_pde, 1.0 / max(seconds, 1e-9))
+    if bar is not None:
+        bar.close()
+    return _finish(take, model, out_dir, world_from_model, ck, cameras, identity or {}, time.perf_counter() - t_begin)
+
+
+def _valid(flow):
+    """The accepted tracks of a camera's `FlowTracks` (or None)."""
+    if flow is None:
+        return None
+    start, end = flow.valid()
+    return _Tracks(start, end)
+
+
+@dataclass(frozen=True, eq=False)
+class _Tracks:
+    start: np.ndarray
+    end: np.ndarray
+
+
+def _finish(take, model, out_dir: Path, world_from_model, ck: Checkpoint, cameras, identity: dict,
+            seconds: float) -> TrackResult:
+    """Write motion.npz and diagnostics.json from the finished frames."""
+    poses = model.pose(ck.theta) if len(ck) else None
+    joints_model = poses.joints if poses is not None else np.zeros((0, model.n_bones, 3))
+    R, t = world_from_model[:3, :3], world_from_model[:3, 3]
+    heads_world = joints_model @ R.T + t
+    fps = float(take.fps) if take.fps else 0.0
+    save_npz_atomic(
+        out_dir / "motion.npz",
+        bone_names=np.array(model.bone_names),
+        bone_heads_world=heads_world,
+        theta=ck.theta,
+        dof_names=np.array(model.dof_names),
+        fps=np.array(fps),
+        pde=ck.pde,
+        world_from_model=np.asarray(world_from_model, dtype=np.float64),
+        model=np.array(str(identity.get("model", ""))),
+        spec=np.array(str(identity.get("spec", "") or "")),
+        take=np.array(str(take.path)),
+        camera_names=np.array([c.name for c in cameras]),
+        frame_indices=ck.frame_indices,
+    )
+    diagnostics = {
+        "skintrack_version": __version__,
+        "frames": len(ck),
+        "seconds_tracking": float(np.sum(ck.seconds)),
+        "fps_tracking": float(len(ck) / max(float(np.sum(ck.seconds)), 1e-9)),
+        "pde_mean": float(np.nanmean(ck.pde)) if ck.pde.size else None,
+        "per_frame": [
+            {
+                "frame": int(ck.frame_indices[i]),
+                "iterations": int(ck.iterations[i]),
+                "cost": float(ck.cost[i]),
+                "seconds": float(ck.seconds[i]),
+                "pde": ck.pde[i].round(4).tolist(),
+                "n_flow": ck.n_flow[i].tolist(),
+                "n_silhouette": ck.n_silhouette[i].tolist(),
+            }
+            for i in range(len(ck))
+        ],
+        "camera_names": [c.name for c in cameras],
+    }
+    write_json_atomic(out_dir / "diagnostics.json", diagnostics)
+    return TrackResult(out_dir, ck, heads_world, seconds)
