@@ -30,7 +30,7 @@ def median_time(fn, repeats: int = 3) -> float:
 
 def main() -> None:
     from skintrack.evaluate.capture import measure_silhouettes
-    from skintrack.export import export_motion
+    from skintrack.export import FORMATS, export_motion
     from skintrack.export.motion import read_motion
     from skintrack.io_utils import save_npz_atomic
     from skintrack.model.load import load_model
@@ -57,7 +57,7 @@ def main() -> None:
         motion = read_motion(out)
         for fmt in ("bvh", "glb", "csv", "trc"):
             s = median_time(lambda: export_motion(out, fmt, motion=motion, model=model))
-            size = (out / {"bvh": "motion.bvh", "glb": "motion.glb", "csv": "joints.csv", "trc": "joints.trc"}[fmt]).stat().st_size
+            size = (out / FORMATS[fmt]).stat().st_size
             print(f"export {fmt}: {F} frames {1000 * s:.0f} ms (median of 3), {size / 1e6:.2f} MB")
         n = 12
         short = out / "short"

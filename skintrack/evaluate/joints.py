@@ -147,12 +147,16 @@ class JointErrors:
 
 
 def _hinge_bones(
-    names: tuple[str, ...], parents: np.ndarray, dofs: tuple, compared: set[str]
+    names: tuple[str, ...], parents: np.ndarray, dofs: tuple, compared: set[str], heads: np.ndarray
 ) -> list[tuple[str, int, int, int, str]]:
     """Hinge bones (exactly one DoF, rotational) with a compared parent and child.
 
-    Returns (name, bone, parent, child, dof name) with indices into `names`; the segment of a hinge
-    bone ends at its first compared child (the only one for limbs: knee -> ankle, elbow -> wrist).
+    Args:
+        heads: (B, 3) bone heads of one frame, to pick the child that continues the chain.
+
+    Returns (name, bone, parent, child, dof name) with indices into `names`. The segment of a hinge
+    bone ends at the compared child that best continues the parent segment's direction (the only
+    child for limbs: knee -> ankle; neck rather than clavicles for the upper spine).
     """
     count: dict[int, list] = {}
     for d in dofs:
@@ -168,7 +172,14 @@ def _hinge_bones(
         children = [c for c in range(len(names)) if int(parents[c]) == b and names[c] in compared]
         if not children:
             continue
-        out.append((name, b, p, children[0], ds[0].name))
+        along = heads[b] - heads[p]
+        along = along / max(float(np.linalg.norm(along)), 1e-12)
+
+        def straightness(c: int) -> float:
+            d = heads[c] - heads[b]
+            return float(d @ along) / max(float(np.linalg.norm(d)), 1e-12)
+
+        out.append((name, b, p, max(children, key=straightness), ds[0].name))
     return out
 
 
@@ -222,7 +233,8 @@ def joint_errors(
         gt_index = {n: i for i, n in enumerate(gt_names)}
         pred_dof = {n: i for i, n in enumerate(pred_dof_names)}
         gt_dof = {n: i for i, n in enumerate(gt_dof_names)}
-        for name, b, par, child, dof_name in _hinge_bones(tuple(pred_names), np.asarray(parents), dofs, compared):
+        hinge_bones = _hinge_bones(tuple(pred_names), np.asarray(parents), dofs, compared, pred[0])
+        for name, b, par, child, dof_name in hinge_bones:
             if pred_theta is not None and gt_theta is not None and dof_name in pred_dof and dof_name in gt_dof:
                 diff = np.asarray(pred_theta)[:, pred_dof[dof_name]] - np.asarray(gt_theta)[:, gt_dof[dof_name]]
                 hinges.append(HingeError(name, "theta", np.degrees(np.abs(diff))))

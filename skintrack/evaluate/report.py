@@ -33,6 +33,8 @@ METRICS_FILE = "metrics.json"
 REPORT_FILE = "report.html"
 #: Width (pixels) of the images embedded in the report.
 IMAGE_WIDTH = 480
+#: How the PDE was obtained, in words.
+_SOURCE = {"take": "re-measured on the take", "motion.npz": "as the tracker recorded it in motion.npz"}
 
 
 @dataclass(frozen=True, eq=False)
@@ -192,7 +194,7 @@ def metrics_dict(ev: Evaluation) -> dict:
 
 def table_text(ev: Evaluation) -> str:
     """The console table: PDE per camera and overall (frames, mean %, st. dev. %), then joint errors."""
-    lines = [f"PDE ({'re-measured on the take' if ev.pde_source == 'take' else 'from motion.npz'}), "
+    lines = [f"PDE ({_SOURCE[ev.pde_source]}), "
              f"{ev.motion.n_frames} frames at {ev.motion.fps:g} fps"]
     lines.append(f"{'camera':<12}{'frames':>8}{'mean %':>10}{'st.dev %':>10}{'max %':>10}{'IoU':>8}")
     for s in ev.summaries:
@@ -215,7 +217,8 @@ def table_text(ev: Evaluation) -> str:
 _CSS = """body{font-family:sans-serif;margin:24px;max-width:1100px;color:#222}
 table{border-collapse:collapse;margin:8px 0 18px}td,th{border:1px solid #ccc;padding:4px 10px;text-align:right}
 th{background:#f2f2f2}td:first-child,th:first-child{text-align:left}img{margin:4px;border:1px solid #ccc}
-figure{display:inline-block;margin:4px}figcaption{font-size:12px;color:#555}.key span{padding:2px 8px;margin-right:6px}"""
+figure{display:inline-block;margin:4px}figcaption{font-size:12px;color:#555}
+.key span{padding:2px 8px;margin-right:6px}"""
 
 
 def _cell(v: float, fmt: str = "{:.2f}") -> str:
@@ -233,7 +236,7 @@ def report_html(ev: Evaluation) -> str:
          f"{datetime.datetime.now().strftime('%Y-%m-%d %H:%M')}.</p>",
          "<h2>Silhouette agreement (PDE)</h2>",
          "<p>PDE: pixels where the observed and the model silhouettes disagree, as a percentage of the observed "
-         f"silhouette's pixels, per camera and frame ({'re-measured on the take' if ev.pde_source == 'take' else 'as the tracker recorded it in motion.npz'}).</p>",
+         f"silhouette's pixels, per camera and frame ({_SOURCE[ev.pde_source]}).</p>",
          "<table><tr><th>camera</th><th>frames</th><th>mean %</th><th>st. dev. %</th><th>max %</th><th>IoU</th></tr>"]
     for s in ev.summaries:
         h.append(f"<tr><td>{escape(s.name)}</td><td>{s.frames}</td><td>{_cell(s.mean)}</td><td>{_cell(s.std)}</td>"
@@ -272,8 +275,9 @@ def report_html(ev: Evaluation) -> str:
             for c, (cmp_img, over) in enumerate(zip(fi.comparison, fi.overlay)):
                 cap = f"{ev.camera_names[c]}: PDE {_cell(fi.pde[c])} %"
                 for img in (cmp_img, over):
-                    h.append(f"<figure><img src='{png_data_uri(fit_width(label(img, ev.camera_names[c]), IMAGE_WIDTH))}'"
-                             f" alt='{escape(cap)}'><figcaption>{escape(cap)}</figcaption></figure>")
+                    uri = png_data_uri(fit_width(label(img, ev.camera_names[c]), IMAGE_WIDTH))
+                    h.append(f"<figure><img src='{uri}' alt='{escape(cap)}'><figcaption>{escape(cap)}"
+                             "</figcaption></figure>")
             h.append("</div>")
     if ev.videos:
         h.append("<p>Overlay videos: " + ", ".join(escape(p.name) for p in ev.videos) + " (beside this report).</p>")

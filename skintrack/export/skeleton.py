@@ -1,7 +1,7 @@
 """Per-frame bone transforms of a tracked motion in the Y-up output frame, shared by the exporters.
 
-From the model's forward kinematics (`BodyModel.bone_transforms`, no skinning), placed in the world by world_from_model and
-turned Y-up by `axes.yup_from_world`: ``out_from_bone = out_from_world @ world_from_model @
+From the model's forward kinematics (`BodyModel.bone_transforms`, no skinning), placed in the world
+by world_from_model and turned Y-up by `axes.yup_from_world`: ``out_from_bone = out_from_world @ world_from_model @
 model_from_bone(theta)``.
 """
 

@@ -93,3 +93,17 @@ def test_joint_errors_rejects_mismatch(rng):
         joint_errors(("a", "b", "c"), np.zeros((2, 3, 3)), ("x", "b", "c"), np.zeros((2, 3, 3)))
     with pytest.raises(InputError, match="bone heads"):
         joint_errors(("a", "b"), np.zeros((2, 3, 3)), ("a", "b"), np.zeros((2, 2, 3)))
+
+
+def test_hinge_segment_follows_the_straightest_child():
+    from types import SimpleNamespace
+
+    # spine (1 DoF) with children clavicle (sideways) and neck (straight on): the neck ends the segment.
+    names = ("pelvis", "spine", "clavicle", "neck")
+    parents = np.array([-1, 0, 1, 1])
+    dofs = (SimpleNamespace(name="spine.flex", bone=1, kind="rot"),)
+    pred = np.array([[[0, 0, 0], [0, 0, 1], [1, 0, 1.1], [0, 0.3, 2]]], dtype=float)
+    gt = np.array([[[0, 0, 0], [0, 0, 1], [1, 0, 1.1], [0, 0, 2]]], dtype=float)
+    e = joint_errors(names, pred, names, gt, parents, dofs)
+    assert e.hinges[0].method == "direction"
+    assert e.hinges[0].per_frame_deg[0] == pytest.approx(np.degrees(np.arctan2(0.3, 1.0)))
