@@ -15,7 +15,9 @@ Steps:
 3. Inverse kinematics (`solve_ik`): per frame, theta minimising the joint position errors plus small
    regularisation towards the previous frame and towards zero, within the DoF limits
    (`scipy.optimize.least_squares` with the model's analytic Jacobian), warm-started from the previous
-   frame. A final vertical shift puts the feet on the floor.
+   frame. A final vertical shift puts the feet on the floor. The pelvis follows the BVH root joint's
+   orientation (both rigs' rest pelvis is upright); the head's own rotation is left to the
+   regularisation (the rigs' rest head tilts differ), so the head follows the neck-to-head direction.
 
 Names: ``bvh`` is the BVH file's frame (Y up, file units); ``model`` the model's frame (metres).
 """
@@ -66,8 +68,6 @@ PREFIXES = ("Neo_", "mixamorig:", "mixamorig_", "Bip01_", "Bip01 ")
 W_JOINT = 1.0
 W_PREV = 0.01
 W_ZERO = 0.003
-#: Weight of the head markers' residuals (they fix the head's orientation).
-W_HEAD = 0.5
 #: Weight of the toe targets: they set the foot's pitch; the model's 2-DoF ankle cannot follow every toe-out.
 W_TOE = 0.3
 
@@ -200,7 +200,7 @@ class Targets:
     Attributes:
         bones: (N,) int64 model bones whose heads have a target.
         positions: (F, N, 3) float64 targets of those bone heads, model frame, metres.
-        vertices: (M,) int64 model vertices with a target (markers on the toes and the head).
+        vertices: (M,) int64 model vertices with a target (markers on the toes).
         vertex_positions: (F, M, 3) float64 their targets.
         vertex_weights: (M,) float64 their IK weights.
         scale: metres per BVH unit applied to the root trajectory.
@@ -216,12 +216,6 @@ class Targets:
     model_from_bvh_rotation: np.ndarray
 
 
-#: Model bones whose rest orientation matches the BVH's zero pose (upright, facing forward): their
-#: children and markers follow the BVH joint's orientation rather than a segment direction. (Feet are
-#: not: the zero-pose foot of converted rigs may point anywhere.)
-ORIENTED = ("head",)
-
-
 def _rest_pose(motion: BvhMotion) -> np.ndarray:
     """(J, 3) joint positions of the BVH skeleton with all channels zero (its OFFSETs alone)."""
     p = np.zeros((motion.n_joints, 3))
@@ -229,22 +223,6 @@ def _rest_pose(motion: BvhMotion) -> np.ndarray:
         a = motion.parents[j]
         p[j] = motion.offsets[j] + (p[a] if a >= 0 else 0.0)
     return p
-
-
-def head_markers(model: BodyModel) -> np.ndarray:
-    """(M,) int64 rest vertices mostly carried by the head bone: the top and the front (nose), or empty."""
-    h = _bone(model, "head")
-    if h is None:
-        return np.zeros(0, dtype=np.int64)
-    rig = model.rig
-    dominant = rig.skin_bones[np.arange(rig.n_vertices), np.argmax(rig.skin_weights, axis=1)]
-    ids = np.flatnonzero(dominant == h)
-    if ids.size == 0:
-        return np.zeros(0, dtype=np.int64)
-    v = rig.vertices_rest[ids]
-    up = model.up_axis
-    forward = np.array([0.0, 0.0, 1.0]) - up[2] * up
-    return np.array([ids[np.argmax(v @ up)], ids[np.argmax(v @ forward)]], dtype=np.int64)
 
 
 def toe_marker(model: BodyModel, toe_bone: int) -> int:
@@ -345,15 +323,11 @@ def joint_targets(motion: BvhMotion, pose: BvhPose, joint_map: JointMap, model: 
     marker_weights: list[float] = []
     marker_pos: list[np.ndarray] = []
     mapped = set(bones)
-    oriented_bones = {b for b in (_bone(model, n) for n in ORIENTED) if b is not None and b in mapped}
     for b in sorted(bones):
         a = int(model.parents[b])
         while a >= 0 and a not in mapped:
             a = int(model.parents[a])
         j = by_bone[b]
-        if a in oriented_bones:
-            targets[b] = oriented(targets[a], by_bone[a], rest_model[b] - rest_model[a])
-            continue
         if a < 0:
             start_model, start_target, start_bvh, start_bvh_rest = centre_model, root_target, centre_bvh, centre_bvh_rest
         else:
@@ -380,13 +354,6 @@ def joint_targets(motion: BvhMotion, pose: BvhPose, joint_map: JointMap, model: 
             if model.parents[c] == r and c not in mapped:
                 targets[c] = oriented(root_target, bvh_root, rest_model[c] - centre_model)
 
-    # Head: top and front vertices ride on the BVH head's orientation.
-    hb = _bone(model, "head")
-    if hb is not None and hb in mapped:
-        for v in head_markers(model):
-            marker_ids.append(int(v))
-            marker_weights.append(W_HEAD)
-            marker_pos.append(oriented(targets[hb], by_bone[hb], rig.vertices_rest[v] - rest_model[hb]))
     order = sorted(targets)
     return Targets(
         bones=np.array(order, dtype=np.int64),
@@ -466,6 +433,7 @@ def solve_ik(model: BodyModel, targets: Targets, theta0: np.ndarray | None = Non
     err = np.zeros((F, N))
     eye = np.eye(D)
     velocity = None
+    margin = np.minimum(1e-4, 0.25 * (upper - lower))
     for f in range(F):
         goal = targets.positions[f]
         vgoal = targets.vertex_positions[f]
@@ -488,9 +456,11 @@ def solve_ik(model: BodyModel, targets: Targets, theta0: np.ndarray | None = Non
             return cache[key]
 
         # Start from a constant-velocity prediction, inside the box.
-        start = prev if velocity is None else np.clip(prev + velocity, lower, upper)
+        # (strictly inside: trf's scaling freezes a component that starts exactly on its bound).
+        start = prev if velocity is None else prev + velocity
+        start = np.clip(start, lower + margin, upper - margin)
         sol = least_squares(lambda x: evaluate(x)[0], start, jac=lambda x: evaluate(x)[1], bounds=(lower, upper),
-                            method="trf", x_scale="jac", xtol=1e-7, ftol=1e-7, gtol=1e-8, max_nfev=60)
+                            method="trf", xtol=1e-7, ftol=1e-7, gtol=1e-8, max_nfev=60)
         x = _wrap_root(sol.x, model, ids)
         velocity = (x - prev) if f > 0 and np.array_equal(x, sol.x) else None
         theta[f] = x
