@@ -18,10 +18,12 @@ from skintrack.errors import InputError
 
 #: Command modules under skintrack.commands, in the order `--help` lists them.
 COMMAND_MODULES: tuple[str, ...] = (
+    "model",
     "take",
     "cues",
-    "model",
+    "track",
     "eval", "export",
+    "synth",
 )
 
 

@@ -135,6 +135,8 @@ def _check(config: SynthConfig) -> None:
         raise InputError(f"--codec must be h264 or png, got {config.codec}")
     if config.background not in STYLES:
         raise InputError(f"--background must be one of {', '.join(STYLES)}, got {config.background}")
+    if not config.image_scale > 0:
+        raise InputError(f"--image-scale must be > 0, got {config.image_scale}")
     if config.supersample < 1:
         raise InputError(f"supersample must be >= 1, got {config.supersample}")
 
