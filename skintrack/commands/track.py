@@ -1,0 +1,107 @@
+"""`skintrack track TAKE --model MODEL -o OUT`: estimate the subject's motion in a take."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+
+import numpy as np
+
+from skintrack.track.matching import FlowMatchConfig, SilhouetteMatchConfig
+from skintrack.track.solver import SolverConfig
+from skintrack.track.tracker import TrackConfig
+
+
+def add_tracking_options(p: argparse.ArgumentParser) -> None:
+    """Options of the tracker shared by `track`, `demo` and `bench`."""
+    d_solver, d_track = SolverConfig(), TrackConfig()
+    g = p.add_argument_group("tracking")
+    g.add_argument("--cameras", default="", metavar="NAMES",
+                   help="comma-separated camera names to use (default: all cameras of the take)")
+    g.add_argument("--no-flow", action="store_true", help="do not use optical-flow correspondences")
+    g.add_argument("--no-silhouettes", action="store_true", help="do not use silhouette correspondences")
+    g.add_argument("--flow-weight", type=float, default=d_solver.flow_weight,
+                   help=f"weight of flow against silhouette residuals (squared; default {d_solver.flow_weight:g}, "
+                        "as the paper)")
+    g.add_argument("--flow-match", choices=("surface", "vertex"), default=FlowMatchConfig().mode,
+                   help="attach a track to the exact surface point under it, or to the nearest visible vertex "
+                        "(the paper) (default %(default)s)")
+    g.add_argument("--robust", choices=("l2", "huber", "cauchy"), default=d_solver.robust_loss,
+                   help="robust loss on each correspondence (default %(default)s)")
+    g.add_argument("--robust-scale", type=float, default=d_solver.robust_scale_px, metavar="PX",
+                   help="scale of the robust loss in pixels (default %(default)s)")
+    g.add_argument("--point-to-line", action="store_true",
+                   help="silhouette residuals along the observed border normal instead of point-to-point")
+    g.add_argument("--prediction", choices=("previous", "constant_velocity"), default=d_track.prediction,
+                   help="start pose of each frame: the previous estimate (the paper) or a constant-velocity "
+                        "prediction (default %(default)s)")
+    g.add_argument("--rounds", type=int, default=d_solver.outer_iterations,
+                   help="correspondence rounds per frame (default %(default)s)")
+    g.add_argument("--iterations", type=int, default=d_solver.inner_iterations,
+                   help="LM iterations per round (default %(default)s)")
+    g.add_argument("--raster-scale", type=float, default=d_solver.raster_scale,
+                   help="resolution of the model rendering for silhouette matching, relative to the images "
+                        "(default %(default)s)")
+
+
+def tracking_config(args: argparse.Namespace) -> TrackConfig:
+    """The TrackConfig the options describe."""
+    solver = dataclasses.replace(
+        SolverConfig(),
+        flow_weight=args.flow_weight,
+        robust_loss=args.robust,
+        robust_scale_px=args.robust_scale,
+        outer_iterations=args.rounds,
+        inner_iterations=args.iterations,
+        raster_scale=args.raster_scale,
+        silhouette=dataclasses.replace(SilhouetteMatchConfig(), point_to_line=args.point_to_line),
+    )
+    return TrackConfig(
+        solver=solver,
+        flow_match=FlowMatchConfig(mode=args.flow_match),
+        use_flow=not args.no_flow,
+        use_silhouettes=not args.no_silhouettes,
+        prediction=args.prediction,
+        cameras=tuple(c for c in args.cameras.split(",") if c),
+    )
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "track",
+        help="estimate the subject's motion in a multi-view take",
+        description="Track the skinned model through a take: flow and silhouette correspondences minimised by "
+                    "bounded Levenberg-Marquardt, frame by frame. Writes OUT/motion.npz, diagnostics.json, "
+                    "config.json, motion.bvh and joints.csv. Interrupted runs continue where they stopped "
+                    "when rerun with the same arguments.",
+    )
+    p.add_argument("take", metavar="TAKE", help="take folder (EasyMocap layout or take.json)")
+    p.add_argument("--model", required=True, help="skinned glTF model (.glb/.gltf) of the subject, or 'builtin'")
+    p.add_argument("--rig", metavar="SPEC.yaml", default=None,
+                   help="DoF spec YAML (default: the packaged spec for the model)")
+    p.add_argument("--init", metavar="FILE", default=None,
+                   help="start placement: init.json (rest pose) or a pose .npz (theta, world_from_model); "
+                        "default: the take's init.json")
+    p.add_argument("-o", "--out", required=True, metavar="OUT", help="output folder")
+    p.add_argument("--start", type=int, default=0, help="first frame to track (default 0)")
+    p.add_argument("--stop", type=int, default=None, help="frame to stop before (default: the take's end)")
+    p.add_argument("--save-vertices", action="store_true", help="add posed vertices (F, V, 3) to motion.npz")
+    p.add_argument("--no-export", action="store_true", help="do not write motion.bvh and joints.csv")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_tracking_options(p)
+    p.set_defaults(func=_track)
+
+
+def _track(args: argparse.Namespace) -> int:
+    from skintrack.track.run import run_track
+
+    result = run_track(
+        args.take, args.model, args.out, spec_path=args.rig, init_path=args.init, config=tracking_config(args),
+        start=args.start, stop=args.stop, save_vertices=args.save_vertices,
+        exports=() if args.no_export else ("bvh", "csv"), progress=not args.no_progress,
+    )
+    ck = result.frames
+    fps = len(ck) / max(float(np.sum(ck.seconds)), 1e-9)
+    print(f"tracked {len(ck)} frames at {fps:.2f} frames/s; mean PDE {np.nanmean(ck.pde):.2f}%; "
+          f"outputs in {result.out_dir}")
+    return 0

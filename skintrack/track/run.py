@@ -1,0 +1,107 @@
+"""`run_track`: open a take and a model, resolve the start placement, track, write the outputs.
+
+The start of a run is either init.json (the subject in the model's rest pose, placed by
+`world_from_model`; see docs/take_format.md) or a pose file: an .npz with `theta` (D,) float64 in the
+model's DoF order (or (F, D) with `frame`, as motion.npz) and `world_from_model` (4, 4).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from skintrack.errors import InputError, require_file
+from skintrack.io_utils import save_npz_atomic
+from skintrack.take.init import read_init
+from skintrack.track.tracker import TrackConfig, TrackResult, track
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True, eq=False)
+class StartPose:
+    """Where tracking starts: world_from_model (4, 4) float64 and theta (D,) float64."""
+
+    world_from_model: np.ndarray
+    theta: np.ndarray
+    source: str
+
+
+def read_start(path: str | Path | None, take, model, frame: int = 0) -> StartPose:
+    """The start pose from `path` (init.json or a pose .npz), else the take's own init.json."""
+    if path is None:
+        if take.init is None:
+            raise InputError("the take has no init.json; give --init (init.json or a pose .npz)", take.path)
+        return StartPose(np.asarray(take.init.world_from_model, dtype=np.float64), np.zeros(model.n_dofs),
+                         str(Path(take.path) / "init.json"))
+    p = require_file(path, "init file")
+    if p.suffix.lower() == ".json":
+        placement = read_init(p)
+        return StartPose(placement.world_from_model, np.zeros(model.n_dofs), str(p))
+    if p.suffix.lower() != ".npz":
+        raise InputError("init file must be init.json or a pose .npz", p)
+    try:
+        with np.load(p, allow_pickle=False) as z:
+            theta = np.asarray(z["theta"], dtype=np.float64)
+            wfm = np.asarray(z["world_from_model"], dtype=np.float64)
+            names = tuple(str(n) for n in z["dof_names"]) if "dof_names" in z.files else None
+    except KeyError as e:
+        raise InputError(f"pose file lacks {e}", p) from None
+    except (OSError, ValueError) as e:
+        raise InputError(f"unreadable pose file ({e})", p) from None
+    if theta.ndim == 2:
+        if not 0 <= frame < theta.shape[0]:
+            raise InputError(f"pose file has {theta.shape[0]} frames, no frame {frame}", p)
+        theta = theta[frame]
+    if names is not None and names != model.dof_names:
+        raise InputError("pose file's dof_names differ from the model's", p)
+    if theta.shape != (model.n_dofs,) or wfm.shape != (4, 4) or not np.all(np.isfinite(theta)):
+        raise InputError(f"pose file needs theta ({model.n_dofs},) and world_from_model (4, 4)", p)
+    return StartPose(wfm, model.clip(theta), str(p))
+
+
+def run_track(
+    take_path: str | Path,
+    model_path: str | Path,
+    out_dir: str | Path,
+    spec_path: str | Path | None = None,
+    init_path: str | Path | None = None,
+    config: TrackConfig = TrackConfig(),
+    start: int = 0,
+    stop: int | None = None,
+    save_vertices: bool = False,
+    exports: tuple[str, ...] = ("bvh", "csv"),
+    progress: bool = True,
+) -> TrackResult:
+    """Track a take end to end and write OUT/motion.npz, diagnostics.json, config.json and exports."""
+    from skintrack.model.load import load_model
+    from skintrack.take.take import open_take
+
+    take = open_take(take_path)
+    model = load_model(model_path, spec_path)
+    start_pose = read_start(init_path, take, model, frame=start)
+    identity = {
+        "take": str(Path(take_path).resolve()),
+        "model": str(model_path) if str(model_path) == "builtin" else str(Path(model_path).resolve()),
+        "spec": "" if spec_path is None else str(Path(spec_path).resolve()),
+        "init": start_pose.source,
+    }
+    log.info("tracking %s (%d cameras, %d frames) with %s (%d DoF)", take.path, len(take.cameras),
+             take.n_frames, model_path, model.n_dofs)
+    result = track(take, model, out_dir, start_pose.world_from_model, start_pose.theta, config, start, stop,
+                   identity=identity, progress=progress)
+    out = Path(out_dir)
+    if save_vertices:
+        with np.load(out / "motion.npz", allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files}
+        arrays["vertices"] = model.pose(result.frames.theta).vertices.astype(np.float32)
+        save_npz_atomic(out / "motion.npz", **arrays)
+    if exports:
+        from skintrack.export import export_all
+
+        export_all(out, exports, model=model)
+    log.info("wrote %s", out / "motion.npz")
+    return result
