@@ -8,13 +8,20 @@ line, exit code 2, no traceback.
 
 from __future__ import annotations
 
-import argparse
-import importlib
-import logging
-import sys
+import os
 
-from skintrack import __version__
-from skintrack.errors import InputError
+# skintrack's matrices are small (46 DoF); a multi-threaded BLAS only fights the per-camera threads
+# for the cores (measured 14x slower IK on 2 busy cores). Set before numpy loads; the user's setting wins.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import argparse  # noqa: E402
+import importlib  # noqa: E402
+import logging  # noqa: E402
+import sys  # noqa: E402
+
+from skintrack import __version__  # noqa: E402
+from skintrack.errors import InputError  # noqa: E402
 
 #: Command modules under skintrack.commands, in the order `--help` lists them.
 COMMAND_MODULES: tuple[str, ...] = (

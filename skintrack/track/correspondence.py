@@ -8,6 +8,7 @@ can sit anywhere on the surface (flow tracks land between vertices) or exactly o
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -35,6 +36,17 @@ class Correspondences:
 
     def __len__(self) -> int:
         return int(self.camera_ids.shape[0])
+
+    @cached_property
+    def unique_vertices(self) -> tuple[np.ndarray, np.ndarray]:
+        """(unique vertex ids (U,), index (N, 3) of each vertex_ids entry into them), computed once."""
+        unique, inverse = np.unique(self.vertex_ids.ravel(), return_inverse=True)
+        return unique, inverse.reshape(self.vertex_ids.shape)
+
+    @cached_property
+    def at_vertex(self) -> bool:
+        """True when every model point is a vertex (barycentrics (1, 0, 0))."""
+        return bool(np.all(self.bary[:, 0] == 1.0))
 
     @property
     def residuals_per_point(self) -> int:

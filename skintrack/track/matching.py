@@ -40,10 +40,12 @@ class SilhouetteMatchConfig:
 
     max_distance_px: float = 40.0
     max_normal_angle_deg: float = 60.0
+    #: Use at most this many model contour vertices per camera (uniformly subsampled along the list).
+    max_per_camera: int = 300
     #: Also match observed border pixels to the model's contour (observed -> model).
     symmetric: bool = True
     #: Keep at most this many observed-border matches per camera (uniformly subsampled).
-    max_reverse_per_camera: int = 400
+    max_reverse_per_camera: int = 150
     #: Point-to-line residuals along the observed normal instead of point-to-point.
     point_to_line: bool = False
 
@@ -154,8 +156,9 @@ def silhouette_correspondences(
     for c, (view, border) in enumerate(zip(views, borders)):
         if border is None or len(border.points) == 0 or len(view.contour.ids) == 0:
             continue
-        ids = view.contour.ids
-        n_model = view.contour.normals_px
+        every = max(1, -(-len(view.contour.ids) // config.max_per_camera))
+        ids = view.contour.ids[::every]
+        n_model = view.contour.normals_px[::every]
         uv = view.verts_px[ids, :2]
         idx, dist = border.nearest(uv)
         found = idx >= 0

@@ -22,11 +22,14 @@ def model_points_and_jacobian(model, theta: np.ndarray, corr: Correspondences) -
     Returns:
         points_model: (N, 3) float64; jac: (N, 3, D) float64 = d points_model / d theta.
     """
-    unique, inverse = np.unique(corr.vertex_ids.ravel(), return_inverse=True)
+    unique, inverse = corr.unique_vertices
     verts, jac_v = model.vertices_and_jacobian(theta, unique)
-    inverse = inverse.reshape(corr.vertex_ids.shape)
-    points = np.einsum("nk,nkc->nc", corr.bary, verts[inverse])
-    jac = np.einsum("nk,nkcd->ncd", corr.bary, jac_v[inverse])
+    if corr.at_vertex:
+        return verts[inverse[:, 0]], jac_v[inverse[:, 0]]
+    b = corr.bary
+    points = b[:, 0:1] * verts[inverse[:, 0]] + b[:, 1:2] * verts[inverse[:, 1]] + b[:, 2:3] * verts[inverse[:, 2]]
+    jac = (b[:, 0, None, None] * jac_v[inverse[:, 0]] + b[:, 1, None, None] * jac_v[inverse[:, 1]]
+           + b[:, 2, None, None] * jac_v[inverse[:, 2]])
     return points, jac
 
 
@@ -69,12 +72,12 @@ def projection_residuals(
             if with_jacobian:
                 # d(n . uv)/dtheta = n^T (J_uv R J_model)
                 row = np.einsum("nc,nck->nk", nrm, juv) @ R  # (n, 3) in model frame
-                J[sel, 0] = w[:, None] * np.einsum("nk,nkd->nd", row, jac_model[sel])
+                J[sel, 0] = w[:, None] * np.matmul(row[:, None, :], jac_model[sel])[:, 0]
         else:
             r[sel] = w[:, None] * err
             if with_jacobian:
                 jr = juv @ R  # (n, 2, 3): d uv / d point_model
-                J[sel] = w[:, None, None] * np.einsum("nck,nkd->ncd", jr, jac_model[sel])
+                J[sel] = w[:, None, None] * np.matmul(jr, jac_model[sel])
     return r.reshape(-1), (J.reshape(n * p, d) if with_jacobian else None)
 
 
