@@ -247,10 +247,7 @@ def _subframe_thetas(theta: np.ndarray, f: int, n: int) -> np.ndarray:
 def synthesize(config: SynthConfig, progress: bool = True) -> SynthResult:
     """Write a synthetic take and its ground truth (see the module docstring)."""
     _check(config)
-    out = Path(config.output)
-    gt_path = Path(config.gt) if config.gt else out / "gt.npz"
-    cameras = parse_rig(config.rig, config.image_scale)
-    room = room_for(cameras)
+    parse_rig(config.rig, config.image_scale)  # a bad rig fails before the retargeting, not after it
     model = load_model(config.model)
     if model.rig.uvs is None:
         raise InputError("the model has no texture coordinates (TEXCOORD_0); synthetic renders need them", config.model)
@@ -269,6 +266,34 @@ def synthesize(config: SynthConfig, progress: bool = True) -> SynthResult:
     up = model.up_axis
     theta_clip = retarget.translate_root(model, ik.theta, up * retarget.floor_shift(model, ik.theta))
     theta = timeline(theta_clip, config.rest_frames, config.blend_frames)
+    extra = dict(
+        ik_joint_error=ik.joint_error,
+        ik_bones=np.array([model.bone_names[b] for b in targets.bones]),
+        joint_map=np.array(joint_map.names).reshape(-1, 2),
+        retarget_scale=np.float64(targets.scale),
+    )
+    result = render_take(model, theta, config, extra_gt=extra, progress=progress)
+    err = ik.joint_error * 1000.0
+    return SynthResult(result.take, result.gt, result.n_frames, result.cameras, result.world_from_model,
+                       (float(np.median(err)), float(err.max())))
+
+
+def render_take(
+    model: BodyModel, theta: np.ndarray, config: SynthConfig, extra_gt: dict | None = None, progress: bool = True
+) -> SynthResult:
+    """Film `model` moving through theta (F, D) with the rig of `config` and write the take and its GT.
+
+    `config.motion` is only recorded; the motion is `theta`, whose first frames should be the rest pose
+    (init.json places the rest pose). Used by `synthesize` and by procedural motions (`skintrack demo`).
+    """
+    _check(config)
+    out = Path(config.output)
+    gt_path = Path(config.gt) if config.gt else out / "gt.npz"
+    cameras = parse_rig(config.rig, config.image_scale)
+    room = room_for(cameras)
+    if model.rig.uvs is None:
+        raise InputError("the model has no texture coordinates (TEXCOORD_0); synthetic renders need them", config.model)
+    up = model.up_axis
     world_from_model = place_in_room(model, theta, room.half_x, room.half_y)
 
     heads_model = model.pose(theta).joints
@@ -327,15 +352,11 @@ def synthesize(config: SynthConfig, progress: bool = True) -> SynthResult:
         start=np.float64(config.start),
         rest_frames=np.int64(config.rest_frames),
         blend_frames=np.int64(config.blend_frames),
-        ik_joint_error=ik.joint_error,
-        ik_bones=np.array([model.bone_names[b] for b in targets.bones]),
-        joint_map=np.array(joint_map.names).reshape(-1, 2),
-        retarget_scale=np.float64(targets.scale),
         config=np.array(repr(asdict(config))),
         version=np.array(__version__),
+        **(extra_gt or {}),
     )
-    err = ik.joint_error * 1000.0
-    return SynthResult(out, gt_path, F, cameras, world_from_model, (float(np.median(err)), float(err.max())))
+    return SynthResult(out, gt_path, F, cameras, world_from_model, (0.0, 0.0))
 
 
 def _write_mask(path: Path, mask: np.ndarray) -> None:
