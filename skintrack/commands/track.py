@@ -30,8 +30,9 @@ def add_tracking_options(p: argparse.ArgumentParser) -> None:
                    help="robust loss on each correspondence (default %(default)s)")
     g.add_argument("--robust-scale", type=float, default=d_solver.robust_scale_px, metavar="PX",
                    help="scale of the robust loss in pixels (default %(default)s)")
-    g.add_argument("--point-to-line", action="store_true",
-                   help="silhouette residuals along the observed border normal instead of point-to-point")
+    g.add_argument("--point-to-point", action="store_true",
+                   help="silhouette residuals to the matched border point, as the paper (default: along the "
+                        "observed border normal, point-to-line, which lets contours slide and converges faster)")
     g.add_argument("--prediction", choices=("previous", "constant_velocity"), default=d_track.prediction,
                    help="start pose of each frame: the previous estimate (the paper) or a constant-velocity "
                         "prediction (default %(default)s)")
@@ -54,7 +55,7 @@ def tracking_config(args: argparse.Namespace) -> TrackConfig:
         outer_iterations=args.rounds,
         inner_iterations=args.iterations,
         raster_scale=args.raster_scale,
-        silhouette=dataclasses.replace(SilhouetteMatchConfig(), point_to_line=args.point_to_line),
+        silhouette=dataclasses.replace(SilhouetteMatchConfig(), point_to_line=not args.point_to_point),
     )
     return TrackConfig(
         solver=solver,
