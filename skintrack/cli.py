@@ -31,6 +31,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "track",
     "eval", "export",
     "synth",
+    "bench",
 )
 
 

@@ -1,0 +1,247 @@
+"""skintrack bench: the motion table, variant selection, table writers on fabricated results, a tiny run."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from skintrack.bench.config import (
+    MOTION_TABLE,
+    MOTION_TYPES,
+    QUICK_VARIANT_SECONDS,
+    BenchConfig,
+    select_motions,
+    select_variants,
+    variant_seconds,
+    VARIANTS_BY_NAME,
+)
+from skintrack.bench.results import BenchResult, Machine, VariantResult
+from skintrack.bench.table import bench_dict, bench_markdown, check_targets, write_outputs
+from skintrack.cli import main
+from skintrack.errors import InputError
+from tests.conftest import shared_path
+
+#: Paper motion types the shared clips must cover (run is an extra).
+PAPER_TYPES = ("walk", "pirouette & jump", "somersault / cartwheel", "hand stand", "press-up / ground motion")
+
+
+def _tiny_bvh(path: Path, n_frames: int = 12, seed: int = 3) -> Path:
+    """A small CMU-named (MotionBuilder style) skeleton stepping in place, 30 fps, metres, Y up."""
+    joints = [  # name, parent, offset
+        ("Hips", None, (0, 0, 0)), ("LeftUpLeg", "Hips", (0.09, -0.05, 0)), ("LeftLeg", "LeftUpLeg", (0, -0.42, 0)),
+        ("LeftFoot", "LeftLeg", (0, -0.42, 0)), ("LeftToeBase", "LeftFoot", (0, -0.05, 0.12)),
+        ("RightUpLeg", "Hips", (-0.09, -0.05, 0)), ("RightLeg", "RightUpLeg", (0, -0.42, 0)),
+        ("RightFoot", "RightLeg", (0, -0.42, 0)), ("RightToeBase", "RightFoot", (0, -0.05, 0.12)),
+        ("Spine", "Hips", (0, 0.12, 0)), ("Neck", "Spine", (0, 0.42, 0)), ("Head", "Neck", (0, 0.1, 0)),
+        ("LeftArm", "Spine", (0.18, 0.38, 0)), ("LeftForeArm", "LeftArm", (0.27, 0, 0)),
+        ("LeftHand", "LeftForeArm", (0.24, 0, 0)),
+        ("RightArm", "Spine", (-0.18, 0.38, 0)), ("RightForeArm", "RightArm", (-0.27, 0, 0)),
+        ("RightHand", "RightForeArm", (-0.24, 0, 0)),
+    ]
+    children: dict = {}
+    for name, parent, _ in joints:
+        children.setdefault(parent, []).append(name)
+    offsets = {n: o for n, _, o in joints}
+    lines = ["HIERARCHY"]
+
+    def emit(name: str, depth: int) -> None:
+        pad = "  " * depth
+        lines.append(f"{pad}{'ROOT' if depth == 0 else 'JOINT'} {name}")
+        lines.append(pad + "{")
+        lines.append(f"{pad}  OFFSET {' '.join(f'{v:g}' for v in offsets[name])}")
+        chans = "Zrotation Yrotation Xrotation"
+        lines.append(f"{pad}  CHANNELS {'6 Xposition Yposition Zposition ' if depth == 0 else '3 '}{chans}")
+        for c in children.get(name, []):
+            emit(c, depth + 1)
+        if name not in children:
+            lines.extend([f"{pad}  End Site", pad + "  {", f"{pad}    OFFSET 0 -0.05 0", pad + "  }"])
+        lines.append(pad + "}")
+
+    emit("Hips", 0)
+    order = []
+
+    def walk(name: str) -> None:
+        order.append(name)
+        for c in children.get(name, []):
+            walk(c)
+
+    walk("Hips")
+    rng = np.random.default_rng(seed)
+    lines += ["MOTION", f"Frames: {n_frames}", "Frame Time: 0.0333333"]
+    for f in range(n_frames):
+        phase = 2 * np.pi * f / n_frames
+        row = [0.02 * f, 0.93, 0.0]
+        for name in order:
+            z = x = 0.0
+            if name == "LeftArm":
+                z = -70.0
+            elif name == "RightArm":
+                z = 70.0
+            elif name in ("LeftUpLeg", "RightUpLeg"):
+                x = (15.0 if name.startswith("Left") else -15.0) * np.sin(phase)
+            elif name in ("LeftLeg", "RightLeg"):
+                x = 10.0 + 10.0 * np.sin(phase)
+            row += [z + rng.normal(0, 0.3), rng.normal(0, 0.3), x + rng.normal(0, 0.3)]
+        lines.append(" ".join(f"{v:.4f}" for v in row))
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def _row(motion: str, mtype: str, variant: str, pde: float, mpjpe: float, lost: int = 0, fps: float = 6.0):
+    return VariantResult(motion, mtype, variant, 40, 60, pde, 0.5 * pde, mpjpe, 1.5 * mpjpe, 0.8 * mpjpe, lost,
+                         100.0, fps, 2 * fps, 7.0, 60 / fps, f"/runs/{motion}/{variant}")
+
+
+def _fabricated(rows) -> BenchResult:
+    machine = Machine(2, "Linux-test", "x86_64", "3.11", "0.0", (1.0, 1.0, 1.0), "2024-01-01T00:00:00")
+    variants = {r.variant: VARIANTS_BY_NAME[r.variant].description for r in rows}
+    return BenchResult(tuple(rows), machine, {"fps": 21.0, "image_scale": 1.0, "rest_frames": 5, "blend_frames": 15,
+                                              "model": "m.glb"}, variants, 600.0)
+
+
+def test_motion_table_maps_every_shared_clip():
+    folder = shared_path("motions")
+    files = {p.name for p in folder.glob("*.bvh")}
+    table = {e.file: e for e in MOTION_TABLE}
+    assert files <= set(table), f"unmapped clips: {sorted(files - set(table))}"
+    assert set(PAPER_TYPES) <= {table[f].motion_type for f in files}
+    selected = select_motions(BenchConfig(motions=folder, model="builtin", out=Path("unused")))
+    assert {m.path.name for m in selected} == files
+    assert all(m.motion_type != "other" for m in selected)
+    # Types come in the paper's order; the start time lies inside each clip.
+    idx = [MOTION_TYPES.index(m.motion_type) for m in selected]
+    assert idx == sorted(idx)
+    from skintrack.synth import bvh
+
+    for m in selected:
+        clip = bvh.read_bvh(m.path)
+        duration = (clip.n_frames - 2) * clip.frame_time
+        assert 0 <= m.start < duration
+        assert m.seconds is None or m.start + m.seconds <= duration + 0.05
+
+
+def test_unknown_clip_is_other_and_only_filters(tmp_path):
+    _tiny_bvh(tmp_path / "cmu_131_01_walk.bvh")
+    _tiny_bvh(tmp_path / "my_dance.bvh")
+    cfg = BenchConfig(motions=tmp_path, model="builtin", out=tmp_path / "o")
+    sel = select_motions(cfg)
+    assert [(m.name, m.motion_type) for m in sel] == [("cmu_131_01_walk", "walk"), ("my_dance", "other")]
+    only = select_motions(BenchConfig(motions=tmp_path, model="builtin", out=tmp_path, only=("other",)))
+    assert [m.name for m in only] == ["my_dance"]
+    quick = BenchConfig(motions=tmp_path, model="builtin", out=tmp_path, quick=True, ablations=True)
+    # --quick keeps the quick clips that are present (here only the walk), 2 s each.
+    assert [(m.name, m.seconds) for m in select_motions(quick)] == [("cmu_131_01_walk", 2.0)]
+    names = [v.name for v in select_variants(quick)]
+    assert names == ["default", "silhouettes_only", "flow_only", "cameras_3", "cameras_2"]  # no mismatched model
+    walk = select_motions(quick)[0]
+    assert variant_seconds(quick, walk, VARIANTS_BY_NAME["cameras_2"]) == QUICK_VARIANT_SECONDS
+    assert variant_seconds(quick, walk, VARIANTS_BY_NAME["default"]) == 2.0
+    full = BenchConfig(motions=tmp_path, model="builtin", out=tmp_path, ablations=True, robustness=True,
+                       mismatched_model="other.glb")
+    assert len(select_variants(full)) == 8
+    cfg2 = VARIANTS_BY_NAME["flow_only"].track_config(full.track)
+    assert cfg2.use_flow and not cfg2.use_silhouettes
+
+
+def test_targets_and_writers_on_fabricated_results(tmp_path):
+    rows = [
+        _row("cmu_131_01_walk", "walk", "default", 2.0, 15.0),
+        _row("cmu_49_08_cartwheels", "somersault / cartwheel", "default", 2.9, 19.0, fps=4.0),
+        _row("cmu_131_01_walk", "walk", "cameras_2", 3.0, 38.0),
+        _row("cmu_131_01_walk", "walk", "mismatched", 9.0, 30.0),
+        _row("cmu_49_08_cartwheels", "somersault / cartwheel", "mismatched", float("nan"), 30.0),
+    ]
+    checks = {t.target.split(":")[0]: t for t in check_targets(_fabricated(rows))}
+    assert checks["exact model, 4 cameras"].status == "met"
+    assert "worst PDE 2.90% (cmu_49_08_cartwheels)" in checks["exact model, 4 cameras"].figure
+    assert checks["mismatched model"].status == "not met"  # 9% > 8%, and a NaN PDE is never met
+    assert checks["two cameras"].status == "met" and "38.0 mm" in checks["two cameras"].figure
+    assert checks["speed"].status == "not met" and "slowest 4.00" in checks["speed"].figure
+
+    lost = _fabricated([_row("cmu_131_01_walk", "walk", "default", 2.0, 15.0, lost=1)])
+    assert check_targets(lost)[0].status == "not met"
+    assert [t.status for t in check_targets(lost)[1:3]] == ["not measured", "not measured"]
+
+    json_path, md_path = write_outputs(_fabricated(rows), tmp_path)
+    data = json.loads(json_path.read_text())  # strict JSON: NaN written as null
+    assert data["machine"]["cpu_count"] == 2 and len(data["results"]) == 5
+    assert data["results"][4]["pde_mean"] is None
+    md = md_path.read_text()
+    assert md == bench_markdown(_fabricated(rows))
+    table1 = md.split("## Table 1")[1].split("##")[0]
+    assert "| walk | cmu_131_01_walk | 40 | 2.00 | 1.00 | 15.0 | 22.5 |" in table1
+    assert "cameras_2" not in table1
+    variants = md.split("## Variants")[1].split("##")[0]
+    assert "| mismatched: " in variants and "9.00 / 30.0" in variants and "– / 30.0" in variants
+    assert md.count("**met**") == 2 and md.count("**not met**") == 2
+    assert bench_dict(_fabricated(rows))["targets"][0]["status"] == "met"
+
+
+def test_cli_bad_input_is_one_line_exit_2(tmp_path, capsys):
+    cases = (
+        (["--motions", str(tmp_path / "none")], "does not exist"),
+        (["--motions", str(tmp_path)], "no .bvh files"),
+        (["--motions", str(tmp_path), "--seconds", "-1"], "--seconds must be > 0"),
+    )
+    for extra, what in cases:
+        code = main(["bench", "--model", "builtin", "-o", str(tmp_path / "o"), *extra])
+        err = capsys.readouterr().err.strip()
+        assert code == 2 and what in err and "\n" not in err, err
+    _tiny_bvh(tmp_path / "a.bvh")
+    code = main(["bench", "--model", "builtin", "-o", str(tmp_path / "o"), "--motions", str(tmp_path),
+                 "--only", "nosuch"])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and "no motion or motion type nosuch" in err and "\n" not in err
+
+
+@pytest.mark.slow
+def test_tiny_end_to_end_bench(tmp_path, capsys):
+    motions = tmp_path / "motions"
+    motions.mkdir()
+    _tiny_bvh(motions / "tiny_steps.bvh")  # not in the motion table: "other", from 0 s
+    out = tmp_path / "out"
+    argv = ["-q", "bench", "--motions", str(motions), "--model", "builtin", "-o", str(out), "--image-scale", "0.25",
+            "--seconds", "0.15", "--rest-frames", "2", "--blend-frames", "2", "--no-progress", "--rounds", "2",
+            "--iterations", "3"]
+    assert main(argv) == 0
+    data = json.loads((out / "bench.json").read_text())
+    (row,) = data["results"]
+    assert row["motion"] == "tiny_steps" and row["variant"] == "default" and row["motion_type"] == "other"
+    assert row["frames"] == 4 and row["tracked_frames"] == 8  # 0.15 s at 21 fps: 4 clip frames after 2 + 2
+    for key in ("pde_mean", "pde_std", "mpjpe_mean_mm", "mpjpe_p95_mm", "fps_end_to_end", "fps_tracker",
+                "iterations_per_frame"):
+        assert row[key] is not None and math.isfinite(row[key]), key
+    assert 0 <= row["pde_mean"] < 100 and 0 <= row["mpjpe_mean_mm"] < 500
+    assert (out / "bench.md").read_text().count("| other | tiny_steps |") == 1
+    assert (out / "takes" / "tiny_steps" / "exact" / "gt.npz").exists()
+    assert (out / "runs" / "tiny_steps" / "default" / "metrics.json").exists()
+    assert data["machine"]["cpu_count"] >= 1
+    # A second run reuses the take and the finished run (no rendering, no tracking), same figures.
+    take_mtime = (out / "takes" / "tiny_steps" / "exact" / "gt.npz").stat().st_mtime_ns
+    assert main(argv) == 0
+    again = json.loads((out / "bench.json").read_text())["results"][0]
+    assert (out / "takes" / "tiny_steps" / "exact" / "gt.npz").stat().st_mtime_ns == take_mtime
+    assert again["mpjpe_mean_mm"] == row["mpjpe_mean_mm"] and again["fps_end_to_end"] == row["fps_end_to_end"]
+    # The camera variants track a take of only their cameras, with the same frames.
+    from skintrack.bench.runner import camera_subset_take, prepare_take, synth_config
+    from skintrack.bench.config import TAKE_KINDS
+    from skintrack.take.take import open_take
+
+    cfg = BenchConfig(motions=motions, model="builtin", out=out, seconds=0.15, image_scale=0.25, rest_frames=2,
+                      blend_frames=2, progress=False)
+    (motion,) = select_motions(cfg)
+    take = prepare_take(synth_config(cfg, motion, TAKE_KINDS["exact"], 0.15), progress=False)
+    assert (out / "takes" / "tiny_steps" / "exact" / "gt.npz").stat().st_mtime_ns == take_mtime
+    sub = camera_subset_take(take, ("01", "03"))
+    opened = open_take(sub.path)
+    assert opened.camera_names == ("01", "03") and opened.n_frames == take.n_frames == 8
+    assert sub.first_scored == 4 and sub.gt == take.gt
+    with pytest.raises(InputError, match="no camera named 09"):
+        camera_subset_take(take, ("01", "09"))
+    with pytest.raises(InputError, match="needs --mismatched-model"):
+        synth_config(cfg, motion, TAKE_KINDS["mismatched"], 0.15)
+    capsys.readouterr()
