@@ -25,6 +25,7 @@ from skintrack.errors import InputError  # noqa: E402
 
 #: Command modules under skintrack.commands, in the order `--help` lists them.
 COMMAND_MODULES: tuple[str, ...] = (
+    "demo",
     "model",
     "take",
     "cues",

@@ -26,7 +26,7 @@ from skintrack import __version__
 from skintrack.camera.calibration import write_calibration
 from skintrack.camera.camera import Camera
 from skintrack.errors import InputError
-from skintrack.io_utils import atomic_path, save_npz_atomic
+from skintrack.io_utils import atomic_path, save_npz_atomic, write_json_atomic
 from skintrack.model.body import BodyModel
 from skintrack.model.load import load_model
 from skintrack.synth import bvh, retarget
@@ -310,6 +310,9 @@ def render_take(
     out.mkdir(parents=True, exist_ok=True)
     write_calibration(out, cameras)
     write_init(out / "init.json", world_from_model)
+    if config.codec == "png":
+        # Image sequences carry no frame rate: a minimal take.json gives it (EasyMocap file names).
+        write_json_atomic(out / "take.json", {"format": "skintrack-take", "version": 1, "fps": config.fps})
     F = theta.shape[0]
     with contextlib.ExitStack() as stack:
         writers = []

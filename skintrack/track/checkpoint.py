@@ -1,7 +1,7 @@
 """Resumable tracking state: the finished frames, saved atomically after every frame.
 
-A run is identified by a fingerprint of everything that determines its result (the resolved
-configuration, the take, model, spec and initial placement). Re-running with the same arguments
+A run is identified by a fingerprint of everything that determines its finished frames (the resolved
+configuration, the take, model, spec, first frame and initial placement; not the last frame). Re-running with the same arguments
 finds `OUT/checkpoint.npz` with the same fingerprint and continues after its last finished frame;
 a different fingerprint is refused rather than mixed in. The file is replaced atomically, so a run
 killed at any point leaves either the previous or the new checkpoint, never a half-written one.
@@ -71,6 +71,12 @@ class Checkpoint:
             np.vstack([self.n_silhouette, np.asarray(n_silhouette, dtype=np.int64)[None]]),
             np.append(self.seconds, seconds),
         )
+
+    def first(self, n: int) -> "Checkpoint":
+        """The checkpoint of the first `n` finished frames."""
+        return Checkpoint(self.fingerprint, self.frame_indices[:n], self.theta[:n], self.pde[:n],
+                          self.iterations[:n], self.cost[:n], self.n_flow[:n], self.n_silhouette[:n],
+                          self.seconds[:n])
 
     def save(self, out_dir: Path) -> None:
         save_npz_atomic(

@@ -81,6 +81,8 @@ def run_track(
     from skintrack.take.take import open_take
 
     take = open_take(take_path)
+    if not take.fps:
+        raise InputError('the take has no frame rate (image sequences): add "fps" to its take.json', take.path)
     model = load_model(model_path, spec_path)
     start_pose = read_start(init_path, take, model, frame=start)
     identity = {

@@ -126,18 +126,21 @@ def track(
     resolved = {
         "config": config_dict(config),
         "start": start,
-        "stop": stop,
         "world_from_model": np.asarray(world_from_model).round(12).tolist(),
         "theta_init": theta0.round(12).tolist(),
         **(identity or {}),
     }
+    # `stop` is not part of the fingerprint: a finished frame does not depend on it, so a run can be
+    # extended by rerunning it with a later stop.
     fp = fingerprint(resolved)
-    write_json_atomic(out_dir / "config.json", {"skintrack_version": __version__, **resolved})
+    write_json_atomic(out_dir / "config.json", {"skintrack_version": __version__, "stop": stop, **resolved})
     ck = load_checkpoint(out_dir, fp)
     if ck is None:
         ck = Checkpoint.empty(fp, model.n_dofs, len(cameras))
     elif len(ck):
         log.info("resuming %s after frame %d (%d frames done)", out_dir, int(ck.frame_indices[-1]), len(ck))
+        if len(ck) > stop - start:
+            ck = ck.first(stop - start)
     first_todo = start + len(ck)
 
     adjacency = edge_adjacency(model.rig.triangles, model.rig.vertices_rest)

@@ -1,0 +1,59 @@
+"""End to end on the built-in subject: film a procedural motion, track it, check it against the truth.
+
+Also: resuming an interrupted run continues where it stopped and changes no finished frame.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from skintrack.synth.procedural import stepping_motion
+from skintrack.synth.take_writer import SynthConfig, render_take
+from skintrack.track.checkpoint import CHECKPOINT_NAME
+from skintrack.track.run import run_track
+
+
+@pytest.fixture(scope="module")
+def small_take(tmp_path_factory, builtin_model):
+    out = tmp_path_factory.mktemp("take")
+    theta = stepping_motion(builtin_model, seconds=0.6, fps=21.0, rest_frames=3, blend_frames=4)
+    cfg = SynthConfig(model="builtin", motion="procedural", output=str(out), image_scale=0.5, codec="png",
+                      rest_frames=3, blend_frames=4, texture_size=512)
+    result = render_take(builtin_model, theta, cfg, progress=False)
+    return result
+
+
+def _mpjpe_mm(out_dir, gt_path) -> np.ndarray:
+    m = np.load(out_dir / "motion.npz")
+    g = np.load(gt_path)
+    return np.linalg.norm(m["bone_heads_world"] - g["bone_heads_world"][: len(m["theta"])], axis=2).mean(1) * 1000
+
+
+def test_tracks_procedural_motion(small_take, tmp_path):
+    result = run_track(small_take.take, "builtin", tmp_path / "out", progress=False)
+    err = _mpjpe_mm(tmp_path / "out", small_take.gt)
+    assert len(err) == small_take.n_frames
+    assert err.mean() < 25.0 and err.max() < 50.0, err
+    assert np.nanmean(result.frames.pde) < 12.0
+    for name in ("motion.npz", "diagnostics.json", "config.json", "motion.bvh", "joints.csv"):
+        assert (tmp_path / "out" / name).is_file()
+    motion = np.load(tmp_path / "out" / "motion.npz")
+    assert motion["theta"].shape == (small_take.n_frames, 46)
+    assert motion["pde"].shape == (small_take.n_frames, 4)
+
+
+def test_resume_continues_after_the_last_finished_frame(small_take, tmp_path):
+    out = tmp_path / "out"
+    first = run_track(small_take.take, "builtin", out, stop=5, progress=False, exports=())
+    assert (out / CHECKPOINT_NAME).exists() and len(first.frames) == 5
+    full = run_track(small_take.take, "builtin", out, stop=8, progress=False, exports=())
+    assert len(full.frames) == 8
+    np.testing.assert_array_equal(full.frames.theta[:5], first.frames.theta)
+    # Same frames, other arguments: refused rather than mixed in.
+    from skintrack.errors import InputError
+    from skintrack.track.tracker import TrackConfig
+
+    with pytest.raises(InputError, match="other arguments"):
+        run_track(small_take.take, "builtin", out, stop=8, config=TrackConfig(prediction="previous"),
+                  progress=False, exports=())
