@@ -13,16 +13,20 @@ from skintrack.bench.config import (
     MOTION_TABLE,
     MOTION_TYPES,
     QUICK_VARIANT_SECONDS,
+    TAKE_KINDS,
+    VARIANTS_BY_NAME,
     BenchConfig,
     select_motions,
     select_variants,
     variant_seconds,
-    VARIANTS_BY_NAME,
 )
 from skintrack.bench.results import BenchResult, Machine, VariantResult
+from skintrack.bench.runner import camera_subset_take, prepare_take, synth_config
 from skintrack.bench.table import bench_dict, bench_markdown, check_targets, write_outputs
 from skintrack.cli import main
 from skintrack.errors import InputError
+from skintrack.synth import bvh
+from skintrack.take.take import open_take
 from tests.conftest import shared_path
 
 #: Paper motion types the shared clips must cover (run is an extra).
@@ -115,8 +119,6 @@ def test_motion_table_maps_every_shared_clip():
     # Types come in the paper's order; the start time lies inside each clip.
     idx = [MOTION_TYPES.index(m.motion_type) for m in selected]
     assert idx == sorted(idx)
-    from skintrack.synth import bvh
-
     for m in selected:
         clip = bvh.read_bvh(m.path)
         duration = (clip.n_frames - 2) * clip.frame_time
@@ -227,9 +229,6 @@ def test_tiny_end_to_end_bench(tmp_path, capsys):
     assert (out / "takes" / "tiny_steps" / "exact" / "gt.npz").stat().st_mtime_ns == take_mtime
     assert again["mpjpe_mean_mm"] == row["mpjpe_mean_mm"] and again["fps_end_to_end"] == row["fps_end_to_end"]
     # The camera variants track a take of only their cameras, with the same frames.
-    from skintrack.bench.runner import camera_subset_take, prepare_take, synth_config
-    from skintrack.bench.config import TAKE_KINDS
-    from skintrack.take.take import open_take
 
     cfg = BenchConfig(motions=motions, model="builtin", out=out, seconds=0.15, image_scale=0.25, rest_frames=2,
                       blend_frames=2, progress=False)
