@@ -13,8 +13,10 @@ from skintrack.take.take import Take, TakeFrame
 log = logging.getLogger(__name__)
 
 
-def sample_take_images(take: Take, n_samples: int = 12) -> list[list[np.ndarray]]:
-    """Per camera, up to `n_samples` (H, W, 3) uint8 BGR frames spread evenly over the take.
+def sample_take_images(take: Take, n_samples: int = 12,
+                       camera_indices: list[int] | None = None) -> list[list[np.ndarray]]:
+    """Per camera (all, or those of `camera_indices`), up to `n_samples` (H, W, 3) uint8 BGR frames
+    spread evenly over the take.
 
     The take is decoded once from the start to the last sample (bounded memory: only samples kept).
     """
@@ -23,23 +25,27 @@ def sample_take_images(take: Take, n_samples: int = 12) -> list[list[np.ndarray]
     if take.n_frames == 0:
         raise InputError("the take has no frames", take.path)
     wanted = set(np.unique(np.linspace(0, take.n_frames - 1, min(n_samples, take.n_frames)).round().astype(int)).tolist())
-    samples: list[list[np.ndarray]] = [[] for _ in take.cameras]
+    cams = list(range(len(take.cameras))) if camera_indices is None else list(camera_indices)
+    samples: list[list[np.ndarray]] = [[] for _ in cams]
     for frame in take.frames(0, max(wanted) + 1):
         if frame.index in wanted:
-            for c, image in enumerate(frame.images):
-                samples[c].append(image)
+            for k, c in enumerate(cams):
+                samples[k].append(frame.images[c])
     return samples
 
 
-def extractor_for_take(take: Take, config: CueConfig = CueConfig(), n_samples: int = 12) -> CueExtractor:
-    """A `CueExtractor` for `take` with backgrounds prepared from sample frames (unless masks are used)."""
-    extractor = CueExtractor(config, len(take.cameras))
+def extractor_for_take(take: Take, config: CueConfig = CueConfig(), n_samples: int = 12,
+                       camera_indices: list[int] | None = None) -> CueExtractor:
+    """A `CueExtractor` for `take` (all its cameras, or those of `camera_indices`, in that order) with
+    backgrounds prepared from sample frames (unless masks are used)."""
+    n = len(take.cameras) if camera_indices is None else len(camera_indices)
+    extractor = CueExtractor(config, n)
     method = config.silhouette.method
     if method == "take" and not take.has_masks:
         raise InputError("silhouette method 'take' needs masks, and the take has none", take.path)
     if method == "take" or (method == "auto" and take.has_masks):
         return extractor
-    extractor.prepare(sample_take_images(take, n_samples))
+    extractor.prepare(sample_take_images(take, n_samples, camera_indices))
     return extractor
 
 

@@ -160,7 +160,7 @@ def track(
     if first_todo < stop:
         decode_from = max(start, first_todo - 1)
         views_prev = views_at(ck.theta[-1]) if len(ck) else None
-        with extractor_for_take(take, config.cues) as extractor:
+        with extractor_for_take(take, config.cues, camera_indices=cam_idx) as extractor:
             for tf in take.frames(decode_from, stop):
                 t0 = time.perf_counter()
                 images = [tf.images[i] for i in cam_idx]
