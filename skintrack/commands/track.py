@@ -7,6 +7,8 @@ import dataclasses
 
 import numpy as np
 
+from skintrack.cues.extract import CueConfig
+from skintrack.cues.silhouette import SilhouetteConfig
 from skintrack.track.matching import FlowMatchConfig, SilhouetteMatchConfig
 from skintrack.track.solver import SolverConfig
 from skintrack.track.tracker import TrackConfig
@@ -18,6 +20,10 @@ def add_tracking_options(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("tracking")
     g.add_argument("--cameras", default="", metavar="NAMES",
                    help="comma-separated camera names to use (default: all cameras of the take)")
+    g.add_argument("--silhouettes-from", choices=("auto", "chroma", "plate", "take"), default="auto",
+                   help="observed silhouettes: chroma key (blue/green room), plate (background subtraction "
+                        "against the temporal median), take (the take's mask/ folder), or auto: the take's "
+                        "masks when it has them, else the chroma key (default %(default)s)")
     g.add_argument("--no-flow", action="store_true", help="do not use optical-flow correspondences")
     g.add_argument("--no-silhouettes", action="store_true", help="do not use silhouette correspondences")
     g.add_argument("--flow-weight", type=float, default=d_solver.flow_weight,
@@ -59,6 +65,8 @@ def tracking_config(args: argparse.Namespace) -> TrackConfig:
     )
     return TrackConfig(
         solver=solver,
+        cues=dataclasses.replace(CueConfig(), silhouette=dataclasses.replace(SilhouetteConfig(),
+                                                                             method=args.silhouettes_from)),
         flow_match=FlowMatchConfig(mode=args.flow_match),
         use_flow=not args.no_flow,
         use_silhouettes=not args.no_silhouettes,

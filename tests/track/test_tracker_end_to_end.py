@@ -57,3 +57,14 @@ def test_resume_continues_after_the_last_finished_frame(small_take, tmp_path):
     with pytest.raises(InputError, match="other arguments"):
         run_track(small_take.take, "builtin", out, stop=8, config=TrackConfig(prediction="previous"),
                   progress=False, exports=())
+
+
+def test_camera_subset(small_take, tmp_path):
+    from skintrack.track.tracker import TrackConfig
+
+    result = run_track(small_take.take, "builtin", tmp_path / "out", stop=4, config=TrackConfig(cameras=("02", "04")),
+                       progress=False, exports=())
+    motion = np.load(tmp_path / "out" / "motion.npz")
+    assert list(motion["camera_names"]) == ["02", "04"] and motion["pde"].shape == (4, 2)
+    assert _mpjpe_mm(tmp_path / "out", small_take.gt).max() < 50.0
+    assert len(result.frames) == 4
