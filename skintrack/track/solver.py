@@ -46,7 +46,9 @@ class SolverConfig:
     #: Raster resolution for silhouette correspondences, relative to the image.
     raster_scale: float = 0.5
     #: Stop the outer loop when the pose changes less than this (max abs over DoFs).
-    outer_tol: float = 1e-4
+    outer_tol: float = 1e-3
+    #: Stop a round's LM when an accepted step lowers the cost by less than this fraction.
+    lm_cost_rtol: float = 1e-3
     silhouette: SilhouetteMatchConfig = field(default_factory=SilhouetteMatchConfig)
 
 
@@ -145,7 +147,8 @@ def solve_frame(
             ]
             return stack(blocks, len(x), with_jacobian)
 
-        result = minimize_bounded_lm(fun, theta, lower, upper, LMConfig(max_iterations=config.inner_iterations))
+        result = minimize_bounded_lm(fun, theta, lower, upper,
+                                     LMConfig(max_iterations=config.inner_iterations, cost_rtol=config.lm_cost_rtol))
         total_iterations += result.iterations
         change = float(np.max(np.abs(result.x - theta)))
         theta = result.x
