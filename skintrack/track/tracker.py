@@ -14,6 +14,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Sequence
@@ -161,11 +162,14 @@ def track(
         decode_from = max(start, first_todo - 1)
         views_prev = views_at(ck.theta[-1]) if len(ck) else None
         with extractor_for_take(take, config.cues, camera_indices=cam_idx) as extractor:
-            for tf in take.frames(decode_from, stop):
-                t0 = time.perf_counter()
-                images = [tf.images[i] for i in cam_idx]
-                masks = None if tf.masks is None else [tf.masks[i] for i in cam_idx]
-                cues = extractor.process(tf.index, images, masks)
+
+            def cue_stream():
+                for tf in take.frames(decode_from, stop):
+                    masks = None if tf.masks is None else [tf.masks[i] for i in cam_idx]
+                    yield tf, extractor.process(tf.index, [tf.images[i] for i in cam_idx], masks)
+
+            t0 = time.perf_counter()
+            for tf, cues in _one_ahead(cue_stream()):
                 if tf.index < first_todo:
                     continue  # decoded only to start the flow from the last finished frame
                 borders = [c.border for c in cues.cameras] if config.use_silhouettes else [None] * len(cameras)
@@ -197,9 +201,29 @@ def track(
                     bar.update(1)
                 if on_frame is not None:
                     on_frame(tf.index, mean_pde, 1.0 / max(seconds, 1e-9))
+                t0 = time.perf_counter()
     if bar is not None:
         bar.close()
     return _finish(take, model, out_dir, world_from_model, ck, cameras, identity or {}, time.perf_counter() - t_begin)
+
+
+_END = object()
+
+
+def _one_ahead(iterator):
+    """Yield the items of `iterator`, computing the next one in a background thread meanwhile.
+
+    The tracker solves frame t while frame t+1 is decoded and its cues extracted (OpenCV and PyAV
+    release the GIL), so the two share the cores instead of taking turns.
+    """
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="prefetch") as pool:
+        pending = pool.submit(next, iterator, _END)
+        while True:
+            item = pending.result()
+            if item is _END:
+                return
+            pending = pool.submit(next, iterator, _END)
+            yield item
 
 
 def _valid(flow):
