@@ -1,0 +1,336 @@
+"""Tracking-failure detection and recovery.
+
+* `detect_loss` is a pure test on the run's history: the latest frame's PDE spikes against the running
+  median of the frames before it (or passes an absolute ceiling), or the number of correspondences
+  collapses against its running median.
+* `recover` re-initialises one frame from a neighbouring frame's pose by a wider search than the
+  tracker's local one: several start hypotheses (the previous pose; the previous pose with each limb
+  chain reset to the rest pose or mirrored from the other side; the whole body turned about world up by
+  +-30 degrees), screened by a low-resolution PDE, the best of them refined with `solve_frame` on
+  silhouettes only with more outer rounds; the lowest PDE wins.
+
+Mirroring copies the DoF values of the opposite chain: the DoF specs give right-side axes as the mirror
+images (pseudo-vectors) of the left ones, so equal values mean mirrored poses.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from skintrack.errors import InputError
+from skintrack.geometry import so3
+from skintrack.render.visibility import edge_adjacency
+from skintrack.track.autoinit import downsample_masks, pooled_pde, rotation_about, views_pde, world_up
+from skintrack.track.correspondence import Correspondences
+from skintrack.track.solver import SolverConfig, solve_frame
+from skintrack.track.views import render_views
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class LossConfig:
+    """When a frame counts as lost."""
+
+    #: Frames before the latest one whose median is the reference.
+    window: int = 15
+    #: Fewer earlier frames than this: only the absolute ceiling applies.
+    min_history: int = 3
+    #: PDE spike: the latest mean PDE exceeds factor x median and median + margin (percent points)...
+    pde_factor: float = 1.8
+    pde_margin: float = 4.0
+    #: ...or exceeds this ceiling whatever the history (percent).
+    pde_ceiling: float = 40.0
+    #: Correspondence collapse: the latest count falls below this fraction of the median.
+    collapse_fraction: float = 0.4
+
+    def __post_init__(self) -> None:
+        if self.window < 1 or self.min_history < 1:
+            raise InputError("window and min_history must be >= 1")
+        if self.pde_factor < 1.0 or self.pde_margin < 0.0 or self.pde_ceiling <= 0.0:
+            raise InputError("pde_factor must be >= 1, pde_margin >= 0 and pde_ceiling > 0")
+        if not 0.0 <= self.collapse_fraction < 1.0:
+            raise InputError(f"collapse_fraction must lie in [0, 1), got {self.collapse_fraction}")
+
+
+def loss_reason(pde_history: np.ndarray, n_correspondences: np.ndarray | None,
+                config: LossConfig = LossConfig()) -> str | None:
+    """Why the latest frame looks lost, or None.
+
+    Args:
+        pde_history: (F, C) float64 per-frame, per-camera PDE (percent), latest frame last; NaN where a
+            camera's observed silhouette is empty.
+        n_correspondences: (F,) or (F, C) int correspondences per frame (per camera), or None.
+    """
+    pde = np.asarray(pde_history, dtype=np.float64)
+    if pde.ndim != 2 or pde.shape[0] == 0:
+        raise InputError(f"pde_history must be (F, C) with F >= 1, got shape {pde.shape}")
+    with np.errstate(all="ignore"):
+        mean = np.array([np.nanmean(r) if np.any(np.isfinite(r)) else np.nan for r in pde])
+    latest = mean[-1]
+    if np.isfinite(latest) and latest > config.pde_ceiling:
+        return f"PDE {latest:.1f}% above the ceiling {config.pde_ceiling:.0f}%"
+    before = mean[max(0, len(mean) - 1 - config.window):-1]
+    before = before[np.isfinite(before)]
+    if len(before) >= config.min_history and np.isfinite(latest):
+        med = float(np.median(before))
+        if latest > config.pde_factor * med and latest > med + config.pde_margin:
+            return f"PDE {latest:.1f}% against a running median of {med:.1f}%"
+    if n_correspondences is not None:
+        n = np.asarray(n_correspondences, dtype=np.float64)
+        if n.ndim == 2:
+            n = n.sum(axis=1)
+        if n.ndim != 1 or n.shape[0] != pde.shape[0]:
+            raise InputError(f"n_correspondences must be (F,) or (F, C) with F = {pde.shape[0]}, got {n.shape}")
+        prev = n[max(0, len(n) - 1 - config.window):-1]
+        if len(prev) >= config.min_history:
+            med = float(np.median(prev))
+            if med > 0 and n[-1] < config.collapse_fraction * med:
+                return f"{int(n[-1])} correspondences against a running median of {med:.0f}"
+    return None
+
+
+def detect_loss(pde_history: np.ndarray, n_correspondences: np.ndarray | None,
+                config: LossConfig = LossConfig()) -> bool:
+    """True when the latest frame of the history looks lost (see `loss_reason`)."""
+    return loss_reason(pde_history, n_correspondences, config) is not None
+
+
+@dataclass(frozen=True)
+class RecoveryConfig:
+    """The hypotheses and the refinement of `recover`."""
+
+    #: First bones of the limb chains reset or mirrored (each with all its descendants): whole arms and
+    #: legs, and their distal parts from the elbow and the knee.
+    limb_roots: tuple[str, ...] = ("upperarm01.L", "upperarm01.R", "upperleg01.L", "upperleg01.R",
+                                   "lowerarm01.L", "lowerarm01.R", "lowerleg01.L", "lowerleg01.R")
+    #: Also try each chain mirrored from the other side (bone names ending .L / .R).
+    mirror: bool = True
+    #: Turns of the whole body about world up tried (degrees).
+    heading_offsets_deg: tuple[float, ...] = (-30.0, 30.0)
+    #: World up (3,), or None to derive it from the cameras.
+    up_world: tuple[float, float, float] | None = (0.0, 0.0, 1.0)
+    #: Raster scale of the screening of the starts, and how many are refined (the previous pose always).
+    screen_scale: float = 0.25
+    max_refined: int = 6
+    #: Refinement: outer rounds, raster scale, temporal-prior sigmas (radians, metres).
+    outer_iterations: int = 10
+    raster_scale: float = 0.5
+    prior_sigma_rotation: float = 1.0
+    prior_sigma_translation: float = 0.5
+    #: Raster scale at which the refined hypotheses' PDE is compared.
+    score_scale: float = 0.5
+
+    def __post_init__(self) -> None:
+        if self.max_refined < 1 or self.outer_iterations < 1:
+            raise InputError("max_refined and outer_iterations must be >= 1")
+        for name in ("screen_scale", "raster_scale", "score_scale"):
+            s = getattr(self, name)
+            if not 0.0 < s <= 1.0:
+                raise InputError(f"{name} must lie in (0, 1], got {s}")
+
+
+@dataclass(frozen=True, eq=False)
+class RecoveryCandidate:
+    """One start hypothesis.
+
+    Attributes:
+        name: "previous", "reset:<bone>", "mirror:<bone>" or "turn:<degrees>".
+        theta_start: (D,) float64 start pose.
+        screen_pde: pooled PDE (percent) of the start at `screen_scale`.
+        theta: (D,) float64 refined pose, or None when it was not refined.
+        pde: pooled PDE (percent) of the refined pose at `score_scale` (NaN when not refined).
+    """
+
+    name: str
+    theta_start: np.ndarray
+    screen_pde: float
+    theta: np.ndarray | None
+    pde: float
+
+
+@dataclass(frozen=True, eq=False)
+class RecoveryResult:
+    """The best refined hypothesis.
+
+    Attributes:
+        theta: (D,) float64 recovered pose; pde: (C,) float64 its per-camera PDE at `score_scale`.
+        hypothesis: the winning hypothesis's name; candidates: every hypothesis, refined ones first by PDE.
+    """
+
+    theta: np.ndarray
+    pde: np.ndarray
+    hypothesis: str
+    candidates: tuple[RecoveryCandidate, ...]
+
+    @property
+    def mean_pde(self) -> float:
+        return float(np.nanmean(self.pde))
+
+
+def chain_dofs(model, bone_name: str) -> np.ndarray:
+    """(K,) int64 indices of the DoFs of `bone_name` and all its descendants."""
+    names = model.bone_names
+    if bone_name not in names:
+        raise InputError(f"the model has no bone {bone_name!r}")
+    top = names.index(bone_name)
+    parents = np.asarray(model.parents)
+    inside = np.zeros(len(names), dtype=bool)
+    inside[top] = True
+    for b in range(top + 1, len(names)):  # parents[b] < b: one pass in topological order
+        inside[b] = parents[b] >= 0 and inside[parents[b]]
+    return np.array([j for j, d in enumerate(model.dofs) if inside[d.bone]], dtype=np.int64)
+
+
+def _other_side(name: str) -> str | None:
+    if name.endswith(".L"):
+        return name[:-2] + ".R"
+    if name.endswith(".R"):
+        return name[:-2] + ".L"
+    return None
+
+
+def mirrored_chain(model, theta: np.ndarray, bone_name: str) -> np.ndarray | None:
+    """theta (D,) with the chain under `bone_name` given the values of the opposite side's chain, or
+    None when the model has no matching opposite chain."""
+    other = _other_side(bone_name)
+    if other is None or other not in model.bone_names:
+        return None
+    index = {n: j for j, n in enumerate(model.dof_names)}
+    out = np.array(theta, dtype=np.float64)
+    for j in chain_dofs(model, bone_name):
+        bone, short = model.dof_names[j].rsplit(".", 1)
+        twin = _other_side(bone)
+        k = index.get(f"{twin}.{short}") if twin is not None else None
+        if k is None:
+            return None
+        out[j] = theta[k]
+    return model.clip(out)
+
+
+def turned_about_up(model, world_from_model: np.ndarray, theta: np.ndarray, angle: float,
+                    up_world: np.ndarray) -> np.ndarray | None:
+    """theta (D,) with the whole body turned by `angle` radians about world up through the root joint.
+
+    Args:
+        world_from_model: (4, 4) float64; up_world: (3,) unit world up.
+    Returns None when the root's rotational DoFs cannot express a free rotation (fewer than 3).
+    """
+    roots = np.flatnonzero(np.asarray(model.parents) < 0)
+    if len(roots) != 1:
+        return None
+    root = int(roots[0])
+    rot = np.array([j for j, d in enumerate(model.dofs) if d.bone == root and d.kind == "rot"], dtype=np.int64)
+    if len(rot) < 3:
+        return None
+    A = np.stack([model.dofs[j].axis for j in rot], axis=1)  # (3, K): omega = A theta_rot
+    if np.linalg.matrix_rank(A) < 3:
+        return None
+    theta = np.asarray(theta, dtype=np.float64)
+    P = model.rig.model_from_bone_rest[root][:3, :3]
+    omega = A @ theta[rot]
+    up_model = np.asarray(world_from_model, dtype=np.float64)[:3, :3].T @ up_world
+    Q = rotation_about(up_model, angle)
+    omega_new = so3.log(P.T @ Q @ P @ so3.exp(omega))
+    out = theta.copy()
+    out[rot] = np.linalg.lstsq(A, omega_new, rcond=None)[0]
+    return model.clip(out)
+
+
+def start_hypotheses(model, world_from_model: np.ndarray, theta_prev: np.ndarray, up_world: np.ndarray,
+                     config: RecoveryConfig = RecoveryConfig()) -> tuple[tuple[str, np.ndarray], ...]:
+    """The named start poses (D,) `recover` screens, "previous" first; a start equal to an earlier one
+    (a chain already at rest or already symmetric) is left out."""
+    theta_prev = model.clip(np.asarray(theta_prev, dtype=np.float64))
+    out = [("previous", theta_prev)]
+
+    def add(name: str, theta: np.ndarray) -> None:
+        if not any(np.allclose(theta, t, rtol=0.0, atol=1e-9) for _, t in out):
+            out.append((name, theta))
+
+    for bone in config.limb_roots:
+        if bone not in model.bone_names:
+            log.debug("no limb chain %s in the model", bone)
+            continue
+        reset = theta_prev.copy()
+        reset[chain_dofs(model, bone)] = 0.0
+        add(f"reset:{bone}", reset)
+        if config.mirror:
+            mirrored = mirrored_chain(model, theta_prev, bone)
+            if mirrored is not None:
+                add(f"mirror:{bone}", mirrored)
+    for deg in config.heading_offsets_deg:
+        turned = turned_about_up(model, world_from_model, theta_prev, np.deg2rad(deg), up_world)
+        if turned is not None:
+            add(f"turn:{deg:+g}", turned)
+    return tuple(out)
+
+
+def recover(
+    model,
+    cameras: Sequence,
+    world_from_model: np.ndarray,
+    theta_prev: np.ndarray,
+    borders: Sequence,
+    masks: Sequence[np.ndarray],
+    config: RecoveryConfig = RecoveryConfig(),
+    adjacency=None,
+) -> RecoveryResult:
+    """Re-initialise one frame's pose from a neighbouring frame's pose with a wide search.
+
+    Args:
+        model: `BodyModel`; cameras: C cameras; world_from_model: (4, 4) float64 the run's placement.
+        theta_prev: (D,) float64 the pose to start from (the last good frame's, or the lost estimate).
+        borders: C `BorderMap`s of the frame's observed silhouettes (or None for a camera).
+        masks: C (H, W) bool or uint8 observed silhouettes of the frame, full resolution.
+        adjacency: the mesh's `EdgeAdjacency` (built here when None).
+    """
+    theta_prev = np.asarray(theta_prev, dtype=np.float64)
+    if theta_prev.shape != (model.n_dofs,) or not np.all(np.isfinite(theta_prev)):
+        raise InputError(f"theta_prev must be a finite ({model.n_dofs},) pose, got shape {theta_prev.shape}")
+    if not (len(cameras) == len(borders) == len(masks)) or len(cameras) == 0:
+        raise InputError(f"need one border and one mask per camera: {len(cameras)} cameras, "
+                         f"{len(borders)} borders, {len(masks)} masks")
+    for cam, m in zip(cameras, masks):
+        if np.shape(m) != (cam.height, cam.width):
+            raise InputError(f"mask of camera {cam.name} is {np.shape(m)}, expected ({cam.height}, {cam.width})")
+    masks = [np.asarray(m) != 0 for m in masks]
+    if adjacency is None:
+        adjacency = edge_adjacency(model.rig.triangles, model.rig.vertices_rest)
+    up = world_up(cameras, config.up_world)
+    starts = start_hypotheses(model, world_from_model, theta_prev, up, config)
+    small = downsample_masks(masks, config.screen_scale)
+    screen = np.array([
+        pooled_pde(render_views(model, th, world_from_model, cameras, scale=config.screen_scale,
+                                adjacency=adjacency), small)
+        for _, th in starts
+    ])
+    order = [0] + [int(i) for i in np.argsort(screen, kind="stable") if i != 0]
+    refine = set(order[: config.max_refined])
+    solver_cfg = SolverConfig(outer_iterations=config.outer_iterations, raster_scale=config.raster_scale,
+                              prior_sigma_rotation=config.prior_sigma_rotation,
+                              prior_sigma_translation=config.prior_sigma_translation)
+    score_masks = downsample_masks(masks, config.score_scale)
+    candidates = []
+    best = None
+    for i, (name, th) in enumerate(starts):
+        if i not in refine:
+            candidates.append(RecoveryCandidate(name, th, float(screen[i]), None, float("nan")))
+            continue
+        sol = solve_frame(model, cameras, world_from_model, th, Correspondences.empty(), borders, solver_cfg,
+                          theta_prior=th, adjacency=adjacency)
+        views = render_views(model, sol.theta, world_from_model, cameras, scale=config.score_scale,
+                             adjacency=adjacency)
+        score = pooled_pde(views, score_masks)
+        candidates.append(RecoveryCandidate(name, th, float(screen[i]), sol.theta, score))
+        if best is None or score < best[0]:
+            best = (score, sol.theta, views_pde(views, score_masks), name)
+    candidates.sort(key=lambda c: (c.theta is None, c.pde if c.theta is not None else c.screen_pde))
+    _, theta, pde, name = best
+    log.info("recovery: %s wins with PDE %.1f%% (%d hypotheses, %d refined)", name, float(np.nanmean(pde)),
+             len(starts), len(refine))
+    return RecoveryResult(theta=theta, pde=pde, hypothesis=name, candidates=tuple(candidates))
