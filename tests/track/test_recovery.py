@@ -1,0 +1,169 @@
+"""Failure detection on PDE / correspondence histories, and recovery from wrong poses."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from skintrack.cues.border import BorderMap
+from skintrack.errors import InputError
+from skintrack.track.correspondence import Correspondences
+from skintrack.track.recovery import (
+    LossConfig,
+    RecoveryConfig,
+    chain_dofs,
+    detect_loss,
+    loss_reason,
+    mirrored_chain,
+    recover,
+    start_hypotheses,
+    turned_about_up,
+)
+from skintrack.track.solver import SolverConfig, solve_frame
+from skintrack.track.views import render_views
+
+UP = np.array([0.0, 0.0, 1.0])
+#: A recovered pose's mean joint error against the truth (metres), and its knee angle error (radians).
+RECOVERED_MPJPE_M = 0.01
+RECOVERED_KNEE_RAD = np.deg2rad(5.0)
+
+
+def _steady(rng, frames=20, cameras=4, level=6.0):
+    return level + rng.normal(0.0, 0.4, (frames, cameras))
+
+
+def test_steady_history_is_not_lost(rng):
+    pde = _steady(rng)
+    n = np.full((20, 4), 300) + rng.integers(-20, 20, (20, 4))
+    assert not detect_loss(pde, n)
+    assert loss_reason(pde, None) is None
+
+
+def test_pde_spike_is_lost(rng):
+    pde = _steady(rng)
+    pde[-1] = [20.0, 18.0, 7.0, 6.0]
+    assert detect_loss(pde, None)
+    assert "running median" in loss_reason(pde, None)
+    # A spike older than the latest frame is history, not a loss now.
+    assert not detect_loss(np.vstack([pde, _steady(rng, 1)]), None)
+
+
+def test_small_rise_and_short_history_are_not_lost(rng):
+    pde = _steady(rng)
+    pde[-1] = 9.0  # 9% < 1.8 x 6%: a rise, not a spike
+    assert not detect_loss(pde, None)
+    short = np.array([[5.0, 5.0], [30.0, 30.0]])
+    assert not detect_loss(short, None)  # one earlier frame: only the ceiling applies
+    assert detect_loss(np.array([[5.0, 5.0], [45.0, 50.0]]), None)
+
+
+def test_correspondence_collapse_is_lost(rng):
+    pde = _steady(rng)
+    n = np.full(20, 1200)
+    n[-1] = 300
+    assert detect_loss(pde, n)
+    assert "correspondences" in loss_reason(pde, n)
+    n[-1] = 900
+    assert not detect_loss(pde, n)
+
+
+def test_cameras_without_silhouette_are_ignored(rng):
+    pde = _steady(rng)
+    pde[:, 2] = np.nan
+    assert not detect_loss(pde, None)
+    pde[-1, :] = np.nan
+    assert not detect_loss(pde, None)
+
+
+def test_loss_bad_input():
+    with pytest.raises(InputError, match="pde_history"):
+        detect_loss(np.zeros(5), None)
+    with pytest.raises(InputError, match="n_correspondences"):
+        detect_loss(np.zeros((5, 2)), np.zeros(4))
+    with pytest.raises(InputError, match="collapse_fraction"):
+        LossConfig(collapse_fraction=1.5)
+
+
+def test_chains_and_mirroring(builtin_model, rng):
+    m = builtin_model
+    names = m.dof_names
+    leg = {names[j].rsplit(".", 1)[0] for j in chain_dofs(m, "upperleg01.L")}
+    assert leg == {"upperleg01.L", "lowerleg01.L", "foot.L", "toe1-1.L"}
+    theta = np.zeros(m.n_dofs)
+    right_arm = chain_dofs(m, "upperarm01.R")
+    theta[right_arm] = rng.uniform(-0.4, 0.4, len(right_arm))
+    theta = m.clip(theta)
+    mirrored = mirrored_chain(m, theta, "upperarm01.L")
+    J = m.pose(mirrored).joints
+    flip = np.array([-1.0, 1.0, 1.0])  # the model's x is the subject's left
+    for side in ("upperarm01", "lowerarm01", "wrist"):
+        left, right = m.bone_names.index(f"{side}.L"), m.bone_names.index(f"{side}.R")
+        np.testing.assert_allclose(J[left], J[right] * flip, atol=1e-9)
+    with pytest.raises(InputError, match="no bone"):
+        chain_dofs(m, "tail")
+    assert mirrored_chain(m, theta, "spine05") is None
+
+
+def test_turn_about_up_rotates_the_body_about_the_root(builtin_model, world_from_model, rng):
+    m = builtin_model
+    theta = m.clip(rng.normal(0.0, 0.2, m.n_dofs))
+    turned = turned_about_up(m, world_from_model, theta, np.deg2rad(30.0), UP)
+    R, t = world_from_model[:3, :3], world_from_model[:3, 3]
+    before = m.pose(theta).joints @ R.T + t
+    after = m.pose(turned).joints @ R.T + t
+    c, s = np.cos(np.deg2rad(30.0)), np.sin(np.deg2rad(30.0))
+    Q = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    np.testing.assert_allclose(after, (before - before[0]) @ Q.T + before[0], atol=1e-9)
+
+
+def test_hypotheses_skip_duplicates(builtin_model, world_from_model):
+    m = builtin_model
+    hyps = start_hypotheses(m, world_from_model, np.zeros(m.n_dofs), UP)
+    # At rest every chain is at rest and symmetric already: only the turns are new.
+    assert [n for n, _ in hyps] == ["previous", "turn:-30", "turn:+30"]
+
+
+@pytest.fixture(scope="module")
+def stuck_knee(builtin_model, world_from_model, cameras):
+    """True pose: the left thigh forward with a straight knee; estimate: that knee at its flexion limit."""
+    m = builtin_model
+    truth = np.zeros(m.n_dofs)
+    truth[m.dof_names.index("upperleg01.L.flex")] = 0.3
+    truth[m.dof_names.index("upperarm01.R.flex")] = 0.4
+    masks = [v.mask() for v in render_views(m, truth, world_from_model, cameras)]
+    knee = m.dof_names.index("lowerleg01.L.flex")
+    stuck = truth.copy()
+    stuck[knee] = m.upper[knee]
+    return truth, stuck, masks, [BorderMap.from_mask(x) for x in masks], knee
+
+
+def test_tracker_alone_stays_stuck(builtin_model, world_from_model, cameras, stuck_knee):
+    truth, stuck, _, borders, knee = stuck_knee
+    sol = solve_frame(builtin_model, cameras, world_from_model, stuck, Correspondences.empty(), borders,
+                      SolverConfig(outer_iterations=6))
+    assert abs(sol.theta[knee] - truth[knee]) > np.deg2rad(60.0)
+
+
+@pytest.mark.slow
+def test_recovery_straightens_a_stuck_knee(builtin_model, world_from_model, cameras, stuck_knee):
+    m = builtin_model
+    truth, stuck, masks, borders, knee = stuck_knee
+    result = recover(m, cameras, world_from_model, stuck, borders, masks)
+    assert abs(result.theta[knee] - truth[knee]) < RECOVERED_KNEE_RAD, np.degrees(result.theta[knee])
+    mpjpe = np.linalg.norm(m.pose(result.theta).joints - m.pose(truth).joints, axis=1).mean()
+    assert mpjpe < RECOVERED_MPJPE_M, mpjpe
+    assert result.hypothesis.startswith(("reset:upperleg01.L", "reset:lowerleg01.L", "mirror:upperleg01.L",
+                                         "mirror:lowerleg01.L"))
+    previous = next(c for c in result.candidates if c.name == "previous")
+    assert previous.theta is not None and previous.pde > result.mean_pde + 3.0
+    assert np.all(result.theta >= m.lower) and np.all(result.theta <= m.upper)
+
+
+def test_recover_bad_input(builtin_model, world_from_model, cameras, stuck_knee):
+    _, stuck, masks, borders, _ = stuck_knee
+    with pytest.raises(InputError, match="theta_prev"):
+        recover(builtin_model, cameras, world_from_model, stuck[:-1], borders, masks)
+    with pytest.raises(InputError, match="one border and one mask"):
+        recover(builtin_model, cameras, world_from_model, stuck, borders[:2], masks)
+    with pytest.raises(InputError, match="max_refined"):
+        RecoveryConfig(max_refined=0)
