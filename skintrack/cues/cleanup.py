@@ -25,7 +25,7 @@ class CleanupConfig:
     """
 
     open_radius_px: int = 1
-    close_radius_px: int = 2
+    close_radius_px: int = 0
     min_area_fraction: float = 2e-4
     min_relative_area: float = 0.02
     max_components: int = 0

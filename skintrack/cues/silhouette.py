@@ -4,6 +4,7 @@ Each camera gets a `CameraBackground` once (`prepare_background`, from sample fr
 its chroma key, its clean plate and, in a chroma room, its static matte: the border-touching regions
 that are not key colour in any sample frame (the dark studio beyond the chroma walls, rigging).
 Inside the static matte the chroma key says nothing, so there the plate decides.
+A computed mask's outline is then refined with the luminance (`skintrack.cues.refine`) and cleaned.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import numpy as np
 from skintrack.cues.background import PlateConfig, median_plate, plate_foreground
 from skintrack.cues.chroma import ChromaConfig, ChromaKey, chroma_foreground, estimate_chroma_key
 from skintrack.cues.cleanup import CleanupConfig, clean_mask
+from skintrack.cues.refine import RefineConfig, refine_outline
 from skintrack.errors import InputError
 
 Method = Literal["auto", "chroma", "plate", "take"]
@@ -32,6 +34,7 @@ class SilhouetteConfig:
             "auto": the take's masks when it has them, else the chroma key.
         chroma: chroma key thresholds.
         plate: background subtraction thresholds.
+        refine: luminance refinement of the keyed outline (chroma is half resolution in video).
         cleanup: morphological clean-up and blob removal of computed masks.
         static_matte: in chroma mode, find the static non-key regions and use the plate there.
         min_matte_samples: fewest sample frames for the static matte (and a median plate).
@@ -40,6 +43,7 @@ class SilhouetteConfig:
     method: Method = "auto"
     chroma: ChromaConfig = field(default_factory=ChromaConfig)
     plate: PlateConfig = field(default_factory=PlateConfig)
+    refine: RefineConfig = field(default_factory=RefineConfig)
     cleanup: CleanupConfig = field(default_factory=CleanupConfig)
     static_matte: bool = True
     min_matte_samples: int = 5
@@ -164,4 +168,5 @@ def silhouette(
         return np.where(given_mask > 127, 255, 0).astype(np.uint8)
     if config.method == "take":
         raise InputError("silhouette method 'take' needs masks in the take, and this frame has none")
-    return clean_mask(raw_foreground(image_bgr, background, config), config.cleanup)
+    raw = raw_foreground(image_bgr, background, config)
+    return clean_mask(refine_outline(image_bgr, raw, config.refine), config.cleanup)
