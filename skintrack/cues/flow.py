@@ -101,15 +101,28 @@ def track_pair(
         return FlowTracks(start=empty, end=empty.copy(), ok=np.zeros(0, bool))
     win = (config.window_px, config.window_px)
     criteria = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.01)
+    # LK builds image pyramids and derivatives of the whole image it is given: give it the points' box
+    # grown by the reach of the coarsest level's window.
+    h, w = gray.shape
+    reach = (config.window_px // 2 + 1) * 2**config.pyramid_levels + 8
+    finite = p0[np.all(np.isfinite(p0), axis=1)]
+    lo = np.floor(finite.min(axis=0)).astype(int) - reach if finite.size else np.zeros(2, int)
+    hi = np.ceil(finite.max(axis=0)).astype(int) + reach + 1 if finite.size else np.array([w, h])
+    x0, y0 = max(int(lo[0]), 0), max(int(lo[1]), 0)
+    x1, y1 = min(int(hi[0]), w), min(int(hi[1]), h)
+    offset = np.array([x0, y0], np.float32)
+    crop0 = np.ascontiguousarray(prev_gray[y0:y1, x0:x1])
+    crop1 = np.ascontiguousarray(gray[y0:y1, x0:x1])
     p1, st1, _ = cv2.calcOpticalFlowPyrLK(
-        prev_gray, gray, p0.reshape(-1, 1, 2), None, winSize=win, maxLevel=config.pyramid_levels, criteria=criteria
+        crop0, crop1, (p0 - offset).reshape(-1, 1, 2), None, winSize=win, maxLevel=config.pyramid_levels,
+        criteria=criteria,
     )
     p1 = p1.reshape(-1, 2)
     back, st2, _ = cv2.calcOpticalFlowPyrLK(
-        gray, prev_gray, p1.reshape(-1, 1, 2), None, winSize=win, maxLevel=config.pyramid_levels, criteria=criteria
+        crop1, crop0, p1.reshape(-1, 1, 2), None, winSize=win, maxLevel=config.pyramid_levels, criteria=criteria
     )
-    back = back.reshape(-1, 2)
-    h, w = gray.shape
+    p1 = p1 + offset
+    back = back.reshape(-1, 2) + offset
     fb = np.hypot(*(back - p0).T)
     inside = (p1[:, 0] >= -0.5) & (p1[:, 0] <= w - 0.5) & (p1[:, 1] >= -0.5) & (p1[:, 1] <= h - 0.5)
     ok = (st1.ravel() == 1) & (st2.ravel() == 1) & np.isfinite(fb) & (fb <= config.fb_max_px) & inside

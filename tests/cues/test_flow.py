@@ -88,3 +88,23 @@ def test_bad_input():
         KltConfig(window_px=4)
     empty = track_pair(np.zeros((10, 10), np.uint8), np.zeros((10, 10), np.uint8), np.zeros((0, 2)))
     assert empty.n_tracks == 0
+
+
+def test_tracking_on_the_points_box_matches_whole_image_lk(rng):
+    """Speed-up regression: LK on the points' box (grown by the coarsest window's reach) gives the tracks
+    that LK on the whole frame gives."""
+    matrix = np.array([[1.0, 0.0, 2.6], [0.0, 1.0, 1.3], [0.0, 0.0, 1.0]])
+    a, b = warped_pair(rng, matrix, size=(640, 480))
+    mask = np.zeros(a.shape, np.uint8)
+    mask[200:300, 260:340] = 255
+    start = seed_points(a, mask, np.zeros((0, 2), np.float32), 100)
+    tracks = track_pair(a, b, start)
+    cfg = KltConfig()
+    win = (cfg.window_px, cfg.window_px)
+    criteria = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.01)
+    whole, status, _ = cv2.calcOpticalFlowPyrLK(
+        a, b, start.reshape(-1, 1, 2), None, winSize=win, maxLevel=cfg.pyramid_levels, criteria=criteria
+    )
+    good = tracks.ok & (status.ravel() == 1)
+    assert np.count_nonzero(good) >= 0.9 * len(start)
+    assert np.max(np.abs(tracks.end[good] - whole.reshape(-1, 2)[good])) < 0.02
