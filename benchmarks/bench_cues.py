@@ -60,7 +60,7 @@ def main() -> None:
     cam0 = [f[0] for f in frames]
     sil_ms = per_call_ms(lambda im: silhouette(im, backgrounds[0], cfg), cam0)
     masks = [silhouette(im, backgrounds[0], cfg) for im in cam0]
-    border_ms = per_call_ms(BorderMap.from_mask, masks)
+    border_ms = per_call_ms(lambda m: BorderMap.from_mask(m, lookup_margin_px=CueConfig().lookup_margin_px), masks)
     tracker = KltTracker()
     grays = [cv2.cvtColor(im, cv2.COLOR_BGR2GRAY) for im in cam0]
     tracker.step(grays[0], masks[0])

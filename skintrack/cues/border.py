@@ -23,6 +23,18 @@ _CROSS = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
 _NEIGHBOURS = tuple((du, dv) for dv in (-1, 0, 1) for du in (-1, 0, 1))
 
 
+def _sobel_at(image: np.ndarray, vs: np.ndarray, us: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """3x3 Sobel derivatives (d/du, d/dv) of (h, w) float32 `image` at pixels (vs, us) (N,) only, as
+    (N,) float64 each; the border is replicated (as `cv2.Sobel` with BORDER_REPLICATE)."""
+    h, w = image.shape
+    um, up = np.maximum(us - 1, 0), np.minimum(us + 1, w - 1)
+    vm, vp = np.maximum(vs - 1, 0), np.minimum(vs + 1, h - 1)
+    f = image
+    gu = (f[vm, up] + 2.0 * f[vs, up] + f[vp, up]) - (f[vm, um] + 2.0 * f[vs, um] + f[vp, um])
+    gv = (f[vp, um] + 2.0 * f[vp, us] + f[vp, up]) - (f[vm, um] + 2.0 * f[vm, us] + f[vm, up])
+    return gu.astype(np.float64), gv.astype(np.float64)
+
+
 @dataclass(frozen=True, eq=False)
 class BorderMap:
     """The border of one observed silhouette.
@@ -85,8 +97,7 @@ class BorderMap:
         edge = cv2.subtract(crop, inner)
         vs, us = np.nonzero(edge)
         smooth = cv2.GaussianBlur(crop.astype(np.float32) * (1.0 / 255.0), (0, 0), normal_sigma_px, borderType=cv2.BORDER_REPLICATE)
-        gu = cv2.Sobel(smooth, cv2.CV_32F, 1, 0, ksize=3, borderType=cv2.BORDER_REPLICATE)[vs, us].astype(np.float64)
-        gv = cv2.Sobel(smooth, cv2.CV_32F, 0, 1, ksize=3, borderType=cv2.BORDER_REPLICATE)[vs, us].astype(np.float64)
+        gu, gv = _sobel_at(smooth, vs, us)
         norm = np.hypot(gu, gv)
         good = norm > 1e-6
         vs, us, gu, gv, norm = vs[good], us[good], gu[good], gv[good], norm[good]

@@ -24,7 +24,7 @@ class CleanupConfig:
             image are filled (0: none). Holes touching the image border are never filled.
     """
 
-    open_radius_px: int = 1
+    open_radius_px: int = 0
     close_radius_px: int = 0
     min_area_fraction: float = 2e-4
     min_relative_area: float = 0.02

@@ -32,7 +32,8 @@ class CueConfig:
         klt: KLT flow parameters.
         flow: compute KLT flow at all.
         normal_sigma_px: smoothing of the mask before the border normals, pixels.
-        lookup_margin_px: margin of the nearest-border map around the silhouette, pixels.
+        lookup_margin_px: margin of the nearest-border map around the silhouette, pixels (beyond it a
+            query is answered from the map's closest pixel; the tracker rejects matches beyond 40 px).
         n_workers: threads running the cameras (0: min(cameras, CPUs)).
     """
 
@@ -40,7 +41,7 @@ class CueConfig:
     klt: KltConfig = field(default_factory=KltConfig)
     flow: bool = True
     normal_sigma_px: float = 1.5
-    lookup_margin_px: int = 128
+    lookup_margin_px: int = 48
     n_workers: int = 0
 
     def __post_init__(self) -> None:

@@ -4,7 +4,7 @@ Each camera gets a `CameraBackground` once (`prepare_background`, from sample fr
 its chroma key, its clean plate and, in a chroma room, its static matte: the border-touching regions
 that are not key colour in any sample frame (the dark studio beyond the chroma walls, rigging).
 Inside the static matte the chroma key says nothing, so there the plate decides.
-A computed mask's outline is then refined with the luminance (`skintrack.cues.refine`) and cleaned.
+A computed mask is cleaned, then its outline is refined with the luminance (`skintrack.cues.refine`).
 """
 
 from __future__ import annotations
@@ -168,5 +168,6 @@ def silhouette(
         return np.where(given_mask > 127, 255, 0).astype(np.uint8)
     if config.method == "take":
         raise InputError("silhouette method 'take' needs masks in the take, and this frame has none")
-    raw = raw_foreground(image_bgr, background, config)
-    return clean_mask(refine_outline(image_bgr, raw, config.refine), config.cleanup)
+    # Refined after the clean-up, which leaves the subject's components only: the filter runs on their box.
+    cleaned = clean_mask(raw_foreground(image_bgr, background, config), config.cleanup)
+    return refine_outline(image_bgr, cleaned, config.refine)

@@ -85,3 +85,15 @@ def test_match_rejects_opposite_normals():
     n = np.array([[0.0, -1.0], [0.0, 1.0], [0.0, -1.0]])
     _, _, ok = b.match(q, n, max_distance_px=10.0, min_cos=0.7)
     assert ok.tolist() == [True, False, False]
+
+
+def test_sobel_at_points_equals_cv2_sobel(rng):
+    """Speed-up regression: normals take the Sobel derivatives at the border pixels only."""
+    from skintrack.cues.border import _sobel_at
+
+    image = rng.random((23, 31)).astype(np.float32)
+    vs, us = np.nonzero(np.ones_like(image, bool))
+    gu, gv = _sobel_at(image, vs, us)
+    ref_u = cv2.Sobel(image, cv2.CV_32F, 1, 0, ksize=3, borderType=cv2.BORDER_REPLICATE)[vs, us]
+    ref_v = cv2.Sobel(image, cv2.CV_32F, 0, 1, ksize=3, borderType=cv2.BORDER_REPLICATE)[vs, us]
+    assert np.allclose(gu, ref_u, atol=1e-5) and np.allclose(gv, ref_v, atol=1e-5)
