@@ -27,8 +27,8 @@ def add_tracking_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--no-flow", action="store_true", help="do not use optical-flow correspondences")
     g.add_argument("--no-silhouettes", action="store_true", help="do not use silhouette correspondences")
     g.add_argument("--flow-weight", type=float, default=d_solver.flow_weight,
-                   help=f"weight of flow against silhouette residuals (squared; default {d_solver.flow_weight:g}, "
-                        "as the paper)")
+                   help=f"weight of flow against silhouette residuals (on squared residuals; default "
+                        f"{d_solver.flow_weight:g}, measured best; the paper used 10 for its correspondence counts)")
     g.add_argument("--flow-match", choices=("surface", "vertex"), default=FlowMatchConfig().mode,
                    help="attach a track to the exact surface point under it, or to the nearest visible vertex "
                         "(the paper) (default %(default)s)")

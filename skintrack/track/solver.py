@@ -29,8 +29,13 @@ class SolverConfig:
     outer_iterations: int = 5
     #: LM iterations per round.
     inner_iterations: int = 6
-    #: Weight of each cue on its squared residuals (the paper weights flow x10 against silhouettes).
-    flow_weight: float = 10.0
+    #: Weight of each cue on its squared residuals. The paper weights flow x10 against silhouettes to
+    #: balance its ~100 flow against ~1000 silhouette correspondences; here a frame has ~600 flow
+    #: (2 residuals each) against ~1800 silhouette residuals, and weight 1 gives the two cues comparable
+    #: totals. Measured on the synthetic walk (chroma masks, 40 frames from the true pose):
+    #: MPJPE 3.3 mm with weight 1, 5.2 mm with 3, 8.6 mm with 10 (frames 96-136); 7.2 / 7.9 / 9.8 mm
+    #: on a fast kick (frames 46-70). `--flow-weight 10` reproduces the paper.
+    flow_weight: float = 1.0
     silhouette_weight: float = 1.0
     #: Give each camera the same total weight per cue (instead of per correspondence).
     balance_cameras: bool = True
