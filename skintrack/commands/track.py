@@ -42,6 +42,8 @@ def add_tracking_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--prediction", choices=("previous", "constant_velocity"), default=d_track.prediction,
                    help="start pose of each frame: the previous estimate (the paper) or a constant-velocity "
                         "prediction (default %(default)s)")
+    g.add_argument("--no-recovery", action="store_true",
+                   help="do not detect lost frames (PDE spike, correspondence collapse) and re-search them")
     g.add_argument("--rounds", type=int, default=d_solver.outer_iterations,
                    help="correspondence rounds per frame (default %(default)s)")
     g.add_argument("--iterations", type=int, default=d_solver.inner_iterations,
@@ -71,6 +73,7 @@ def tracking_config(args: argparse.Namespace) -> TrackConfig:
         use_flow=not args.no_flow,
         use_silhouettes=not args.no_silhouettes,
         prediction=args.prediction,
+        recovery=not args.no_recovery,
         cameras=tuple(c for c in args.cameras.split(",") if c),
     )
 
@@ -89,8 +92,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--rig", metavar="SPEC.yaml", default=None,
                    help="DoF spec YAML (default: the packaged spec for the model)")
     p.add_argument("--init", metavar="FILE", default=None,
-                   help="start placement: init.json (rest pose) or a pose .npz (theta, world_from_model); "
-                        "default: the take's init.json")
+                   help="start placement: init.json (rest pose), a pose .npz (theta, world_from_model), or 'auto' "
+                        "(find the rest-pose subject from frame START's silhouettes); default: the take's "
+                        "init.json, else auto")
     p.add_argument("-o", "--out", required=True, metavar="OUT", help="output folder")
     p.add_argument("--start", type=int, default=0, help="first frame to track (default 0)")
     p.add_argument("--stop", type=int, default=None, help="frame to stop before (default: the take's end)")

@@ -37,6 +37,7 @@ class Checkpoint:
         theta: (k, D) float64 poses; pde: (k, C) float64 percent.
         iterations: (k,) int64; cost: (k,) float64; n_flow, n_silhouette: (k, C) int64.
         seconds: (k,) float64 wall time per frame.
+        recovered: (k,) bool, the frame looked lost and the recovery search replaced its estimate.
     """
 
     fingerprint: str
@@ -48,17 +49,19 @@ class Checkpoint:
     n_flow: np.ndarray
     n_silhouette: np.ndarray
     seconds: np.ndarray
+    recovered: np.ndarray
 
     @staticmethod
     def empty(fp: str, n_dofs: int, n_cameras: int) -> "Checkpoint":
         return Checkpoint(fp, np.zeros(0, np.int64), np.zeros((0, n_dofs)), np.zeros((0, n_cameras)),
                           np.zeros(0, np.int64), np.zeros(0), np.zeros((0, n_cameras), np.int64),
-                          np.zeros((0, n_cameras), np.int64), np.zeros(0))
+                          np.zeros((0, n_cameras), np.int64), np.zeros(0), np.zeros(0, bool))
 
     def __len__(self) -> int:
         return int(self.frame_indices.shape[0])
 
-    def appended(self, frame_index: int, theta, pde, iterations, cost, n_flow, n_silhouette, seconds):
+    def appended(self, frame_index: int, theta, pde, iterations, cost, n_flow, n_silhouette, seconds,
+                 recovered: bool = False):
         """A new checkpoint with one more finished frame."""
         return Checkpoint(
             self.fingerprint,
@@ -70,13 +73,14 @@ class Checkpoint:
             np.vstack([self.n_flow, np.asarray(n_flow, dtype=np.int64)[None]]),
             np.vstack([self.n_silhouette, np.asarray(n_silhouette, dtype=np.int64)[None]]),
             np.append(self.seconds, seconds),
+            np.append(self.recovered, bool(recovered)),
         )
 
     def first(self, n: int) -> "Checkpoint":
         """The checkpoint of the first `n` finished frames."""
         return Checkpoint(self.fingerprint, self.frame_indices[:n], self.theta[:n], self.pde[:n],
                           self.iterations[:n], self.cost[:n], self.n_flow[:n], self.n_silhouette[:n],
-                          self.seconds[:n])
+                          self.seconds[:n], self.recovered[:n])
 
     def save(self, out_dir: Path) -> None:
         save_npz_atomic(
@@ -90,6 +94,7 @@ class Checkpoint:
             n_flow=self.n_flow,
             n_silhouette=self.n_silhouette,
             seconds=self.seconds,
+            recovered=self.recovered,
         )
 
 
@@ -104,7 +109,7 @@ def load_checkpoint(out_dir: Path, fp: str) -> Checkpoint | None:
     try:
         with np.load(path, allow_pickle=False) as z:
             ck = Checkpoint(str(z["fingerprint"]), z["frame_indices"], z["theta"], z["pde"], z["iterations"],
-                            z["cost"], z["n_flow"], z["n_silhouette"], z["seconds"])
+                            z["cost"], z["n_flow"], z["n_silhouette"], z["seconds"], z["recovered"])
     except (OSError, KeyError, ValueError) as e:
         raise InputError(f"unreadable checkpoint ({e}); delete it to start over", path) from None
     if ck.fingerprint != fp:

@@ -31,10 +31,20 @@ class StartPose:
 
 
 def read_start(path: str | Path | None, take, model, frame: int = 0) -> StartPose:
-    """The start pose from `path` (init.json or a pose .npz), else the take's own init.json."""
+    """The start pose from `path` (init.json, a pose .npz, or "auto"), else the take's own init.json.
+
+    "auto" (or no path and no init.json) places the rest-pose model from the silhouettes of `frame`
+    (`skintrack.track.autoinit`).
+    """
+    if (path is None and take.init is None) or (path is not None and str(path) == "auto"):
+        from skintrack.track.autoinit import auto_initialise_take
+
+        if path is None:
+            log.info("%s has no init.json: placing the subject from the silhouettes of frame %d", take.path, frame)
+        ai = auto_initialise_take(take, model, frame=frame)
+        log.info("automatic placement: PDE %.1f%% after %d candidates", ai.mean_pde, ai.candidates)
+        return StartPose(ai.world_from_model, ai.theta, "auto")
     if path is None:
-        if take.init is None:
-            raise InputError("the take has no init.json; give --init (init.json or a pose .npz)", take.path)
         return StartPose(np.asarray(take.init.world_from_model, dtype=np.float64), np.zeros(model.n_dofs),
                          str(Path(take.path) / "init.json"))
     p = require_file(path, "init file")

@@ -31,6 +31,7 @@ from skintrack.render.visibility import edge_adjacency
 from skintrack.track.checkpoint import Checkpoint, fingerprint, load_checkpoint
 from skintrack.track.correspondence import Correspondences
 from skintrack.track.matching import FlowMatchConfig, flow_correspondences
+from skintrack.track.recovery import LossConfig, RecoveryConfig, detect_loss, recover
 from skintrack.track.solver import SolverConfig, solve_frame
 from skintrack.track.views import ModelView, render_views
 
@@ -53,6 +54,10 @@ class TrackConfig:
     first_frame_rounds: int = 12
     #: Camera names to use (empty: all).
     cameras: tuple[str, ...] = ()
+    #: Detect lost frames and re-search them with wider hypotheses (`recovery.py`).
+    recovery: bool = True
+    loss: LossConfig = field(default_factory=LossConfig)
+    recovery_search: RecoveryConfig = field(default_factory=RecoveryConfig)
 
     def __post_init__(self) -> None:
         if self.prediction not in ("previous", "constant_velocity"):
@@ -189,10 +194,25 @@ def track(
                     sol = solve_frame(model, cameras, world_from_model, theta_start, flow, borders, solver_cfg,
                                       theta_prior=theta_start, adjacency=adjacency)
                 views_prev = views_at(sol.theta)
-                frame_pde = _frame_pde(views_prev, [c.mask for c in cues.cameras])
+                masks_t = [c.mask for c in cues.cameras]
+                frame_pde = _frame_pde(views_prev, masks_t)
+                recovered = False
+                if config.recovery and tf.index != start and detect_loss(
+                    np.vstack([ck.pde, frame_pde]), np.append(ck.n_silhouette.sum(1), sol.n_silhouette.sum()),
+                    config.loss,
+                ):
+                    rec = recover(model, cameras, world_from_model, sol.theta, borders, masks_t,
+                                  config.recovery_search, adjacency=adjacency)
+                    views_rec = views_at(rec.theta)
+                    pde_rec = _frame_pde(views_rec, masks_t)
+                    log.info("frame %d looked lost (PDE %.1f%%); recovery (%s): PDE %.1f%%", tf.index,
+                             np.nanmean(frame_pde), rec.hypothesis, np.nanmean(pde_rec))
+                    if np.nanmean(pde_rec) < np.nanmean(frame_pde):
+                        sol = dataclasses.replace(sol, theta=rec.theta)
+                        views_prev, frame_pde, recovered = views_rec, pde_rec, True
                 seconds = time.perf_counter() - t0
                 ck = ck.appended(tf.index, sol.theta, frame_pde, sol.iterations, sol.cost, sol.n_flow,
-                                 sol.n_silhouette, seconds)
+                                 sol.n_silhouette, seconds, recovered)
                 ck.save(out_dir)
                 mean_pde = float(np.nanmean(frame_pde)) if np.any(np.isfinite(frame_pde)) else float("nan")
                 if bar is not None:
@@ -269,6 +289,7 @@ def _finish(take, model, out_dir: Path, world_from_model, ck: Checkpoint, camera
         "seconds_tracking": float(np.sum(ck.seconds)),
         "fps_tracking": float(len(ck) / max(float(np.sum(ck.seconds)), 1e-9)),
         "pde_mean": float(np.nanmean(ck.pde)) if ck.pde.size else None,
+        "frames_recovered": int(np.sum(ck.recovered)),
         "per_frame": [
             {
                 "frame": int(ck.frame_indices[i]),
@@ -278,6 +299,7 @@ def _finish(take, model, out_dir: Path, world_from_model, ck: Checkpoint, camera
                 "pde": ck.pde[i].round(4).tolist(),
                 "n_flow": ck.n_flow[i].tolist(),
                 "n_silhouette": ck.n_silhouette[i].tolist(),
+                "recovered": bool(ck.recovered[i]),
             }
             for i in range(len(ck))
         ],
