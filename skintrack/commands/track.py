@@ -44,6 +44,9 @@ def add_tracking_options(p: argparse.ArgumentParser) -> None:
                         "prediction (default %(default)s)")
     g.add_argument("--no-recovery", action="store_true",
                    help="do not detect lost frames (PDE spike, correspondence collapse) and re-search them")
+    g.add_argument("--refine-start", type=int, default=d_track.first_frame_rounds, metavar="ROUNDS",
+                   help="silhouette rounds refining the start placement at the first frame (default %(default)s: "
+                        "take init.json as exact)")
     g.add_argument("--rounds", type=int, default=d_solver.outer_iterations,
                    help="correspondence rounds per frame (default %(default)s)")
     g.add_argument("--iterations", type=int, default=d_solver.inner_iterations,
@@ -74,6 +77,7 @@ def tracking_config(args: argparse.Namespace) -> TrackConfig:
         use_silhouettes=not args.no_silhouettes,
         prediction=args.prediction,
         recovery=not args.no_recovery,
+        first_frame_rounds=args.refine_start,
         cameras=tuple(c for c in args.cameras.split(",") if c),
     )
 

@@ -32,7 +32,7 @@ from skintrack.track.checkpoint import Checkpoint, fingerprint, load_checkpoint
 from skintrack.track.correspondence import Correspondences
 from skintrack.track.matching import FlowMatchConfig, flow_correspondences
 from skintrack.track.recovery import LossConfig, RecoveryConfig, detect_loss, recover
-from skintrack.track.solver import SolverConfig, solve_frame
+from skintrack.track.solver import FrameSolution, SolverConfig, solve_frame
 from skintrack.track.views import ModelView, render_views
 
 log = logging.getLogger(__name__)
@@ -50,8 +50,12 @@ class TrackConfig:
     use_silhouettes: bool = True
     #: Start pose of each frame: "previous" (theta(t-1), the paper) or "constant_velocity".
     prediction: str = "constant_velocity"
-    #: Outer rounds for the first frame (silhouettes only, from the initial placement).
-    first_frame_rounds: int = 12
+    #: Outer rounds for the first frame (silhouettes only, from the initial placement); 0 takes the
+    #: start pose as it is. The default trusts init.json (it states the pose at frame 0): refining it
+    #: against silhouettes that miss a part of the body (dark shoes keyed out on the sample cartwheel
+    #: take) turned the exact placement by 30 degrees (35 mm MPJPE at frame 0, against 0.0 unrefined).
+    #: Automatic placement refines on its own.
+    first_frame_rounds: int = 0
     #: Camera names to use (empty: all).
     cameras: tuple[str, ...] = ()
     #: Detect lost frames and re-search them with wider hypotheses (`recovery.py`).
@@ -178,7 +182,11 @@ def track(
                 if tf.index < first_todo:
                     continue  # decoded only to start the flow from the last finished frame
                 borders = [c.border for c in cues.cameras] if config.use_silhouettes else [None] * len(cameras)
-                if tf.index == start:
+                if tf.index == start and config.first_frame_rounds == 0:
+                    sol = FrameSolution(theta=theta0.copy(), cost=0.0, iterations=0, rounds=0,
+                                        n_flow=np.zeros(len(cameras), np.int64),
+                                        n_silhouette=np.zeros(len(cameras), np.int64))
+                elif tf.index == start:
                     first = dataclasses.replace(
                         solver_cfg, outer_iterations=config.first_frame_rounds, prior_sigma_rotation=1.0,
                     )
