@@ -42,6 +42,9 @@ def add_tracking_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--prediction", choices=("previous", "constant_velocity"), default=d_track.prediction,
                    help="start pose of each frame: the previous estimate (the paper) or a constant-velocity "
                         "prediction (default %(default)s)")
+    g.add_argument("--floor", type=float, default=None, metavar="Z",
+                   help="height of the studio floor along world +Z in metres: the floor hides the parts of the "
+                        "model below it (use where the subject's feet sink into a rendered floor; default: no floor)")
     g.add_argument("--no-recovery", action="store_true",
                    help="do not detect lost frames (PDE spike, correspondence collapse) and re-search them")
     g.add_argument("--refine-start", type=int, default=d_track.first_frame_rounds, metavar="ROUNDS",
@@ -78,6 +81,7 @@ def tracking_config(args: argparse.Namespace) -> TrackConfig:
         prediction=args.prediction,
         recovery=not args.no_recovery,
         first_frame_rounds=args.refine_start,
+        floor_height=args.floor,
         cameras=tuple(c for c in args.cameras.split(",") if c),
     )
 

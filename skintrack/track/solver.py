@@ -112,6 +112,7 @@ def solve_frame(
     config: SolverConfig = SolverConfig(),
     theta_prior: np.ndarray | None = None,
     adjacency=None,
+    floor=None,
 ) -> FrameSolution:
     """Estimate the pose for one frame.
 
@@ -122,6 +123,7 @@ def solve_frame(
         borders: per camera the observed `BorderMap` (or None).
         theta_prior: (D,) pose the temporal prior pulls towards (default theta_start).
         adjacency: the mesh's `EdgeAdjacency` for contour extraction (built here when None).
+        floor: a `FloorOccluder` hiding the model behind the studio floor, or None.
     """
     lower, upper = model.lower, model.upper
     theta = np.clip(np.asarray(theta_start, dtype=np.float64), lower, upper)
@@ -135,7 +137,7 @@ def solve_frame(
     rounds = 0
     for rounds in range(1, config.outer_iterations + 1):
         views = render_views(model, theta, world_from_model, cameras, scale=config.raster_scale,
-                             adjacency=adjacency)
+                             adjacency=adjacency, floor=floor)
         sil = silhouette_correspondences(views, borders, config.silhouette)
         if rounds == 2 and len(flow) > 0:
             norms = _residual_norms(model, theta, world_from_model, cameras, flow)

@@ -28,6 +28,7 @@ from skintrack.errors import InputError
 from skintrack.evaluate.silhouette import pde as pde_percent
 from skintrack.io_utils import save_npz_atomic, write_json_atomic
 from skintrack.render.visibility import edge_adjacency
+from skintrack.track.floor import FloorOccluder
 from skintrack.track.checkpoint import Checkpoint, fingerprint, load_checkpoint
 from skintrack.track.correspondence import Correspondences
 from skintrack.track.matching import FlowMatchConfig, flow_correspondences
@@ -58,6 +59,9 @@ class TrackConfig:
     first_frame_rounds: int = 0
     #: Camera names to use (empty: all).
     cameras: tuple[str, ...] = ()
+    #: Height of the studio floor along world +Z (metres): the floor hides what of the model is below
+    #: it (`floor.py`); None: no floor.
+    floor_height: float | None = None
     #: Detect lost frames and re-search them with wider hypotheses (`recovery.py`).
     recovery: bool = True
     loss: LossConfig = field(default_factory=LossConfig)
@@ -164,8 +168,10 @@ def track(
 
         bar = tqdm(total=stop - start, initial=len(ck), unit="frame", desc="track", dynamic_ncols=True)
 
+    floor = None if config.floor_height is None else FloorOccluder(cameras, config.floor_height)
+
     def views_at(theta, scale=1.0):
-        return render_views(model, theta, world_from_model, cameras, scale=scale, adjacency=adjacency)
+        return render_views(model, theta, world_from_model, cameras, scale=scale, adjacency=adjacency, floor=floor)
 
     if first_todo < stop:
         decode_from = max(start, first_todo - 1)
@@ -192,7 +198,7 @@ def track(
                     )
                     sol = solve_frame(model, cameras, world_from_model, theta0, Correspondences.empty(),
                                       [c.border for c in cues.cameras], first, theta_prior=theta0,
-                                      adjacency=adjacency)
+                                      adjacency=adjacency, floor=floor)
                 else:
                     flow = Correspondences.empty()
                     if config.use_flow:
@@ -200,7 +206,7 @@ def track(
                                                     config.flow_match)
                     theta_start = _predict(ck, config.prediction, lower, upper)
                     sol = solve_frame(model, cameras, world_from_model, theta_start, flow, borders, solver_cfg,
-                                      theta_prior=theta_start, adjacency=adjacency)
+                                      theta_prior=theta_start, adjacency=adjacency, floor=floor)
                 views_prev = views_at(sol.theta)
                 masks_t = [c.mask for c in cues.cameras]
                 frame_pde = _frame_pde(views_prev, masks_t)

@@ -66,28 +66,42 @@ def project_vertices(vertices_world: np.ndarray, camera) -> np.ndarray:
 
 def render_view(
     vertices_world: np.ndarray, triangles: np.ndarray, camera, scale: float = 1.0,
-    adjacency: EdgeAdjacency | None = None,
+    adjacency: EdgeAdjacency | None = None, floor_depth: np.ndarray | None = None,
 ) -> ModelView:
     """Rasterise the posed mesh (V, 3) world in one camera at `scale` x its resolution.
 
     `adjacency` is the mesh's `edge_adjacency(triangles, vertices_rest)`, built once per model.
+    `floor_depth` (h, w) float32 (see `floor.py`): model pixels and vertices behind the floor are hidden.
     """
     verts_px = project_vertices(vertices_world, camera)
     w = max(1, int(round(camera.width * scale)))
     h = max(1, int(round(camera.height * scale)))
     scaled = scale_pixels(verts_px, scale)
     raster = rasterize(scaled, triangles, w, h)
+    if floor_depth is not None:
+        hidden = raster.depth > floor_depth
+        if np.any(hidden):
+            raster = Raster(depth=np.where(hidden, np.float32(np.inf), raster.depth),
+                            tri_id=np.where(hidden, np.int32(-1), raster.tri_id),
+                            bary=np.where(hidden[..., None], np.float32(0.0), raster.bary))
     visible = visible_vertices(scaled, raster)
+    if floor_depth is not None:
+        col = np.clip(np.rint(scaled[:, 0]).astype(np.int64), 0, w - 1)
+        row = np.clip(np.rint(scaled[:, 1]).astype(np.int64), 0, h - 1)
+        visible &= scaled[:, 2] <= floor_depth[row, col] + 0.01
     contour = contour_vertices(scaled, triangles, raster, visible, adjacency=adjacency)
     return ModelView(verts_px=verts_px, raster=raster, scale=scale, visible=visible, contour=contour)
 
 
 def render_views(
     model, theta: np.ndarray, world_from_model: np.ndarray, cameras: Sequence, scale: float = 1.0,
-    adjacency: EdgeAdjacency | None = None,
+    adjacency: EdgeAdjacency | None = None, floor=None,
 ) -> tuple[ModelView, ...]:
-    """Pose `model` at theta (D,) and render it in every camera."""
+    """Pose `model` at theta (D,) and render it in every camera (`floor`: a `FloorOccluder` or None)."""
     verts_model = model.pose(theta).vertices
     verts_world = verts_model @ world_from_model[:3, :3].T + world_from_model[:3, 3]
     tris = model.rig.triangles
-    return tuple(render_view(verts_world, tris, cam, scale, adjacency) for cam in cameras)
+    return tuple(
+        render_view(verts_world, tris, cam, scale, adjacency, None if floor is None else floor.depth(c, scale))
+        for c, cam in enumerate(cameras)
+    )
