@@ -46,6 +46,11 @@ class SilhouetteMatchConfig:
     symmetric: bool = True
     #: Keep at most this many observed-border matches per camera (uniformly subsampled).
     max_reverse_per_camera: int = 150
+    #: Move observed border pixels this far (pixels) along their outward normal: a border pixel's
+    #: centre lies about half a pixel inside the silhouette's true outline. Measured from the true
+    #: pose: synthetic walk frames 40-70 MPJPE 4.0 mm (worst frame 8.3) with 0.5 against 4.6 (17.7)
+    #: with 0; sample walk_131_01 rest frames 0-12: 2.9 against 3.8 mm.
+    border_offset_px: float = 0.5
     #: Point-to-line residuals along the observed normal (default) instead of point-to-point (the
     #: paper). Measured on a fast kick of the synthetic walk (frames 46-62 from the true pose):
     #: MPJPE 5.0 mm point-to-line against 24.5 mm point-to-point.
@@ -170,7 +175,7 @@ def silhouette_correspondences(
         ok = found & agree & (dist <= config.max_distance_px)
         vids.append(ids[ok])
         cams.append(np.full(int(ok.sum()), c, np.int64))
-        targets.append(border.points[idx_safe[ok]])
+        targets.append(border.points[idx_safe[ok]] + config.border_offset_px * n_obs[ok])
         normals.append(n_obs[ok])
         if config.symmetric:
             pts = border.points
@@ -182,7 +187,7 @@ def silhouette_correspondences(
             ok2 = (d2 <= config.max_distance_px) & agree2
             vids.append(ids[j[ok2]])
             cams.append(np.full(int(ok2.sum()), c, np.int64))
-            targets.append(pts[sub[ok2]])
+            targets.append(pts[sub[ok2]] + config.border_offset_px * border.normals[sub[ok2]])
             normals.append(border.normals[sub[ok2]])
     if not cams:
         return Correspondences.empty(config.point_to_line)
