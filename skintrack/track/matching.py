@@ -47,11 +47,11 @@ class SilhouetteMatchConfig:
     #: Keep at most this many observed-border matches per camera (uniformly subsampled).
     max_reverse_per_camera: int = 150
     #: Move observed border pixels this far (pixels) along their outward normal (a border pixel's
-    #: centre lies about half a pixel inside the silhouette's true outline). Measured from the true
-    #: pose, 0.5 against 0: walk8 frames 40-70 MPJPE 4.0 against 4.6 mm, sample walk_131_01 rest
-    #: frames 2.9 against 3.8 mm, but the benchmark's walk take frames 0-63 5.7 against 3.2 mm; so
-    #: the default stays 0 until a longer measurement decides.
-    border_offset_px: float = 0.0
+    #: centre lies about half a pixel inside the silhouette's true outline). Measured, 0.5 against 0:
+    #: the whole 8 s synthetic walk (194 frames) MPJPE 4.5 against 8.7 mm, PDE 3.29 against 4.51 %;
+    #: the 8 s hop 5.6 against 5.5 mm; sample walk_131_01 rest frames 2.9 against 3.8 mm; but the
+    #: benchmark's 2 s walk take 7.1 against 3.6 mm. 0.5 wins on the longer takes.
+    border_offset_px: float = 0.5
     #: Point-to-line residuals along the observed normal (default) instead of point-to-point (the
     #: paper). Measured on a fast kick of the synthetic walk (frames 46-62 from the true pose):
     #: MPJPE 5.0 mm point-to-line against 24.5 mm point-to-point.
