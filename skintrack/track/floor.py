@@ -16,6 +16,8 @@ from typing import Sequence
 
 import numpy as np
 
+from skintrack.track.views import from_raster_px
+
 
 class FloorOccluder:
     """Per-camera floor depth maps, computed once per (camera, scale) and cached.
@@ -42,12 +44,12 @@ class FloorOccluder:
 def floor_depth(camera, height: float, up: np.ndarray, scale: float = 1.0) -> np.ndarray:
     """(h, w) float32 depth z_cam where each pixel's ray meets the floor plane (+inf if it does not).
 
-    Pixel centres of the raster at `scale` map to full-resolution pixels by u = (u' + 0.5) / scale - 0.5.
+    Pixel centres of the raster at `scale` map to full-resolution pixels by `views.from_raster_px`.
     """
     w = max(1, int(round(camera.width * scale)))
     h = max(1, int(round(camera.height * scale)))
-    uu, vv = np.meshgrid((np.arange(w) + 0.5) / scale - 0.5, (np.arange(h) + 0.5) / scale - 0.5)
-    uv = np.column_stack([uu.ravel(), vv.ravel()])
+    uu, vv = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
+    uv = from_raster_px(np.column_stack([uu.ravel(), vv.ravel()]), scale)
     rays = camera.rays_world(uv)
     centre = camera.center_world
     denom = rays @ up

@@ -80,14 +80,15 @@ def flow_correspondences(
     Args:
         views_prev: one `ModelView` per camera at theta(t-1).
         triangles: (T, 3) int64 mesh triangles.
-        tracks: per camera an object with `start` and `end` (N, 2) pixel arrays (y(t-1), y(t)), or None.
+        tracks: per camera (start, end), two (N, 2) pixel arrays (y(t-1), y(t)), e.g.
+            `FlowTracks.valid()`, or None.
     """
     vids, barys, cams, targets = [], [], [], []
     for c, (view, tr) in enumerate(zip(views_prev, tracks)):
-        if tr is None or len(tr.start) == 0:
+        if tr is None or len(tr[0]) == 0:
             continue
-        start = np.asarray(tr.start, dtype=np.float64)
-        end = np.asarray(tr.end, dtype=np.float64)
+        start = np.asarray(tr[0], dtype=np.float64)
+        end = np.asarray(tr[1], dtype=np.float64)
         rpx = to_raster_px(start, view.scale)
         h, w = view.raster.tri_id.shape
         col = np.rint(rpx[:, 0]).astype(np.int64)

@@ -91,13 +91,16 @@ def _residual_norms(model, theta, world_from_model, cameras, corr: Correspondenc
     return np.linalg.norm(r.reshape(len(corr), -1), axis=1)
 
 
-def _weighted(model, theta, world_from_model, cameras, corr, cue_weight, config: SolverConfig):
+def _weighted(model, theta, world_from_model, cameras, corr, cue_weight, config: SolverConfig,
+              norms: np.ndarray | None = None):
+    """`corr` with cue, camera-balance and robust weights; `norms` (N,): its residual norms if known."""
     if len(corr) == 0:
         return corr
     w = np.full(len(corr), np.sqrt(cue_weight))
     if config.balance_cameras:
         w *= _camera_balance(corr.camera_ids, len(cameras))
-    norms = _residual_norms(model, theta, world_from_model, cameras, corr)
+    if norms is None:
+        norms = _residual_norms(model, theta, world_from_model, cameras, corr)
     w *= robust_sqrt_weights(norms, config.robust_loss, config.robust_scale_px)
     return corr.with_weights(w)
 
@@ -139,11 +142,13 @@ def solve_frame(
         views = render_views(model, theta, world_from_model, cameras, scale=config.raster_scale,
                              adjacency=adjacency, floor=floor)
         sil = silhouette_correspondences(views, borders, config.silhouette)
+        flow_norms = None
         if rounds == 2 and len(flow) > 0:
             norms = _residual_norms(model, theta, world_from_model, cameras, flow)
             limit = max(config.flow_outlier_factor * float(np.median(norms)), config.flow_outlier_floor_px)
-            flow = flow.subset(norms <= limit)
-        flow_w = _weighted(model, theta, world_from_model, cameras, flow, config.flow_weight, config)
+            keep = norms <= limit
+            flow, flow_norms = flow.subset(keep), norms[keep]
+        flow_w = _weighted(model, theta, world_from_model, cameras, flow, config.flow_weight, config, flow_norms)
         sil_w = _weighted(model, theta, world_from_model, cameras, sil, config.silhouette_weight, config)
 
         def fun(x, with_jacobian, flow_w=flow_w, sil_w=sil_w):

@@ -28,9 +28,9 @@ from skintrack.errors import InputError
 from skintrack.evaluate.silhouette import pde as pde_percent
 from skintrack.io_utils import save_npz_atomic, write_json_atomic
 from skintrack.render.visibility import edge_adjacency
-from skintrack.track.floor import FloorOccluder
 from skintrack.track.checkpoint import Checkpoint, fingerprint, load_checkpoint
 from skintrack.track.correspondence import Correspondences
+from skintrack.track.floor import FloorOccluder
 from skintrack.track.matching import FlowMatchConfig, flow_correspondences
 from skintrack.track.recovery import LossConfig, RecoveryConfig, detect_loss, recover
 from skintrack.track.solver import FrameSolution, SolverConfig, solve_frame
@@ -261,17 +261,8 @@ def _one_ahead(iterator):
 
 
 def _valid(flow):
-    """The accepted tracks of a camera's `FlowTracks` (or None)."""
-    if flow is None:
-        return None
-    start, end = flow.valid()
-    return _Tracks(start, end)
-
-
-@dataclass(frozen=True, eq=False)
-class _Tracks:
-    start: np.ndarray
-    end: np.ndarray
+    """(start, end) of the accepted tracks of a camera's `FlowTracks`, or None without flow."""
+    return None if flow is None else flow.valid()
 
 
 def _finish(take, model, out_dir: Path, world_from_model, ck: Checkpoint, cameras, identity: dict,

@@ -8,7 +8,6 @@ from skintrack.track.correspondence import Correspondences
 from skintrack.track.matching import FlowMatchConfig, flow_correspondences, silhouette_correspondences
 from skintrack.track.residuals import model_points_and_jacobian
 from skintrack.track.solver import SolverConfig, solve_frame
-from skintrack.track.tracker import _Tracks
 from skintrack.track.views import render_views
 from tests.track.conftest import is_rotation_dof
 
@@ -29,7 +28,7 @@ def test_flow_tracks_attach_to_the_surface_point_under_them(builtin_model, camer
         rows, cols = np.nonzero(v.mask())
         pick = rng.choice(len(rows), 200, replace=False)
         start = np.column_stack([cols[pick], rows[pick]]).astype(np.float64) + rng.uniform(-0.4, 0.4, (200, 2))
-        tracks.append(_Tracks(start, start + 1.0))
+        tracks.append((start, start + 1.0))
     corr = flow_correspondences(views, m.rig.triangles, tracks, FlowMatchConfig(mode=mode))
     assert len(corr) > 300
     pts, _ = model_points_and_jacobian(m, theta, corr)
