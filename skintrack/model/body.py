@@ -198,6 +198,23 @@ class BodyModel:
         verts = skinning.skin_vertices(S.reshape((-1,) + S.shape[-3:]), r.skin_bones, r.skin_weights, r.vertices_rest)
         return Pose(vertices=verts.reshape(theta.shape[:-1] + verts.shape[-2:]), model_from_bone=model_from_bone)
 
+    def vertices(self, theta: np.ndarray, vertex_ids: np.ndarray) -> np.ndarray:
+        """Posed vertices of chosen vertices at one pose: theta (D,), vertex_ids (N,) int -> (N, 3) float64, model frame."""
+        theta = self._check_theta(theta)
+        if theta.ndim != 1:
+            raise ValueError(f"theta must have shape (D,), got {theta.shape}")
+        ids = self._check_ids(vertex_ids)
+        model_from_bone, _ = self.bone_transforms(theta)
+        r = self.rig
+        S = self._skin_from_rest(model_from_bone)[None]
+        return skinning.skin_vertices(S, r.skin_bones[ids], r.skin_weights[ids], r.vertices_rest[ids])[0]
+
+    def _check_ids(self, vertex_ids: np.ndarray) -> np.ndarray:
+        ids = np.asarray(vertex_ids, dtype=np.int64).reshape(-1)
+        if len(ids) and (ids.min() < 0 or ids.max() >= self.n_vertices):
+            raise ValueError(f"vertex_ids must lie in 0..{self.n_vertices - 1}")
+        return ids
+
     def _dof_world_axes(self, model_from_bone: np.ndarray, omega: np.ndarray) -> np.ndarray:
         """(D, 3) model-frame DoF axes at one pose: u_r for rotations, R_model_from_parent e_t for translations."""
         c = self._consts
@@ -221,9 +238,7 @@ class BodyModel:
         theta = self._check_theta(theta)
         if theta.ndim != 1:
             raise ValueError(f"theta must have shape (D,), got {theta.shape}")
-        ids = np.asarray(vertex_ids, dtype=np.int64).reshape(-1)
-        if len(ids) and (ids.min() < 0 or ids.max() >= self.n_vertices):
-            raise ValueError(f"vertex_ids must lie in 0..{self.n_vertices - 1}")
+        ids = self._check_ids(vertex_ids)
         model_from_bone, omega = self.bone_transforms(theta)
         c = self._consts
         r = self.rig

@@ -16,6 +16,21 @@ import numpy as np
 from skintrack.track.correspondence import Correspondences
 
 
+def model_points(model, theta: np.ndarray, corr: Correspondences) -> np.ndarray:
+    """Skinned model points of `corr`: (N, 3) float64, model frame (no Jacobian)."""
+    unique, inverse = corr.unique_vertices
+    verts = model.vertices(theta, unique)
+    return _blend(verts, inverse, corr)
+
+
+def _blend(verts: np.ndarray, inverse: np.ndarray, corr: Correspondences) -> np.ndarray:
+    """Points of `corr` from its unique vertices' positions (U, 3) (barycentric blend on the surface)."""
+    if corr.at_vertex:
+        return verts[inverse[:, 0]]
+    b = corr.bary
+    return b[:, 0:1] * verts[inverse[:, 0]] + b[:, 1:2] * verts[inverse[:, 1]] + b[:, 2:3] * verts[inverse[:, 2]]
+
+
 def model_points_and_jacobian(model, theta: np.ndarray, corr: Correspondences) -> tuple[np.ndarray, np.ndarray]:
     """Skinned model points of `corr` and their Jacobian, model frame.
 
@@ -27,7 +42,7 @@ def model_points_and_jacobian(model, theta: np.ndarray, corr: Correspondences) -
     if corr.at_vertex:
         return verts[inverse[:, 0]], jac_v[inverse[:, 0]]
     b = corr.bary
-    points = b[:, 0:1] * verts[inverse[:, 0]] + b[:, 1:2] * verts[inverse[:, 1]] + b[:, 2:3] * verts[inverse[:, 2]]
+    points = _blend(verts, inverse, corr)
     jac = (b[:, 0, None, None] * jac_v[inverse[:, 0]] + b[:, 1, None, None] * jac_v[inverse[:, 1]]
            + b[:, 2, None, None] * jac_v[inverse[:, 2]])
     return points, jac
@@ -56,14 +71,22 @@ def projection_residuals(
     d = len(theta)
     if n == 0:
         return np.zeros(0), (np.zeros((0, d)) if with_jacobian else None)
-    points_model, jac_model = model_points_and_jacobian(model, theta, corr)
+    if with_jacobian:
+        points_model, jac_model = model_points_and_jacobian(model, theta, corr)
+    else:
+        points_model, jac_model = model_points(model, theta, corr), None
     R = world_from_model[:3, :3]
     points_world = points_model @ R.T + world_from_model[:3, 3]
     r = np.zeros((n, p))
     J = np.zeros((n, p, d)) if with_jacobian else None
     for c in np.unique(corr.camera_ids):
         sel = np.flatnonzero(corr.camera_ids == c)
-        uv, juv, z = cameras[c].project_with_jacobian(points_world[sel])
+        if with_jacobian:
+            uv, juv, z = cameras[c].project_with_jacobian(points_world[sel])
+        else:
+            cam_from_world = cameras[c].cam_from_world
+            z = points_world[sel] @ cam_from_world[2, :3] + cam_from_world[2, 3]
+            uv = cameras[c].project(points_world[sel])
         w = corr.weights[sel] * (z > 1e-6)
         err = uv - corr.targets_px[sel]
         if corr.normals_px is not None:

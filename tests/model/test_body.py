@@ -113,6 +113,17 @@ def test_batched_pose_equals_per_frame(synth_model):
         np.testing.assert_allclose(batch.model_from_bone[f], single.model_from_bone, atol=1e-12)
 
 
+def test_vertex_subset_equals_whole_mesh_pose(synth_model):
+    rng = np.random.default_rng(4)
+    theta = rng.uniform(-1, 1, size=synth_model.n_dofs)
+    ids = rng.integers(0, synth_model.n_vertices, size=7)
+    whole = synth_model.pose(theta).vertices
+    np.testing.assert_allclose(synth_model.vertices(theta, ids), whole[ids], atol=1e-12)
+    np.testing.assert_allclose(synth_model.vertices_and_jacobian(theta, ids)[0], whole[ids], atol=1e-12)
+    with pytest.raises(ValueError):
+        synth_model.vertices(theta, [synth_model.n_vertices])
+
+
 def test_kernels_match_references(synth_model):
     rng = np.random.default_rng(5)
     theta = rng.uniform(-1, 1, synth_model.n_dofs)
