@@ -204,10 +204,24 @@ class BodyModel:
         if theta.ndim != 1:
             raise ValueError(f"theta must have shape (D,), got {theta.shape}")
         ids = self._check_ids(vertex_ids)
-        model_from_bone, _ = self.bone_transforms(theta)
+        S, _, _ = self._posed(theta)
         r = self.rig
-        S = self._skin_from_rest(model_from_bone)[None]
-        return skinning.skin_vertices(S, r.skin_bones[ids], r.skin_weights[ids], r.vertices_rest[ids])[0]
+        return skinning.skin_vertices(S[None], r.skin_bones[ids], r.skin_weights[ids], r.vertices_rest[ids])[0]
+
+    def _posed(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(skin_from_rest (B, 3, 4), DoF axes (D, 3), bone heads (B, 3)) at theta (D,), model frame.
+
+        The last pose's are kept: a solver evaluates points, then their Jacobian, at the same theta.
+        """
+        key = theta.tobytes()
+        last = self.__dict__.get("_last_posed")
+        if last is not None and last[0] == key:
+            return last[1]
+        model_from_bone, omega = self.bone_transforms(theta)
+        value = (self._skin_from_rest(model_from_bone), self._dof_world_axes(model_from_bone, omega),
+                 model_from_bone[:, :3, 3].copy())
+        self.__dict__["_last_posed"] = (key, value)
+        return value
 
     def _check_ids(self, vertex_ids: np.ndarray) -> np.ndarray:
         ids = np.asarray(vertex_ids, dtype=np.int64).reshape(-1)
@@ -253,6 +267,29 @@ class BodyModel:
             self._dof_world_axes(model_from_bone, omega),
             model_from_bone[:, :3, 3],
         )
+
+    def row_jacobian(self, theta: np.ndarray, vertex_ids: np.ndarray, bary: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """J[n, p] = rows[n, p] . d x_n / d theta for surface points x_n = sum_m bary[n, m] v_{vertex_ids[n, m]}.
+
+        What a residual on posed points needs (rows = d residual / d point), without the (N, 3, D)
+        point Jacobian of `vertices_and_jacobian`.
+
+        Args:
+            theta: (D,) float64; vertex_ids: (N, M) int; bary: (N, M) float64;
+            rows: (N, P, 3) float64, model frame.
+        Returns:
+            (N, P, D) float64.
+        """
+        theta = self._check_theta(theta)
+        if theta.ndim != 1:
+            raise ValueError(f"theta must have shape (D,), got {theta.shape}")
+        ids = np.asarray(vertex_ids, dtype=np.int64)
+        self._check_ids(ids)
+        skin_from_rest, axes, heads = self._posed(theta)
+        c = self._consts
+        r = self.rig
+        return skinning.row_jacobian(skin_from_rest, r.skin_bones, r.skin_weights, r.vertices_rest, r.parents,
+                                     c.dof_bone, c.dof_is_rot, axes, heads, ids, bary, rows)
 
     def joints_and_jacobian(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Bone heads and their Jacobian at one pose: theta (D,) -> (joints (B, 3), J (B, 3, D)), model frame."""

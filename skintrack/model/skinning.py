@@ -171,3 +171,111 @@ def skin_vertices_and_jacobian_reference(skin_from_rest, bones, weights, vertice
         (S[:, dof_bone, None] * axis_world[None]).transpose(0, 2, 1),
     )
     return vertices, J
+
+
+@numba.njit(cache=True)
+def _row_jacobian(skin_from_rest, bones, weights, vertices_rest, parents, dof_bone, dof_is_rot, axis_world, heads,
+                  vertex_ids, bary, rows, out):
+    N, M = vertex_ids.shape
+    K = bones.shape[1]
+    B = parents.shape[0]
+    D = dof_bone.shape[0]
+    P = rows.shape[1]
+    acc = np.zeros((B, 3))
+    mass = np.zeros(B)
+    for n in range(N):
+        acc[:, :] = 0.0
+        mass[:] = 0.0
+        for m in range(M):
+            beta = bary[n, m]
+            if beta == 0.0:
+                continue
+            i = vertex_ids[n, m]
+            x = vertices_rest[i, 0]
+            y = vertices_rest[i, 1]
+            z = vertices_rest[i, 2]
+            for k in range(K):
+                w = beta * weights[i, k]
+                if w == 0.0:
+                    continue
+                c = bones[i, k]
+                S = skin_from_rest[c]
+                vx = S[0, 0] * x + S[0, 1] * y + S[0, 2] * z + S[0, 3]
+                vy = S[1, 0] * x + S[1, 1] * y + S[1, 2] * z + S[1, 3]
+                vz = S[2, 0] * x + S[2, 1] * y + S[2, 2] * z + S[2, 3]
+                b = c
+                while b >= 0:  # every bone on the chain from c to the root moves this influence
+                    acc[b, 0] += w * vx
+                    acc[b, 1] += w * vy
+                    acc[b, 2] += w * vz
+                    mass[b] += w
+                    b = parents[b]
+        for j in range(D):
+            b = dof_bone[j]
+            if mass[b] == 0.0:
+                continue
+            ax = axis_world[j, 0]
+            ay = axis_world[j, 1]
+            az = axis_world[j, 2]
+            if dof_is_rot[j]:
+                dx = acc[b, 0] - mass[b] * heads[b, 0]
+                dy = acc[b, 1] - mass[b] * heads[b, 1]
+                dz = acc[b, 2] - mass[b] * heads[b, 2]
+                cx = ay * dz - az * dy
+                cy = az * dx - ax * dz
+                cz = ax * dy - ay * dx
+            else:
+                cx = mass[b] * ax
+                cy = mass[b] * ay
+                cz = mass[b] * az
+            for p in range(P):
+                out[n, p, j] = rows[n, p, 0] * cx + rows[n, p, 1] * cy + rows[n, p, 2] * cz
+
+
+def row_jacobian(
+    skin_from_rest: np.ndarray,
+    bones: np.ndarray,
+    weights: np.ndarray,
+    vertices_rest: np.ndarray,
+    parents: np.ndarray,
+    dof_bone: np.ndarray,
+    dof_is_rot: np.ndarray,
+    axis_world: np.ndarray,
+    heads: np.ndarray,
+    vertex_ids: np.ndarray,
+    bary: np.ndarray,
+    rows: np.ndarray,
+) -> np.ndarray:
+    """Jacobian of scalar functions of surface points, contracted inside the kernel (numba).
+
+    For N surface points x_n = sum_m bary[n, m] v_{vertex_ids[n, m]} and P row vectors per point,
+    returns J[n, p, :] = rows[n, p] . d x_n / d theta without forming the (N, 3, D) point Jacobian:
+    the influences are summed per bone along their chains to the root, then each DoF reads its bone.
+
+    Args:
+        skin_from_rest: (B, 3, 4); bones, weights: (V, K) of the whole mesh; vertices_rest: (V, 3);
+        parents: (B,) int64 (-1 for a root); dof_bone, dof_is_rot, axis_world, heads: as in
+        `skin_vertices_and_jacobian`; vertex_ids: (N, M) int64; bary: (N, M) float64;
+        rows: (N, P, 3) float64, model frame.
+    Returns:
+        (N, P, D) float64.
+    """
+    ids = np.ascontiguousarray(vertex_ids, dtype=np.int64)
+    r = np.ascontiguousarray(rows, dtype=np.float64)
+    out = np.zeros((ids.shape[0], r.shape[1], dof_bone.shape[0]))
+    _row_jacobian(
+        np.ascontiguousarray(skin_from_rest, dtype=np.float64),
+        np.ascontiguousarray(bones, dtype=np.int64),
+        np.ascontiguousarray(weights, dtype=np.float64),
+        np.ascontiguousarray(vertices_rest, dtype=np.float64),
+        np.ascontiguousarray(parents, dtype=np.int64),
+        np.ascontiguousarray(dof_bone, dtype=np.int64),
+        np.ascontiguousarray(dof_is_rot, dtype=np.bool_),
+        np.ascontiguousarray(axis_world, dtype=np.float64),
+        np.ascontiguousarray(heads, dtype=np.float64),
+        ids,
+        np.ascontiguousarray(bary, dtype=np.float64),
+        r,
+        out,
+    )
+    return out

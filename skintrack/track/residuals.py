@@ -71,14 +71,11 @@ def projection_residuals(
     d = len(theta)
     if n == 0:
         return np.zeros(0), (np.zeros((0, d)) if with_jacobian else None)
-    if with_jacobian:
-        points_model, jac_model = model_points_and_jacobian(model, theta, corr)
-    else:
-        points_model, jac_model = model_points(model, theta, corr), None
+    points_model = model_points(model, theta, corr)
     R = world_from_model[:3, :3]
     points_world = points_model @ R.T + world_from_model[:3, 3]
     r = np.zeros((n, p))
-    J = np.zeros((n, p, d)) if with_jacobian else None
+    rows = np.zeros((n, p, 3)) if with_jacobian else None  # d r / d point_model
     for c in np.unique(corr.camera_ids):
         sel = np.flatnonzero(corr.camera_ids == c)
         if with_jacobian:
@@ -93,15 +90,19 @@ def projection_residuals(
             nrm = corr.normals_px[sel]
             r[sel, 0] = w * np.sum(nrm * err, axis=1)
             if with_jacobian:
-                # d(n . uv)/dtheta = n^T (J_uv R J_model)
-                row = np.einsum("nc,nck->nk", nrm, juv) @ R  # (n, 3) in model frame
-                J[sel, 0] = w[:, None] * np.matmul(row[:, None, :], jac_model[sel])[:, 0]
+                # d(n . uv)/d point_model = n^T J_uv R
+                rows[sel, 0] = w[:, None] * (np.einsum("nc,nck->nk", nrm, juv) @ R)
         else:
             r[sel] = w[:, None] * err
             if with_jacobian:
-                jr = juv @ R  # (n, 2, 3): d uv / d point_model
-                J[sel] = w[:, None, None] * np.matmul(jr, jac_model[sel])
-    return r.reshape(-1), (J.reshape(n * p, d) if with_jacobian else None)
+                rows[sel] = w[:, None, None] * (juv @ R)
+    if not with_jacobian:
+        return r.reshape(-1), None
+    if corr.at_vertex:
+        J = model.row_jacobian(theta, corr.vertex_ids[:, :1], np.ones((n, 1)), rows)
+    else:
+        J = model.row_jacobian(theta, corr.vertex_ids, corr.bary, rows)
+    return r.reshape(-1), J.reshape(n * p, d)
 
 
 def prior_residuals(

@@ -80,6 +80,24 @@ def test_synthetic_jacobians_match_finite_differences(synth_model, which):
     assert relative_error(JJ, _fd_joints(synth_model, theta)) < JACOBIAN_RTOL
 
 
+@pytest.mark.parametrize("which", ["zero", "random", "tiny", "near_pi", "small_angle_switch"])
+def test_row_jacobian_matches_finite_differences(synth_model, which):
+    """rows . d(surface point)/d theta, contracted in the kernel, against central differences."""
+    rng = np.random.default_rng(12)
+    theta = _test_poses(synth_model, rng)[which]
+    n = 40
+    ids = rng.integers(0, synth_model.n_vertices, size=(n, 3))
+    bary = rng.dirichlet([1.0, 1.0, 1.0], size=n)
+    bary[:5] = [1.0, 0.0, 0.0]  # some points at vertices
+    rows = rng.normal(size=(n, 2, 3))
+    J = synth_model.row_jacobian(theta, ids, bary, rows)
+    fd_points = np.einsum("nm,nmkd->nkd", bary, _fd_vertices(synth_model, theta, ids.ravel()).reshape(n, 3, 3, -1))
+    assert relative_error(J, np.einsum("npk,nkd->npd", rows, fd_points)) < JACOBIAN_RTOL
+    one = synth_model.row_jacobian(theta, ids[:, :1], np.ones((n, 1)), rows[:, :1])
+    _, Jv = synth_model.vertices_and_jacobian(theta, ids[:, 0])
+    np.testing.assert_allclose(one, np.einsum("npk,nkd->npd", rows[:, :1], Jv), atol=1e-12)
+
+
 def test_translation_dof_on_child_bone_moves_subtree(synth_model):
     """arm.slide: a parent-frame translation; at zero pose it moves the arm's subtree along its model axis."""
     j = synth_model.dof_names.index("arm.slide")
