@@ -19,12 +19,11 @@ from skintrack.cues.extract import CueConfig
 from skintrack.cues.from_take import extractor_for_take
 from skintrack.cues.silhouette import SilhouetteConfig
 from skintrack.model.load import load_model
-from skintrack.render.visibility import edge_adjacency
 from skintrack.take.take import open_take
 from skintrack.track.matching import FlowMatchConfig, flow_correspondences
 from skintrack.track.residuals import model_points_and_jacobian
 from skintrack.track.tracker import _valid
-from skintrack.track.views import render_views
+from skintrack.track.views import RenderMesh, render_views
 
 
 def main() -> None:
@@ -37,7 +36,7 @@ def main() -> None:
     model = load_model(args.model)
     gt = np.load(f"{args.take}/gt.npz")
     W = gt["world_from_model"]
-    adjacency = edge_adjacency(model.rig.triangles, model.rig.vertices_rest)
+    mesh = RenderMesh.of_model(model)
     errors = [[] for _ in take.cameras]
     counts = [[] for _ in take.cameras]
     prev_views = None
@@ -47,7 +46,7 @@ def main() -> None:
             cues = ex.process(tf.index, tf.images, None)
             if prev_views is not None:
                 tracks = [_valid(c.flow) for c in cues.cameras]
-                corr = flow_correspondences(prev_views, model.rig.triangles, tracks, FlowMatchConfig(edge_margin_px=0))
+                corr = flow_correspondences(prev_views, tracks, FlowMatchConfig(edge_margin_px=0))
                 pts, _ = model_points_and_jacobian(model, gt["theta"][tf.index], corr)
                 world = pts @ W[:3, :3].T + W[:3, 3]
                 for c, cam in enumerate(take.cameras):
@@ -55,7 +54,7 @@ def main() -> None:
                     err = np.linalg.norm(cam.project(world[sel]) - corr.targets_px[sel], axis=1)
                     errors[c].append(err)
                     counts[c].append(int(sel.sum()))
-            prev_views = render_views(model, gt["theta"][tf.index], W, take.cameras, adjacency=adjacency)
+            prev_views = render_views(model, gt["theta"][tf.index], W, take.cameras, mesh=mesh)
     allerr = np.concatenate([np.concatenate(e) for e in errors])
     print(f"take {args.take}: {len(errors[0])} frame pairs, {allerr.size} tracks")
     for c, cam in enumerate(take.cameras):

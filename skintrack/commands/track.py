@@ -57,6 +57,10 @@ def add_tracking_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--raster-scale", type=float, default=d_solver.raster_scale,
                    help="resolution of the model rendering for silhouette matching, relative to the images "
                         "(default %(default)s)")
+    g.add_argument("--render-vertices", type=int, default=d_track.render_vertices, metavar="N",
+                   help="vertices of the decimated mesh rendered in each round for the silhouette matches "
+                        "(decimated once and cached; 0: the model's full mesh; default %(default)s). The PDE "
+                        "and the flow always use the full mesh")
 
 
 def tracking_config(args: argparse.Namespace) -> TrackConfig:
@@ -82,6 +86,7 @@ def tracking_config(args: argparse.Namespace) -> TrackConfig:
         recovery=not args.no_recovery,
         first_frame_rounds=args.refine_start,
         floor_height=args.floor,
+        render_vertices=args.render_vertices or None,
         cameras=tuple(c for c in args.cameras.split(",") if c),
     )
 

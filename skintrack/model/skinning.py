@@ -21,7 +21,7 @@ import numba
 import numpy as np
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _skin_frames(skin_from_rest, bones, weights, vertices_rest, out):
     F = skin_from_rest.shape[0]
     V, K = bones.shape
@@ -76,7 +76,7 @@ def skin_vertices_reference(skin_from_rest: np.ndarray, bones: np.ndarray, weigh
     return out
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _skin_jacobian(skin_from_rest, bones, weights, vertices_rest, ancestor, dof_bone, dof_is_rot, axis_world, heads, out_v, out_J):
     N, K = bones.shape
     D = dof_bone.shape[0]
@@ -173,7 +173,7 @@ def skin_vertices_and_jacobian_reference(skin_from_rest, bones, weights, vertice
     return vertices, J
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _row_jacobian(skin_from_rest, bones, weights, vertices_rest, parents, dof_bone, dof_is_rot, axis_world, heads,
                   vertex_ids, bary, rows, out):
     N, M = vertex_ids.shape

@@ -44,12 +44,12 @@ class Raster:
         depth: (H, W) float32, camera-frame z (metres) of the closest surface; +inf where nothing.
         tri_id: (H, W) int32, index of the visible triangle; -1 where nothing.
         bary: (H, W, 3) float32, perspective-correct barycentrics of the pixel centre in that triangle,
-            weights of triangles[tri_id, 0..2]; zeros where nothing.
+            weights of triangles[tri_id, 0..2]; zeros where nothing. None when not asked for.
     """
 
     depth: np.ndarray
     tri_id: np.ndarray
-    bary: np.ndarray
+    bary: np.ndarray | None
 
     @property
     def height(self) -> int:
@@ -99,20 +99,20 @@ def check_inputs(verts_px: np.ndarray, triangles: np.ndarray, width: int, height
     return verts, tris
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _snap(x: float) -> int:
     return np.int64(np.floor(x * SUBPIXEL + 0.5))
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _owns_edge(dx: int, dy: int) -> bool:
     # Edge a->b of a positively oriented triangle keeps centres lying exactly on it when the
     # perturbed centre (p.x + eps, p.y + eps**2) is inside: dx * eps**2 - dy * eps > 0.
     return dy < 0 or (dy == 0 and dx > 0)
 
 
-@numba.njit(cache=True, error_model="numpy")
-def _raster_kernel(verts, tris, near, cull, depth, tri_id, bary):
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _raster_kernel(verts, tris, near, cull, depth, tri_id, bary, want_bary):
     height, width = depth.shape
     n_tri = tris.shape[0]
     for t in range(n_tri):
@@ -190,9 +190,10 @@ def _raster_kernel(verts, tris, near, cull, depth, tri_id, bary):
                     if z < depth[py, px]:
                         depth[py, px] = z
                         tri_id[py, px] = t
-                        bary[py, px, ka] = qa * inv_s
-                        bary[py, px, kb] = qb * inv_s
-                        bary[py, px, kc] = qc * inv_s
+                        if want_bary:
+                            bary[py, px, ka] = qa * inv_s
+                            bary[py, px, kb] = qb * inv_s
+                            bary[py, px, kc] = qc * inv_s
                 wa += step_xa
                 wb += step_xb
                 wc += step_xc
@@ -209,6 +210,7 @@ def rasterize(
     *,
     near: float = 1e-3,
     cull_backfaces: bool = False,
+    with_bary: bool = True,
 ) -> Raster:
     """Z-buffer rasterization of a triangle mesh (rules in the module docstring).
 
@@ -218,14 +220,16 @@ def rasterize(
         triangles: (T, 3) int vertex indices.
         width, height: image size W, H in pixels.
         near: triangles with a vertex at z_cam <= near (metres) are dropped.
-        cull_backfaces: drop triangles wound clockwise as seen from the camera.
+        cull_backfaces: drop triangles wound clockwise as seen from the camera (for a closed mesh
+            the nearest surface is always front-facing, so depth and ids do not change).
+        with_bary: also fill the barycentrics (else Raster.bary is None).
 
     Returns:
-        Raster with depth (H, W) float32, tri_id (H, W) int32, bary (H, W, 3) float32.
+        Raster with depth (H, W) float32, tri_id (H, W) int32, bary (H, W, 3) float32 or None.
     """
     verts, tris = check_inputs(verts_px, triangles, width, height)
     depth = np.full((int(height), int(width)), np.inf, dtype=np.float32)
     tri_id = np.full((int(height), int(width)), -1, dtype=np.int32)
-    bary = np.zeros((int(height), int(width), 3), dtype=np.float32)
-    _raster_kernel(verts, tris, float(near), bool(cull_backfaces), depth, tri_id, bary)
-    return Raster(depth=depth, tri_id=tri_id, bary=bary)
+    bary = np.zeros((int(height), int(width), 3) if with_bary else (1, 1, 3), dtype=np.float32)
+    _raster_kernel(verts, tris, float(near), bool(cull_backfaces), depth, tri_id, bary, bool(with_bary))
+    return Raster(depth=depth, tri_id=tri_id, bary=bary if with_bary else None)

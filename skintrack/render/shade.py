@@ -54,13 +54,13 @@ def vertex_normals(vertices: np.ndarray, triangles: np.ndarray, *, weld: bool = 
     return unit[group]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _texel(texture, x, y, c):
     th, tw = texture.shape[0], texture.shape[1]
     return texture[y % th, x % tw, c]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _shade_kernel(tri_id, bary, uvs, tris, texture, normals, light, ambient, out):
     height, width = tri_id.shape
     th, tw = texture.shape[0], texture.shape[1]

@@ -44,7 +44,7 @@ def silhouette_mask(raster: Raster) -> np.ndarray:
     return raster.tri_id >= 0
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _visible_kernel(verts, depth, rel_tol, abs_tol, out):
     height, width = depth.shape
     for i in range(verts.shape[0]):
@@ -151,7 +151,7 @@ class ContourVertices:
     normals_px: np.ndarray
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _silhouette_edge_vertices(verts, tris, halfedge_edge, edges, weld, visible, near):
     """Visible (welded) end points of edges between a front- and a back-facing triangle, or of one."""
     n_edges = edges.shape[0]
@@ -184,7 +184,7 @@ def _silhouette_edge_vertices(verts, tris, halfedge_edge, edges, weld, visible, 
     return np.nonzero(chosen)[0]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _outline_kernel(verts, ids, tri_id, max_dist, normal_radius, keep, normals):
     height, width = tri_id.shape
     reach = int(np.ceil(max_dist))

@@ -35,10 +35,9 @@ from scipy import ndimage
 
 from skintrack.cues.border import BorderMap
 from skintrack.errors import InputError
-from skintrack.render.visibility import edge_adjacency
 from skintrack.track.correspondence import Correspondences
 from skintrack.track.solver import SolverConfig, solve_frame
-from skintrack.track.views import render_views
+from skintrack.track.views import RenderMesh, render_views
 
 log = logging.getLogger(__name__)
 
@@ -424,13 +423,13 @@ def auto_initialise(model, cameras: Sequence, masks: Sequence[np.ndarray],
     heights = model.rig.vertices_rest @ np.asarray(model.up_axis, dtype=np.float64)
     floor = float((hull.points_world @ up).max() + 0.5 * hull.voxel_m - (heights.max() - heights.min()))
     log.debug("visual hull: %d voxels, centroid %s, floor %.3f", len(hull.points_world), centroid.round(3), floor)
-    adjacency = edge_adjacency(model.rig.triangles, model.rig.vertices_rest)
+    mesh = RenderMesh.of_model(model)
     zeros = np.zeros(model.n_dofs)
     small = downsample_masks(masks, config.search_scale)
     headings = 2.0 * np.pi * np.arange(config.n_headings) / config.n_headings
     starts = [upright_placement(model, up, h, centroid, floor) for h in headings]
     scores = np.array([
-        pooled_pde(render_views(model, zeros, W, cameras, scale=config.search_scale, adjacency=adjacency), small)
+        pooled_pde(render_views(model, zeros, W, cameras, scale=config.search_scale, mesh=mesh), small)
         for W in starts
     ])
     kept = _suppressed(np.argsort(scores, kind="stable"), headings, config.keep_best, np.deg2rad(config.suppress_deg))
@@ -443,9 +442,9 @@ def auto_initialise(model, cameras: Sequence, masks: Sequence[np.ndarray],
     candidates = []
     for i in kept:
         sol = solve_frame(rigid, cameras, starts[i], zeros, Correspondences.empty(), borders, solver_cfg,
-                          adjacency=adjacency)
+                          mesh=mesh)
         W = fold_root(model, starts[i], sol.theta)
-        views = render_views(model, zeros, W, cameras, scale=config.score_scale, adjacency=adjacency)
+        views = render_views(model, zeros, W, cameras, scale=config.score_scale, mesh=mesh)
         candidates.append((HeadingCandidate(float(np.rad2deg(headings[i])), float(scores[i]),
                                             pooled_pde(views, score_masks), W), views_pde(views, score_masks)))
     candidates.sort(key=lambda c: c[0].pde)

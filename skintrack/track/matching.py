@@ -71,15 +71,13 @@ def _interior_mask(tri_id: np.ndarray, margin: int) -> np.ndarray:
 
 def flow_correspondences(
     views_prev: Sequence[ModelView],
-    triangles: np.ndarray,
     tracks: Sequence,
     config: FlowMatchConfig = FlowMatchConfig(),
 ) -> Correspondences:
     """Attach each camera's flow tracks to the model rendered at theta(t-1).
 
     Args:
-        views_prev: one `ModelView` per camera at theta(t-1).
-        triangles: (T, 3) int64 mesh triangles.
+        views_prev: one `ModelView` per camera at theta(t-1) (tracks attach to its triangles).
         tracks: per camera (start, end), two (N, 2) pixel arrays (y(t-1), y(t)), e.g.
             `FlowTracks.valid()`, or None.
     """
@@ -111,7 +109,7 @@ def flow_correspondences(
             barys.append(b)
         elif config.mode == "surface":
             tri = view.raster.tri_id[row[ok], col[ok]]
-            tv = triangles[tri]
+            tv = view.triangles[tri]
             # Screen-space barycentrics of the exact start point in its triangle.
             p = view.verts_px[tv][:, :, :2]
             y = start[ok]

@@ -23,11 +23,10 @@ import numpy as np
 
 from skintrack.errors import InputError
 from skintrack.geometry import so3
-from skintrack.render.visibility import edge_adjacency
 from skintrack.track.autoinit import downsample_masks, pooled_pde, rotation_about, views_pde, world_up
 from skintrack.track.correspondence import Correspondences
 from skintrack.track.solver import SolverConfig, solve_frame
-from skintrack.track.views import render_views
+from skintrack.track.views import RenderMesh, render_views
 
 log = logging.getLogger(__name__)
 
@@ -278,7 +277,7 @@ def recover(
     borders: Sequence,
     masks: Sequence[np.ndarray],
     config: RecoveryConfig = RecoveryConfig(),
-    adjacency=None,
+    mesh=None,
 ) -> RecoveryResult:
     """Re-initialise one frame's pose from a neighbouring frame's pose with a wide search.
 
@@ -287,7 +286,7 @@ def recover(
         theta_prev: (D,) float64 the pose to start from (the last good frame's, or the lost estimate).
         borders: C `BorderMap`s of the frame's observed silhouettes (or None for a camera).
         masks: C (H, W) bool or uint8 observed silhouettes of the frame, full resolution.
-        adjacency: the mesh's `EdgeAdjacency` (built here when None).
+        mesh: the `RenderMesh` to render (the model's own, built here, when None).
     """
     theta_prev = np.asarray(theta_prev, dtype=np.float64)
     if theta_prev.shape != (model.n_dofs,) or not np.all(np.isfinite(theta_prev)):
@@ -299,14 +298,14 @@ def recover(
         if np.shape(m) != (cam.height, cam.width):
             raise InputError(f"mask of camera {cam.name} is {np.shape(m)}, expected ({cam.height}, {cam.width})")
     masks = [np.asarray(m) != 0 for m in masks]
-    if adjacency is None:
-        adjacency = edge_adjacency(model.rig.triangles, model.rig.vertices_rest)
+    if mesh is None:
+        mesh = RenderMesh.of_model(model)
     up = world_up(cameras, config.up_world)
     starts = start_hypotheses(model, world_from_model, theta_prev, up, config)
     small = downsample_masks(masks, config.screen_scale)
     screen = np.array([
         pooled_pde(render_views(model, th, world_from_model, cameras, scale=config.screen_scale,
-                                adjacency=adjacency), small)
+                                mesh=mesh), small)
         for _, th in starts
     ])
     order = [0] + [int(i) for i in np.argsort(screen, kind="stable") if i != 0]
@@ -322,9 +321,9 @@ def recover(
             candidates.append(RecoveryCandidate(name, th, float(screen[i]), None, float("nan")))
             continue
         sol = solve_frame(model, cameras, world_from_model, th, Correspondences.empty(), borders, solver_cfg,
-                          theta_prior=th, adjacency=adjacency)
+                          theta_prior=th, mesh=mesh)
         views = render_views(model, sol.theta, world_from_model, cameras, scale=config.score_scale,
-                             adjacency=adjacency)
+                             mesh=mesh)
         score = pooled_pde(views, score_masks)
         candidates.append(RecoveryCandidate(name, th, float(screen[i]), sol.theta, score))
         if best is None or score < best[0]:

@@ -18,7 +18,7 @@ from skintrack.track.correspondence import Correspondences
 from skintrack.track.lm import LMConfig, minimize_bounded_lm
 from skintrack.track.matching import SilhouetteMatchConfig, silhouette_correspondences
 from skintrack.track.residuals import prior_residuals, projection_residuals, robust_sqrt_weights, stack
-from skintrack.track.views import ModelView, render_views
+from skintrack.track.views import ModelView, RenderMesh, render_views
 
 
 @dataclass(frozen=True)
@@ -114,7 +114,7 @@ def solve_frame(
     borders: Sequence,
     config: SolverConfig = SolverConfig(),
     theta_prior: np.ndarray | None = None,
-    adjacency=None,
+    mesh=None,
     floor=None,
 ) -> FrameSolution:
     """Estimate the pose for one frame.
@@ -125,7 +125,8 @@ def solve_frame(
         flow: flow correspondences attached at theta(t-1) (may be empty).
         borders: per camera the observed `BorderMap` (or None).
         theta_prior: (D,) pose the temporal prior pulls towards (default theta_start).
-        adjacency: the mesh's `EdgeAdjacency` for contour extraction (built here when None).
+        mesh: the `RenderMesh` rendered for the silhouette correspondences (the model's own, built
+            here, when None).
         floor: a `FloorOccluder` hiding the model behind the studio floor, or None.
     """
     lower, upper = model.lower, model.upper
@@ -134,13 +135,15 @@ def solve_frame(
     sigma = np.where(np.array([d.kind == "trans" for d in model.dofs]),
                      config.prior_sigma_translation, config.prior_sigma_rotation)
     n_cam = len(cameras)
+    if mesh is None:
+        mesh = RenderMesh.of_model(model)
     total_iterations = 0
     cost = 0.0
     sil = Correspondences.empty(config.silhouette.point_to_line)
     rounds = 0
     for rounds in range(1, config.outer_iterations + 1):
         views = render_views(model, theta, world_from_model, cameras, scale=config.raster_scale,
-                             adjacency=adjacency, floor=floor)
+                             mesh=mesh, floor=floor)
         sil = silhouette_correspondences(views, borders, config.silhouette)
         flow_norms = None
         if rounds == 2 and len(flow) > 0:

@@ -27,14 +27,13 @@ from skintrack.cues.from_take import extractor_for_take
 from skintrack.errors import InputError
 from skintrack.evaluate.silhouette import pde as pde_percent
 from skintrack.io_utils import save_npz_atomic, write_json_atomic
-from skintrack.render.visibility import edge_adjacency
 from skintrack.track.checkpoint import Checkpoint, fingerprint, load_checkpoint
 from skintrack.track.correspondence import Correspondences
 from skintrack.track.floor import FloorOccluder
 from skintrack.track.matching import FlowMatchConfig, flow_correspondences
 from skintrack.track.recovery import LossConfig, RecoveryConfig, detect_loss, recover
 from skintrack.track.solver import FrameSolution, SolverConfig, solve_frame
-from skintrack.track.views import ModelView, render_views
+from skintrack.track.views import ModelView, RenderMesh, render_views
 
 log = logging.getLogger(__name__)
 
@@ -57,6 +56,10 @@ class TrackConfig:
     #: take) turned the exact placement by 30 degrees (35 mm MPJPE at frame 0, against 0.0 unrefined).
     #: Automatic placement refines on its own.
     first_frame_rounds: int = 0
+    #: Vertices of the decimated mesh the solver renders in its rounds for the silhouette
+    #: correspondences (`skintrack.model.decimate`); None renders the model's own mesh. The PDE and
+    #: the flow correspondences always use the model's own mesh at full resolution.
+    render_vertices: int | None = 4000
     #: Camera names to use (empty: all).
     cameras: tuple[str, ...] = ()
     #: Height of the studio floor along world +Z (metres): the floor hides what of the model is below
@@ -157,8 +160,8 @@ def track(
             ck = ck.first(stop - start)
     first_todo = start + len(ck)
 
-    adjacency = edge_adjacency(model.rig.triangles, model.rig.vertices_rest)
-    tris = model.rig.triangles
+    full_mesh = RenderMesh.of_model(model)
+    solve_mesh = full_mesh if config.render_vertices is None else RenderMesh.of_model(model, config.render_vertices)
     solver_cfg = config.solver
     lower, upper = model.lower, model.upper
     t_begin = time.perf_counter()
@@ -171,7 +174,7 @@ def track(
     floor = None if config.floor_height is None else FloorOccluder(cameras, config.floor_height)
 
     def views_at(theta, scale=1.0):
-        return render_views(model, theta, world_from_model, cameras, scale=scale, adjacency=adjacency, floor=floor)
+        return render_views(model, theta, world_from_model, cameras, scale=scale, mesh=full_mesh, floor=floor)
 
     if first_todo < stop:
         decode_from = max(start, first_todo - 1)
@@ -198,15 +201,15 @@ def track(
                     )
                     sol = solve_frame(model, cameras, world_from_model, theta0, Correspondences.empty(),
                                       [c.border for c in cues.cameras], first, theta_prior=theta0,
-                                      adjacency=adjacency, floor=floor)
+                                      mesh=solve_mesh, floor=floor)
                 else:
                     flow = Correspondences.empty()
                     if config.use_flow:
-                        flow = flow_correspondences(views_prev, tris, [_valid(c.flow) for c in cues.cameras],
+                        flow = flow_correspondences(views_prev, [_valid(c.flow) for c in cues.cameras],
                                                     config.flow_match)
                     theta_start = _predict(ck, config.prediction, lower, upper)
                     sol = solve_frame(model, cameras, world_from_model, theta_start, flow, borders, solver_cfg,
-                                      theta_prior=theta_start, adjacency=adjacency, floor=floor)
+                                      theta_prior=theta_start, mesh=solve_mesh, floor=floor)
                 views_prev = views_at(sol.theta)
                 masks_t = [c.mask for c in cues.cameras]
                 frame_pde = _frame_pde(views_prev, masks_t)
@@ -216,7 +219,7 @@ def track(
                     config.loss,
                 ):
                     rec = recover(model, cameras, world_from_model, sol.theta, borders, masks_t,
-                                  config.recovery_search, adjacency=adjacency)
+                                  config.recovery_search, mesh=solve_mesh)
                     views_rec = views_at(rec.theta)
                     pde_rec = _frame_pde(views_rec, masks_t)
                     log.info("frame %d looked lost (PDE %.1f%%); recovery (%s): PDE %.1f%%", tf.index,

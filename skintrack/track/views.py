@@ -1,9 +1,10 @@
 """The model seen from each camera at a pose: projected vertices, depth buffer, visibility, contour.
 
 `render_views` is what the tracker needs at theta(t-1) (flow correspondences, PDE) and at every outer
-iteration (silhouette correspondences). It poses the whole mesh once and rasterises it per camera,
+iteration (silhouette correspondences). It poses the mesh once and rasterises it per camera,
 optionally at a reduced resolution (`scale` < 1) for speed; pixel coordinates in a `ModelView` are
-always those of the full-resolution image.
+always those of the full-resolution image. The mesh is a `RenderMesh`: the model's own triangles, or
+a decimated triangle list over a subset of its vertices (the solver's rounds use one, for speed).
 """
 
 from __future__ import annotations
@@ -18,9 +19,61 @@ from skintrack.render.visibility import (
     ContourVertices,
     EdgeAdjacency,
     contour_vertices,
+    edge_adjacency,
     silhouette_mask,
     visible_vertices,
 )
+
+
+@dataclass(frozen=True, eq=False)
+class RenderMesh:
+    """The triangles a model is rendered with, and what rendering them needs (built once per run).
+
+    Attributes:
+        triangles: (T, 3) int64 model vertex ids; a `ModelView`'s raster.tri_id indexes these rows.
+        vertex_ids: (Vs,) int64 sorted model vertices the triangles use.
+        local_triangles: (T, 3) int64 the same triangles as indices into vertex_ids.
+        adjacency: `EdgeAdjacency` of local_triangles (welded at the rest pose).
+        n_model_vertices: V, the model's vertex count.
+        closed: every edge borders exactly two triangles; back faces are then never the nearest
+            surface and are culled when rendering.
+    """
+
+    triangles: np.ndarray
+    vertex_ids: np.ndarray
+    local_triangles: np.ndarray
+    adjacency: EdgeAdjacency
+    n_model_vertices: int
+    closed: bool
+
+    @classmethod
+    def of_model(cls, model, target_vertices: int | None = None) -> "RenderMesh":
+        """The model's own mesh (target_vertices None or at least its size), or a decimated one.
+
+        Decimation (`skintrack.model.decimate`, cached on disk) keeps original vertices and their
+        skin weights, so the coarse mesh is posed by the same model.
+        """
+        rig = model.rig
+        tris = np.asarray(rig.triangles, dtype=np.int64)
+        if target_vertices is not None and target_vertices < model.n_vertices:
+            from skintrack.model.decimate import decimate_cached, weld_triangles
+
+            dense = np.zeros((model.n_vertices, rig.n_bones))
+            np.add.at(dense, (np.repeat(np.arange(model.n_vertices), rig.skin_bones.shape[1]),
+                              rig.skin_bones.ravel()), rig.skin_weights.ravel())
+            tris = decimate_cached(rig.vertices_rest, weld_triangles(tris, rig.vertices_rest),
+                                   int(target_vertices), dense)
+        ids, local = np.unique(tris, return_inverse=True)
+        local = local.reshape(-1, 3).astype(np.int64)
+        adjacency = edge_adjacency(local, rig.vertices_rest[ids])
+        sides = np.bincount(adjacency.halfedge_edge, minlength=len(adjacency.edges))
+        return cls(triangles=tris, vertex_ids=ids.astype(np.int64), local_triangles=local, adjacency=adjacency,
+                   n_model_vertices=model.n_vertices, closed=bool(len(sides) and np.all(sides == 2)))
+
+    @property
+    def is_whole(self) -> bool:
+        """True when the mesh uses every model vertex (no scattering needed)."""
+        return len(self.vertex_ids) == self.n_model_vertices
 
 
 @dataclass(frozen=True, eq=False)
@@ -28,11 +81,14 @@ class ModelView:
     """The posed model in one camera.
 
     Attributes:
-        verts_px: (V, 3) float64 [u, v, z_cam] of every vertex, full-resolution pixels and metres.
-        raster: depth / triangle-id / barycentric buffers at `scale` x the image size.
+        verts_px: (V, 3) float64 [u, v, z_cam] of every model vertex, full-resolution pixels and
+            metres (NaN for vertices the rendered mesh does not use).
+        raster: depth and triangle-id buffers at `scale` x the image size (no barycentrics).
         scale: raster resolution relative to the image (1.0 = full).
-        visible: (V,) bool, vertex not occluded and inside the image.
-        contour: visible vertices on the outline of the model's silhouette, with 2D outward normals.
+        visible: (V,) bool, vertex of the rendered mesh, not occluded and inside the image.
+        contour: visible vertices (model ids) on the outline of the model's silhouette, with 2D
+            outward normals.
+        triangles: (T, 3) int64 model vertex ids of the rendered triangles (raster.tri_id's rows).
     """
 
     verts_px: np.ndarray
@@ -40,6 +96,7 @@ class ModelView:
     scale: float
     visible: np.ndarray
     contour: ContourVertices
+    triangles: np.ndarray
 
     def mask(self) -> np.ndarray:
         """(h, w) bool model silhouette at the raster's resolution."""
@@ -65,43 +122,58 @@ def project_vertices(vertices_world: np.ndarray, camera) -> np.ndarray:
 
 
 def render_view(
-    vertices_world: np.ndarray, triangles: np.ndarray, camera, scale: float = 1.0,
-    adjacency: EdgeAdjacency | None = None, floor_depth: np.ndarray | None = None,
+    vertices_world: np.ndarray, mesh: RenderMesh, camera, scale: float = 1.0,
+    floor_depth: np.ndarray | None = None,
 ) -> ModelView:
-    """Rasterise the posed mesh (V, 3) world in one camera at `scale` x its resolution.
+    """Rasterise the posed mesh in one camera at `scale` x its resolution.
 
-    `adjacency` is the mesh's `edge_adjacency(triangles, vertices_rest)`, built once per model.
-    `floor_depth` (h, w) float32 (see `floor.py`): model pixels and vertices behind the floor are hidden.
+    Args:
+        vertices_world: (Vs, 3) float64 posed positions of mesh.vertex_ids, world frame.
+        mesh: the `RenderMesh`; camera: a `Camera`.
+        floor_depth: (h, w) float32 (see `floor.py`): model pixels and vertices behind the floor are hidden.
     """
-    verts_px = project_vertices(vertices_world, camera)
+    local_px = project_vertices(vertices_world, camera)
     w = max(1, int(round(camera.width * scale)))
     h = max(1, int(round(camera.height * scale)))
-    scaled = scale_pixels(verts_px, scale)
-    raster = rasterize(scaled, triangles, w, h)
+    scaled = scale_pixels(local_px, scale)
+    raster = rasterize(scaled, mesh.local_triangles, w, h, cull_backfaces=mesh.closed, with_bary=False)
     if floor_depth is not None:
         hidden = raster.depth > floor_depth
         if np.any(hidden):
             raster = Raster(depth=np.where(hidden, np.float32(np.inf), raster.depth),
-                            tri_id=np.where(hidden, np.int32(-1), raster.tri_id),
-                            bary=np.where(hidden[..., None], np.float32(0.0), raster.bary))
+                            tri_id=np.where(hidden, np.int32(-1), raster.tri_id), bary=None)
     visible = visible_vertices(scaled, raster)
     if floor_depth is not None:
         col = np.clip(np.rint(scaled[:, 0]).astype(np.int64), 0, w - 1)
         row = np.clip(np.rint(scaled[:, 1]).astype(np.int64), 0, h - 1)
         visible &= scaled[:, 2] <= floor_depth[row, col] + 0.01
-    contour = contour_vertices(scaled, triangles, raster, visible, adjacency=adjacency)
-    return ModelView(verts_px=verts_px, raster=raster, scale=scale, visible=visible, contour=contour)
+    contour = contour_vertices(scaled, mesh.local_triangles, raster, visible, adjacency=mesh.adjacency)
+    if mesh.is_whole:
+        verts_px, visible_all = local_px, visible
+    else:
+        verts_px = np.full((mesh.n_model_vertices, 3), np.nan)
+        verts_px[mesh.vertex_ids] = local_px
+        visible_all = np.zeros(mesh.n_model_vertices, dtype=bool)
+        visible_all[mesh.vertex_ids] = visible
+        contour = ContourVertices(ids=mesh.vertex_ids[contour.ids], normals_px=contour.normals_px)
+    return ModelView(verts_px=verts_px, raster=raster, scale=scale, visible=visible_all, contour=contour,
+                     triangles=mesh.triangles)
 
 
 def render_views(
     model, theta: np.ndarray, world_from_model: np.ndarray, cameras: Sequence, scale: float = 1.0,
-    adjacency: EdgeAdjacency | None = None, floor=None,
+    mesh: RenderMesh | None = None, floor=None,
 ) -> tuple[ModelView, ...]:
-    """Pose `model` at theta (D,) and render it in every camera (`floor`: a `FloorOccluder` or None)."""
-    verts_model = model.pose(theta).vertices
+    """Pose `model` at theta (D,) and render `mesh` (default: the model's own, built here) in every
+    camera (`floor`: a `FloorOccluder` or None)."""
+    if mesh is None:
+        mesh = RenderMesh.of_model(model)
+    if mesh.is_whole:
+        verts_model = model.pose(theta).vertices
+    else:
+        verts_model = model.vertices(theta, mesh.vertex_ids)
     verts_world = verts_model @ world_from_model[:3, :3].T + world_from_model[:3, 3]
-    tris = model.rig.triangles
     return tuple(
-        render_view(verts_world, tris, cam, scale, adjacency, None if floor is None else floor.depth(c, scale))
+        render_view(verts_world, mesh, cam, scale, None if floor is None else floor.depth(c, scale))
         for c, cam in enumerate(cameras)
     )

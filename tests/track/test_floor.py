@@ -1,8 +1,7 @@
 import numpy as np
 
-from skintrack.render.visibility import edge_adjacency
 from skintrack.track.floor import FloorOccluder, floor_depth
-from skintrack.track.views import render_views
+from skintrack.track.views import RenderMesh, render_views
 
 
 def test_floor_depth_matches_the_ray_plane_intersection(cameras):
@@ -17,12 +16,12 @@ def test_floor_depth_matches_the_ray_plane_intersection(cameras):
 
 def test_parts_below_the_floor_are_hidden(builtin_model, cameras, world_from_model):
     m = builtin_model
-    adjacency = edge_adjacency(m.rig.triangles, m.rig.vertices_rest)
+    mesh = RenderMesh.of_model(m)
     sunk = world_from_model.copy()
     sunk[2, 3] -= 0.3  # the subject stands 30 cm into the floor
     theta = np.zeros(m.n_dofs)
-    free = render_views(m, theta, sunk, cameras, adjacency=adjacency)
-    hidden = render_views(m, theta, sunk, cameras, adjacency=adjacency, floor=FloorOccluder(cameras, 0.0))
+    free = render_views(m, theta, sunk, cameras, mesh=mesh)
+    hidden = render_views(m, theta, sunk, cameras, mesh=mesh, floor=FloorOccluder(cameras, 0.0))
     verts = m.pose(theta).vertices @ sunk[:3, :3].T + sunk[:3, 3]
     below = verts[:, 2] < -0.02
     for f, h in zip(free, hidden):

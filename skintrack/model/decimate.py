@@ -1,0 +1,231 @@
+"""Mesh decimation for tracking: fewer triangles over a subset of the original vertices.
+
+The tracker renders the model several times per frame to find its outline; a coarser mesh renders
+faster. `decimate` removes vertices by half-edge collapses (a vertex u moves onto a neighbour v, which
+stays where it is) in the order of a quadric error (Garland & Heckbert 1997) plus a skin-weight term,
+so every kept vertex is an original vertex, with its own position and skin weights: the decimated
+mesh is just another triangle list over the same `BodyModel`, and nothing is interpolated.
+
+A collapse is refused when it would make the surface non-manifold (the link condition), flip or
+flatten a triangle. The input must be a closed, welded, manifold triangle mesh (`weld_triangles`
+welds a mesh split at UV seams).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import heapq
+import logging
+import os
+from pathlib import Path
+
+import numpy as np
+
+from skintrack.errors import InputError
+
+log = logging.getLogger(__name__)
+
+#: Bump when the algorithm changes (part of the cache key).
+ALGORITHM_VERSION = 1
+
+#: Squared-distance equivalent (m^2) of a skin-weight difference of 1 between the two ends of a
+#: collapsed edge: collapsing across a weight gradient moves the posed surface by about
+#: |delta w| x (the two bones' relative motion, ~5 cm at a bent joint) over ~6 triangles.
+WEIGHT_PENALTY_M2 = 6 * 0.05 ** 2
+
+#: Smallest triangle quality 4 sqrt(3) area / sum(edge^2) (1 for equilateral) a collapse may create.
+MIN_QUALITY = 0.08
+
+
+def weld_triangles(triangles: np.ndarray, positions: np.ndarray) -> np.ndarray:
+    """(T, 3) triangles with every vertex replaced by the smallest index at the same position.
+
+    Args:
+        triangles: (T, 3) int; positions: (V, 3) float64 (rest pose, any frame).
+    """
+    _, first, inverse = np.unique(np.asarray(positions, dtype=np.float64), axis=0,
+                                  return_index=True, return_inverse=True)
+    weld = first[inverse.reshape(-1)].astype(np.int64)
+    return weld[np.asarray(triangles, dtype=np.int64)]
+
+
+def _plane_quadrics(pos: np.ndarray, tris: np.ndarray) -> np.ndarray:
+    """(V, 4, 4) sum over each vertex's triangles of p p^T, p = (unit normal, -normal . corner)."""
+    a, b, c = pos[tris[:, 0]], pos[tris[:, 1]], pos[tris[:, 2]]
+    n = np.cross(b - a, c - a)
+    length = np.linalg.norm(n, axis=1, keepdims=True)
+    n = n / np.maximum(length, 1e-300)
+    p = np.concatenate([n, -np.sum(n * a, axis=1, keepdims=True)], axis=1)
+    K = p[:, :, None] * p[:, None, :]
+    Q = np.zeros((pos.shape[0], 4, 4))
+    for k in range(3):
+        np.add.at(Q, tris[:, k], K)
+    return Q
+
+
+def _collapse_costs(Q: np.ndarray, pos_h: np.ndarray, attr: np.ndarray | None, u: np.ndarray,
+                    v: np.ndarray) -> np.ndarray:
+    """Cost of moving each u onto its v: quadric error at v plus the attribute penalty."""
+    q = Q[u] + Q[v]
+    x = pos_h[v]
+    cost = np.einsum("ni,nij,nj->n", x, q, x)
+    if attr is not None:
+        cost = cost + WEIGHT_PENALTY_M2 * np.sum((attr[u] - attr[v]) ** 2, axis=1)
+    return np.maximum(cost, 0.0)
+
+
+def _quality(p0, p1, p2) -> float:
+    e1 = p1 - p0
+    e2 = p2 - p0
+    area2 = np.linalg.norm(np.cross(e1, e2))
+    s = float(e1 @ e1 + e2 @ e2 + (p2 - p1) @ (p2 - p1))
+    return 0.0 if s == 0.0 else 2.0 * np.sqrt(3.0) * area2 / s
+
+
+def decimate(
+    positions: np.ndarray,
+    triangles: np.ndarray,
+    target_vertices: int,
+    attributes: np.ndarray | None = None,
+) -> np.ndarray:
+    """Decimate a closed manifold mesh to about `target_vertices` vertices by half-edge collapses.
+
+    Args:
+        positions: (V, 3) float64 vertex positions (metres).
+        triangles: (T, 3) int, welded (see `weld_triangles`), closed and manifold.
+        target_vertices: stop when this many vertices are left (fewer collapses happen when every
+            remaining one is refused).
+        attributes: (V, A) float64 per-vertex values collapses should not cross (dense skin
+            weights), or None.
+    Returns:
+        (T', 3) int64 triangles over a subset of the original vertex indices, same orientation.
+    """
+    pos = np.asarray(positions, dtype=np.float64)
+    tris = np.asarray(triangles, dtype=np.int64).reshape(-1, 3)
+    if pos.ndim != 2 or pos.shape[1] != 3:
+        raise InputError(f"positions must have shape (V, 3), got {pos.shape}")
+    if tris.size and (tris.min() < 0 or tris.max() >= len(pos)):
+        raise InputError("triangle indices out of range")
+    used = np.unique(tris)
+    sides = np.sort(np.concatenate([tris[:, [0, 1]], tris[:, [1, 2]], tris[:, [2, 0]]]), axis=1)
+    _, counts = np.unique(sides, axis=0, return_counts=True)
+    if np.any(counts != 2):
+        raise InputError("decimation needs a closed manifold mesh (every edge shared by two triangles)")
+    if target_vertices >= len(used):
+        return tris.copy()
+    attr = None if attributes is None else np.asarray(attributes, dtype=np.float64)
+
+    Q = _plane_quadrics(pos, tris)
+    pos_h = np.concatenate([pos, np.ones((len(pos), 1))], axis=1)
+    faces = tris.copy()
+    face_alive = np.ones(len(faces), dtype=bool)
+    vf: list[set[int]] = [set() for _ in range(len(pos))]
+    for t, (a, b, c) in enumerate(faces.tolist()):
+        vf[a].add(t)
+        vf[b].add(t)
+        vf[c].add(t)
+    version = np.zeros(len(pos), dtype=np.int64)
+    alive = np.zeros(len(pos), dtype=bool)
+    alive[used] = True
+    n_alive = len(used)
+
+    edges = np.unique(sides, axis=0)
+    u0 = np.concatenate([edges[:, 0], edges[:, 1]])
+    v0 = np.concatenate([edges[:, 1], edges[:, 0]])
+    costs = _collapse_costs(Q, pos_h, attr, u0, v0)
+    heap = [(c, int(a), int(b), 0, 0) for c, a, b in zip(costs.tolist(), u0.tolist(), v0.tolist())]
+    heapq.heapify(heap)
+
+    def neighbours(x: int) -> set[int]:
+        out: set[int] = set()
+        for f in vf[x]:
+            out.update(faces[f].tolist())
+        out.discard(x)
+        return out
+
+    while heap and n_alive > target_vertices:
+        _, u, v, vu, vv = heapq.heappop(heap)
+        if not (alive[u] and alive[v]) or version[u] != vu or version[v] != vv:
+            continue
+        shared = vf[u] & vf[v]
+        if len(shared) != 2:
+            continue  # not an edge any more, or a collapse that would pinch the surface
+        nu, nv = neighbours(u), neighbours(v)
+        if len(nu & nv) != 2 or len(nu) <= 3 or len(nv) <= 3:
+            continue  # link condition; and never collapse a tetrahedron
+        ok = True
+        moved = vf[u] - shared
+        for f in moved:
+            tri = faces[f]
+            old = pos[tri]
+            new = old.copy()
+            new[tri == u] = pos[v]
+            n_old = np.cross(old[1] - old[0], old[2] - old[0])
+            n_new = np.cross(new[1] - new[0], new[2] - new[0])
+            if n_old @ n_new <= 0.0 or _quality(new[0], new[1], new[2]) < MIN_QUALITY:
+                ok = False
+                break
+        if not ok:
+            continue
+        for f in shared:
+            face_alive[f] = False
+            for x in faces[f].tolist():
+                vf[x].discard(f)
+        for f in moved:
+            faces[f][faces[f] == u] = v
+            vf[v].add(f)
+        vf[u] = set()
+        alive[u] = False
+        n_alive -= 1
+        Q[v] += Q[u]
+        version[v] += 1
+        ring = np.fromiter(neighbours(v), dtype=np.int64)
+        if len(ring):
+            vs = np.full(len(ring), v)
+            c_out = _collapse_costs(Q, pos_h, attr, vs, ring)
+            c_in = _collapse_costs(Q, pos_h, attr, ring, vs)
+            ver_v = int(version[v])
+            for n, co, ci in zip(ring.tolist(), c_out.tolist(), c_in.tolist()):
+                ver_n = int(version[n])
+                heapq.heappush(heap, (co, v, n, ver_v, ver_n))
+                heapq.heappush(heap, (ci, n, v, ver_n, ver_v))
+    return faces[face_alive].copy()
+
+
+def cache_dir() -> Path:
+    """Where decimated meshes are kept between runs: $SKINTRACK_CACHE_DIR, else ~/.cache/skintrack."""
+    env = os.environ.get("SKINTRACK_CACHE_DIR")
+    if env:
+        return Path(env)
+    base = os.environ.get("XDG_CACHE_HOME")
+    return (Path(base) if base else Path.home() / ".cache") / "skintrack"
+
+
+def decimate_cached(positions: np.ndarray, triangles: np.ndarray, target_vertices: int,
+                    attributes: np.ndarray | None = None) -> np.ndarray:
+    """`decimate`, remembered on disk under `cache_dir()` by a hash of its inputs.
+
+    A cache that cannot be read or written is ignored (the mesh is decimated again).
+    """
+    h = hashlib.sha256()
+    for a in (np.asarray(positions, np.float64), np.asarray(triangles, np.int64),
+              np.zeros(0) if attributes is None else np.asarray(attributes, np.float64)):
+        h.update(str(a.shape).encode())
+        h.update(np.ascontiguousarray(a).tobytes())
+    h.update(f"{target_vertices}/{ALGORITHM_VERSION}/{WEIGHT_PENALTY_M2}/{MIN_QUALITY}".encode())
+    path = cache_dir() / f"decimated-{h.hexdigest()[:24]}.npy"
+    try:
+        cached = np.load(path)
+        if cached.ndim == 2 and cached.shape[1] == 3:
+            return cached.astype(np.int64)
+    except (OSError, ValueError):
+        pass
+    result = decimate(positions, triangles, target_vertices, attributes)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(f".tmp{os.getpid()}.npy")
+        np.save(tmp, result)
+        os.replace(tmp, path)
+    except OSError as e:
+        log.debug("decimation cache not written (%s)", e)
+    return result

@@ -1,0 +1,26 @@
+import numpy as np
+
+from skintrack.evaluate.silhouette import iou
+from skintrack.track.views import RenderMesh, render_views
+
+
+def test_decimated_mesh_renders_the_same_silhouette(builtin_model, cameras, world_from_model, tmp_path,
+                                                     monkeypatch):
+    monkeypatch.setenv("SKINTRACK_CACHE_DIR", str(tmp_path))
+    m = builtin_model
+    full = RenderMesh.of_model(m)
+    coarse = RenderMesh.of_model(m, 3000)
+    assert full.is_whole and full.closed and not coarse.is_whole and coarse.closed
+    assert len(coarse.vertex_ids) == 3000
+    theta = np.zeros(m.n_dofs)
+    for vf, vc in zip(render_views(m, theta, world_from_model, cameras, 0.5, full),
+                      render_views(m, theta, world_from_model, cameras, 0.5, coarse)):
+        assert iou(vf.mask(), vc.mask()) > 0.97
+        # Contour ids are model vertex ids of the coarse mesh, visible, with finite projections.
+        assert np.all(np.isin(vc.contour.ids, coarse.vertex_ids))
+        assert np.all(vc.visible[vc.contour.ids]) and np.all(np.isfinite(vc.verts_px[vc.contour.ids]))
+        unused = np.setdiff1d(np.arange(m.n_vertices), coarse.vertex_ids)
+        assert not vc.visible[unused].any() and np.all(np.isnan(vc.verts_px[unused]))
+        # The raster's triangle ids index the view's own (model-id) triangles.
+        tid = vc.raster.tri_id[vc.raster.tri_id >= 0]
+        assert tid.max() < len(vc.triangles) and np.all(np.isin(vc.triangles[tid], coarse.vertex_ids))
