@@ -27,7 +27,7 @@ def sample_take_images(take: Take, n_samples: int = 12,
     wanted = set(np.unique(np.linspace(0, take.n_frames - 1, min(n_samples, take.n_frames)).round().astype(int)).tolist())
     cams = list(range(len(take.cameras))) if camera_indices is None else list(camera_indices)
     samples: list[list[np.ndarray]] = [[] for _ in cams]
-    for frame in take.frames(0, max(wanted) + 1):
+    for frame in take.frames(0, max(wanted) + 1, masks=False):
         if frame.index in wanted:
             for k, c in enumerate(cams):
                 samples[k].append(frame.images[c])

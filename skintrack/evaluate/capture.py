@@ -96,7 +96,7 @@ def _backgrounds(take, config, n: int) -> list:
 
     picks = set(np.unique(np.linspace(0, n - 1, min(BACKGROUND_SAMPLES, n)).round().astype(int)).tolist())
     samples: list[list[np.ndarray]] = [[] for _ in take.cameras]
-    for frame in take.frames(0, max(picks) + 1):
+    for frame in take.frames(0, max(picks) + 1, masks=False):
         if frame.index in picks:
             for c, image in enumerate(frame.images):
                 samples[c].append(image)

@@ -66,14 +66,16 @@ class _Source:
     def where(self) -> Path:
         return self.files.video if self.files.video is not None else self.files.images
 
-    def frames(self, start: int, stop: int, on_problem: Problem, threads: bool) -> Iterator[tuple]:
-        """(image, mask|None) for take frames [start, stop)."""
+    def frames(self, start: int, stop: int, on_problem: Problem, threads: bool,
+               with_masks: bool = True) -> Iterator[tuple]:
+        """(image, mask|None) for take frames [start, stop) (masks read only when `with_masks`)."""
         off = self.files.frame_offset
         if self.video is not None:
             images = decode_video(self.video, start + off, stop + off, on_problem, threads)
         else:
             images = read_images(self.images, start + off, stop + off, on_problem)
-        masks = read_masks(self.masks, start + off, stop + off, on_problem) if self.masks is not None else None
+        masks = (read_masks(self.masks, start + off, stop + off, on_problem)
+                 if self.masks is not None and with_masks else None)
         for _, image in images:
             if image.shape[:2] != (self.height, self.width):
                 raise InputError(
@@ -132,7 +134,8 @@ class Take:
         return any(s.masks is not None for s in self._sources)
 
     def frames(
-        self, start: int = 0, stop: int | None = None, on_problem: Problem | None = None, parallel: bool = True
+        self, start: int = 0, stop: int | None = None, on_problem: Problem | None = None, parallel: bool = True,
+        masks: bool = True,
     ) -> Iterator[TakeFrame]:
         """Synchronised frames [start, stop) (stop None: to the end), one `TakeFrame` at a time.
 
@@ -141,6 +144,7 @@ class Take:
             on_problem: called with a one-line message per problem (corrupt or missing frame: the
                 previous good frame is repeated); default: log a warning.
             parallel: decode each camera in its own thread (else all in the calling thread).
+            masks: read the take's masks (False: TakeFrame.masks is None, which saves reading them).
         """
         stop = self.n_frames if stop is None else stop
         if not (0 <= start <= stop <= self.n_frames):
@@ -149,10 +153,10 @@ class Take:
             return
         report = on_problem if on_problem is not None else log.warning
         factories = [
-            (lambda s=s: s.frames(start, stop, report, threads=True)) for s in self._sources
+            (lambda s=s: s.frames(start, stop, report, threads=True, with_masks=masks)) for s in self._sources
         ]
         rows = _zip_threaded(factories) if parallel else zip(*(f() for f in factories))
-        with_masks = self.has_masks
+        with_masks = masks and self.has_masks
         for offset, row in enumerate(rows):
             yield TakeFrame(
                 start + offset,

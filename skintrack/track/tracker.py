@@ -181,8 +181,11 @@ def track(
         views_prev = views_at(ck.theta[-1]) if len(ck) else None
         with extractor_for_take(take, config.cues, camera_indices=cam_idx) as extractor:
 
+            # The take's masks are read only where they are the silhouettes (the extractor's rule).
+            use_masks = config.cues.silhouette.method in ("take", "auto")
+
             def cue_stream():
-                for tf in take.frames(decode_from, stop):
+                for tf in take.frames(decode_from, stop, masks=use_masks):
                     masks = None if tf.masks is None else [tf.masks[i] for i in cam_idx]
                     yield tf, extractor.process(tf.index, [tf.images[i] for i in cam_idx], masks)
 

@@ -55,10 +55,10 @@ class MaskTake:
     def has_masks(self) -> bool:
         return True
 
-    def frames(self, start=0, stop=None):
+    def frames(self, start=0, stop=None, masks=True):
         stop = self.n_frames if stop is None else stop
         for f in range(start, stop):
-            yield TakeFrame(f, tuple(self.images[f]), tuple(self.masks[f]))
+            yield TakeFrame(f, tuple(self.images[f]), tuple(self.masks[f]) if masks else None)
 
 
 def _scene(tmp_path, n=4):

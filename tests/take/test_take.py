@@ -167,6 +167,11 @@ def test_image_sequence_take_with_manifest_offsets_and_masks(tmp_path, caplog):
         assert decoded_frame(f.images[1], 1) == f.index + 2  # synchronised by the offset
         assert f.masks[0].dtype == bool and f.masks[0].sum() == (f.index + 1) * WIDTH
         assert f.masks[1].sum() == (f.index + 3) * WIDTH
+    # Masks can be left unread (silhouettes from the chroma key).
+    (tmp_path / "mask" / "01" / "000002.png").write_bytes(b"not a png")
+    plain = list(take.frames(1, 8, masks=False))
+    assert all(f.masks is None for f in plain)
+    assert [decoded_frame(f.images[0], 0) for f in plain] == list(range(1, 8))
     # A corrupt image: reported with its index, the previous frame repeated.
     (tmp_path / "images" / "01" / "000004.png").write_bytes(b"not a png")
     with caplog.at_level(logging.WARNING):
