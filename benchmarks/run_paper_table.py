@@ -2,7 +2,7 @@
 
 Run: python benchmarks/run_paper_table.py [--out DIR] [--quick] [any other `skintrack bench` option]
 Full run: every clip of ../shared/data/motions, Anny neutral tracked, Anny female-short as the
-mismatched subject, --ablations --robustness (an hour or more on 2 cores). --quick: walk + cartwheel,
+mismatched subject, --ablations --robustness --beyond (an hour or more on 2 cores). --quick: walk + cartwheel,
 2 s each, the default variant only (add --ablations for the ablations at 1 s each).
 Prints OUT/bench.md at the end. Takes and runs are cached in OUT: rerunning continues where it stopped.
 """
@@ -31,7 +31,7 @@ def main() -> int:
 
     argv = ["bench", "--motions", args.motions, "--model", args.model, "--mismatched-model", args.mismatched_model,
             "-o", args.out]
-    argv += ["--quick"] if args.quick else ["--ablations", "--robustness"]
+    argv += ["--quick"] if args.quick else ["--ablations", "--robustness", "--beyond"]
     code = skintrack_main(argv + passthrough)
     md = Path(args.out) / "bench.md"
     if code == 0 and md.exists():

@@ -99,11 +99,13 @@ class Variant:
 
     Attributes:
         name: folder name under OUT/runs/<motion>/ and row label.
-        group: "default", "ablation" or "robustness".
+        group: "default", "ablation", "robustness" or "beyond" (our additions to the paper, each
+            switched off in turn).
         take: the TakeKind name tracked.
         description: one line for the tables.
         cameras: camera names to use (empty: all); the runner tracks a take holding only these.
         use_flow, use_silhouettes: the cues (None: as the base tracking configuration says).
+        prediction, recovery: the start pose and lost-frame recovery (None: as the base says).
     """
 
     name: str
@@ -113,6 +115,8 @@ class Variant:
     cameras: tuple[str, ...] = ()
     use_flow: bool | None = None
     use_silhouettes: bool | None = None
+    prediction: str | None = None
+    recovery: bool | None = None
 
     def track_config(self, base: TrackConfig) -> TrackConfig:
         """The TrackConfig of this variant on top of `base` (the command line's tracking options).
@@ -124,6 +128,10 @@ class Variant:
             changes["use_flow"] = self.use_flow
         if self.use_silhouettes is not None:
             changes["use_silhouettes"] = self.use_silhouettes
+        if self.prediction is not None:
+            changes["prediction"] = self.prediction
+        if self.recovery is not None:
+            changes["recovery"] = self.recovery
         return dataclasses.replace(base, **changes)
 
 
@@ -139,6 +147,9 @@ VARIANTS: tuple[Variant, ...] = (
     Variant("mismatched", "ablation", "mismatched", "mismatched model (take from another subject)"),
     Variant("blur", "robustness", "blur", "motion blur (4 sub-frames)"),
     Variant("noise", "robustness", "noise", "strong sensor noise (sigma 8)"),
+    Variant("previous_pose", "beyond", "exact", "start from theta(t-1) (the paper), no constant-velocity prediction",
+            prediction="previous"),
+    Variant("no_recovery", "beyond", "exact", "no lost-frame detection and recovery", recovery=False),
 )
 VARIANTS_BY_NAME: dict[str, Variant] = {v.name: v for v in VARIANTS}
 
@@ -154,7 +165,7 @@ class BenchConfig:
         quick: the short run (QUICK_FILES, QUICK_SECONDS; other variants QUICK_VARIANT_SECONDS).
         seconds: clip duration for every motion (None: the motion table's, or the quick one).
         mismatched_model: subject the "mismatched" takes are rendered from (None: no mismatched variant).
-        ablations, robustness: also run those variant groups.
+        ablations, robustness, beyond: also run those variant groups.
         only: motion names (file stems) or motion types to keep (empty: all).
         track: base tracking configuration (variants change cues and cameras on top of it).
         image_scale: image size factor of the paper rig (1: 1034 x 778).
@@ -172,6 +183,7 @@ class BenchConfig:
     mismatched_model: str | None = None
     ablations: bool = False
     robustness: bool = False
+    beyond: bool = False
     only: tuple[str, ...] = ()
     track: TrackConfig = dataclasses.field(default_factory=TrackConfig)
     image_scale: float = 1.0
@@ -232,7 +244,9 @@ def select_variants(config: BenchConfig) -> tuple[Variant, ...]:
     """
     out = []
     for v in VARIANTS:
-        if v.group == "ablation" and not config.ablations or v.group == "robustness" and not config.robustness:
+        wanted = {"default": True, "ablation": config.ablations, "robustness": config.robustness,
+                  "beyond": config.beyond}
+        if not wanted[v.group]:
             continue
         if v.take == "mismatched" and config.mismatched_model is None:
             continue

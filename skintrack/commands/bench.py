@@ -31,6 +31,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="also track silhouettes only, flow only, 3 and 2 cameras, mismatched model")
     p.add_argument("--robustness", action="store_true",
                    help="also track takes with motion blur (4 sub-frames) and strong noise (sigma 8)")
+    p.add_argument("--beyond", action="store_true",
+                   help="also track with each addition to the paper switched off: the paper's start pose "
+                        "theta(t-1) instead of the constant-velocity prediction, no lost-frame recovery")
     p.add_argument("--only", default="", metavar="NAME[,NAME]",
                    help="comma-separated motion names (BVH file stems) or motion types to run")
     p.add_argument("--image-scale", type=float, default=1.0,
@@ -52,7 +55,7 @@ def _bench(args: argparse.Namespace) -> int:
     config = BenchConfig(
         motions=Path(args.motions), model=args.model, out=Path(args.out), quick=args.quick, seconds=args.seconds,
         mismatched_model=args.mismatched_model, ablations=args.ablations, robustness=args.robustness,
-        only=tuple(n.strip() for n in args.only.split(",") if n.strip()), track=tracking_config(args),
+        beyond=args.beyond, only=tuple(n.strip() for n in args.only.split(",") if n.strip()), track=tracking_config(args),
         image_scale=args.image_scale, rest_frames=args.rest_frames, blend_frames=args.blend_frames,
         progress=not args.no_progress,
     )

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -145,6 +146,11 @@ def test_unknown_clip_is_other_and_only_filters(tmp_path):
     full = BenchConfig(motions=tmp_path, model="builtin", out=tmp_path, ablations=True, robustness=True,
                        mismatched_model="other.glb")
     assert len(select_variants(full)) == 8
+    beyond = dataclasses.replace(full, beyond=True)
+    assert [v.name for v in select_variants(beyond)][-2:] == ["previous_pose", "no_recovery"]
+    paper_start = VARIANTS_BY_NAME["previous_pose"].track_config(full.track)
+    assert paper_start.prediction == "previous" and paper_start.recovery
+    assert not VARIANTS_BY_NAME["no_recovery"].track_config(full.track).recovery
     cfg2 = VARIANTS_BY_NAME["flow_only"].track_config(full.track)
     assert cfg2.use_flow and not cfg2.use_silhouettes
 
