@@ -311,6 +311,7 @@ def run_bench(config: BenchConfig) -> BenchResult:
         "rig": "paper", "image_scale": config.image_scale, "fps": config.fps, "rest_frames": config.rest_frames,
         "blend_frames": config.blend_frames, "seed": config.seed, "quick": config.quick,
         "seconds": config.seconds, "ablations": config.ablations, "robustness": config.robustness,
+        "beyond": config.beyond,
         "clips": {m.name: {"motion_type": m.motion_type, "start": m.start, "seconds": m.seconds} for m in motions},
         "track": config_dict(config.track),
     }
