@@ -69,6 +69,9 @@ def corrupt_take(src: Path, dst: Path, camera_name: str) -> Path:
         sys.exit(f"bench_corrupted: error: {src}: no camera {camera_name!r} (has {', '.join(take.camera_names)})")
     gt = np.load(src / "gt.npz")
     bone_names = [str(b) for b in gt["bone_names"]]
+    done = dst / "videos" / f"{camera_name}.mp4"
+    if done.exists() and done.stat().st_mtime > (src / "videos" / f"{camera_name}.mp4").stat().st_mtime:
+        return dst  # made by an earlier run from the same source
     if dst.exists():
         shutil.rmtree(dst)
     (dst / "videos").mkdir(parents=True)
@@ -108,7 +111,8 @@ def main() -> None:
     ap.add_argument("--model", required=True, help="the take's model (.glb or builtin)")
     ap.add_argument("--frames", type=int, default=100, help="frames to track from frame 0 (default 100)")
     ap.add_argument("--camera", default="01", help="the camera that sees the shadow (default 01)")
-    ap.add_argument("--losses", default="l2,huber,cauchy", help="robust losses to compare")
+    ap.add_argument("--losses", default="l2,huber,cauchy,huber+consistent",
+                    help="robust losses to compare; '+consistent' adds multi-view consistent silhouettes")
     ap.add_argument("--out", type=Path, default=Path("/tmp/bench_corrupted"), help="work folder")
     args = ap.parse_args()
     if not (args.take / "gt.npz").exists():
@@ -122,17 +126,19 @@ def main() -> None:
         SilhouetteConfig(), method="chroma")))
     rows = []
     for kind, take_dir in (("clean", args.take), ("shadow", corrupted)):
-        for loss in args.losses.split(","):
-            cfg = dataclasses.replace(base, solver=dataclasses.replace(base.solver, robust_loss=loss))
-            out = args.out / "runs" / f"{kind}_{loss}"
+        for name in args.losses.split(","):
+            loss, _, extra = name.partition("+")
+            cfg = dataclasses.replace(base, solver=dataclasses.replace(base.solver, robust_loss=loss),
+                                      consistent_silhouettes=extra == "consistent")
+            out = args.out / "runs" / f"{kind}_{name}"
             if out.exists():
                 shutil.rmtree(out)
             t = time.perf_counter()
             run_track(take_dir, args.model, out, config=cfg, stop=args.frames, exports=(), progress=False)
             r = score(take_dir, out, args.camera)
-            r.update(take=kind, loss=loss, seconds=time.perf_counter() - t)
+            r.update(take=kind, loss=name, seconds=time.perf_counter() - t)
             rows.append(r)
-            print(f"{kind:7s} {loss:7s} MPJPE {r['mpjpe_mm']:6.1f} mm  p95 {r['p95_mm']:6.1f}  max {r['max_mm']:6.1f}  "
+            print(f"{kind:7s} {name:17s} MPJPE {r['mpjpe_mm']:6.1f} mm  p95 {r['p95_mm']:6.1f}  max {r['max_mm']:6.1f}  "
                   f"PDE other cameras {r['pde_other_cameras']:5.2f} %  recovered {r['recovered']}  "
                   f"lost {r['lost_frames']}  ({r['seconds']:.0f} s)", flush=True)
     (args.out / "results.json").write_text(json.dumps(rows, indent=1))

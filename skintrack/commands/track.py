@@ -45,6 +45,10 @@ def add_tracking_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--floor", type=float, default=None, metavar="Z",
                    help="height of the studio floor along world +Z in metres: the floor hides the parts of the "
                         "model below it (use where the subject's feet sink into a rendered floor; default: no floor)")
+    g.add_argument("--consistent-silhouettes", action="store_true",
+                   help="keep of each camera's silhouette only what the visual hull of all cameras confirms "
+                        "(drops a shadow, reflection or badly keyed patch that one camera alone sees; about 40 ms "
+                        "a frame, in the cue thread)")
     g.add_argument("--no-recovery", action="store_true",
                    help="do not detect lost frames (PDE spike, correspondence collapse) and re-search them")
     g.add_argument("--refine-start", type=int, default=d_track.first_frame_rounds, metavar="ROUNDS",
@@ -84,6 +88,7 @@ def tracking_config(args: argparse.Namespace) -> TrackConfig:
         use_silhouettes=not args.no_silhouettes,
         prediction=args.prediction,
         recovery=not args.no_recovery,
+        consistent_silhouettes=args.consistent_silhouettes,
         first_frame_rounds=args.refine_start,
         floor_height=args.floor,
         render_vertices=args.render_vertices or None,

@@ -25,7 +25,7 @@ from skintrack.track.views import ModelView, RenderMesh, render_views
 class SolverConfig:
     """Weights, robust losses and iteration counts of the per-frame minimisation."""
 
-    #: ICP-style rounds (silhouette correspondences recomputed each round).
+    #: Most ICP-style rounds (silhouette correspondences recomputed each round).
     outer_iterations: int = 5
     #: LM iterations per round.
     inner_iterations: int = 6
@@ -52,6 +52,10 @@ class SolverConfig:
     raster_scale: float = 0.5
     #: Stop the outer loop when the pose changes less than this (max abs over DoFs).
     outer_tol: float = 1e-3
+    #: ... or when no vertex of the rendered mesh moves more than this in a round (metres; 0: off).
+    #: Small end bones (toes, hands) keep turning by a few degrees a round while moving the surface
+    #: by millimetres, so the angle rule alone hardly ever stops the loop.
+    outer_tol_m: float = 0.0
     #: Stop a round's LM when an accepted step lowers the cost by less than this fraction.
     lm_cost_rtol: float = 1e-3
     silhouette: SilhouetteMatchConfig = field(default_factory=SilhouetteMatchConfig)
@@ -166,9 +170,13 @@ def solve_frame(
                                      LMConfig(max_iterations=config.inner_iterations, cost_rtol=config.lm_cost_rtol))
         total_iterations += result.iterations
         change = float(np.max(np.abs(result.x - theta)))
+        moved = 0.0
+        if config.outer_tol_m > 0:
+            moved = float(np.max(np.linalg.norm(model.vertices(result.x, mesh.vertex_ids)
+                                                - model.vertices(theta, mesh.vertex_ids), axis=1)))
         theta = result.x
         cost = result.cost
-        if change < config.outer_tol:
+        if change < config.outer_tol or (config.outer_tol_m > 0 and moved < config.outer_tol_m):
             break
     return FrameSolution(
         theta=theta,

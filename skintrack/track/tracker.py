@@ -22,7 +22,9 @@ from typing import Callable, Sequence
 import numpy as np
 
 from skintrack import __version__
-from skintrack.cues.extract import CueConfig
+from skintrack.cues.border import BorderMap
+from skintrack.cues.consistency import ConsistencyConfig, consistent_masks
+from skintrack.cues.extract import CameraCues, CueConfig, FrameCues
 from skintrack.cues.from_take import extractor_for_take
 from skintrack.errors import InputError
 from skintrack.evaluate.silhouette import pde as pde_percent
@@ -60,6 +62,11 @@ class TrackConfig:
     #: correspondences (`skintrack.model.decimate`); None renders the model's own mesh. The PDE and
     #: the flow correspondences always use the model's own mesh at full resolution.
     render_vertices: int | None = 4000
+    #: Restrict every camera's silhouette to the projection of the visual hull of all of them
+    #: (`cues/consistency.py`): drops a region only one camera sees (a second person's shadow, a
+    #: badly keyed patch). The hull is carved around the last finished frame's pose.
+    consistent_silhouettes: bool = False
+    consistency: ConsistencyConfig = field(default_factory=ConsistencyConfig)
     #: Camera names to use (empty: all).
     cameras: tuple[str, ...] = ()
     #: Height of the studio floor along world +Z (metres): the floor hides what of the model is below
@@ -184,10 +191,18 @@ def track(
             # The take's masks are read only where they are the silhouettes (the extractor's rule).
             use_masks = config.cues.silhouette.method in ("take", "auto")
 
+            # The subject's box for the consistency check: the last finished pose (read by the
+            # prefetch thread, which runs up to two frames ahead of it).
+            last_box = [None if not len(ck) else _box(model, ck.theta[-1], world_from_model)]
+
             def cue_stream():
                 for tf in take.frames(decode_from, stop, masks=use_masks):
                     masks = None if tf.masks is None else [tf.masks[i] for i in cam_idx]
-                    yield tf, extractor.process(tf.index, [tf.images[i] for i in cam_idx], masks)
+                    cues = extractor.process(tf.index, [tf.images[i] for i in cam_idx], masks)
+                    if config.consistent_silhouettes:
+                        box = last_box[0] if last_box[0] is not None else _box(model, theta0, world_from_model)
+                        cues = _consistent(cues, cameras, box, config)
+                    yield tf, cues
 
             t0 = time.perf_counter()
             for tf, cues in _one_ahead(cue_stream()):
@@ -233,6 +248,8 @@ def track(
                 seconds = time.perf_counter() - t0
                 ck = ck.appended(tf.index, sol.theta, frame_pde, sol.iterations, sol.cost, sol.n_flow,
                                  sol.n_silhouette, seconds, recovered)
+                if config.consistent_silhouettes:
+                    last_box[0] = _box(model, sol.theta, world_from_model)
                 ck.save(out_dir)
                 mean_pde = float(np.nanmean(frame_pde)) if np.any(np.isfinite(frame_pde)) else float("nan")
                 if bar is not None:
@@ -264,6 +281,25 @@ def _one_ahead(iterator):
                 return
             pending = pool.submit(next, iterator, _END)
             yield item
+
+
+def _box(model, theta: np.ndarray, world_from_model: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(lo (3,), hi (3,)) world box of the model's bone heads at theta."""
+    joints = model.pose(theta).joints @ world_from_model[:3, :3].T + world_from_model[:3, 3]
+    return joints.min(axis=0) - 0.15, joints.max(axis=0) + 0.15
+
+
+def _consistent(cues: FrameCues, cameras, box, config: TrackConfig) -> FrameCues:
+    """`cues` with multi-view consistent silhouettes (border maps rebuilt where a mask changed)."""
+    masks = consistent_masks(cameras, [c.mask for c in cues.cameras], box, config.consistency)
+    out = []
+    for c, m in zip(cues.cameras, masks):
+        if np.array_equal(m, c.mask):
+            out.append(c)
+        else:
+            border = BorderMap.from_mask(m, config.cues.normal_sigma_px, config.cues.lookup_margin_px)
+            out.append(CameraCues(mask=m, border=border, flow=c.flow))
+    return FrameCues(index=cues.index, cameras=tuple(out))
 
 
 def _valid(flow):
