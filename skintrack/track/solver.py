@@ -54,7 +54,10 @@ class SolverConfig:
     outer_tol: float = 1e-3
     #: ... or when no vertex of the rendered mesh moves more than this in a round (metres; 0: off).
     #: Small end bones (toes, hands) keep turning by a few degrees a round while moving the surface
-    #: by millimetres, so the angle rule alone hardly ever stops the loop.
+    #: by millimetres, so the angle rule alone hardly ever stops the loop (every frame of the 2 s
+    #: benchmark walk used all 5 rounds). Measured on 100 frames of the 8 s walk / hop: 8 rounds with
+    #: 2 mm gave 3.4 / 3.7 mm MPJPE at 2.8 / 2.6 frames/s, 6 rounds with 3 mm 4.5 / 3.6 mm, against
+    #: 3.6 / 3.4 mm at 3.2 frames/s for the default (5 rounds, off): no gain, so off.
     outer_tol_m: float = 0.0
     #: Stop a round's LM when an accepted step lowers the cost by less than this fraction.
     lm_cost_rtol: float = 1e-3
