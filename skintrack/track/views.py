@@ -9,11 +9,13 @@ a decimated triangle list over a subset of its vertices (the solver's rounds use
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
 
+from skintrack.errors import InputError
 from skintrack.render.raster import Raster, rasterize, scale_pixels
 from skintrack.render.visibility import (
     ContourVertices,
@@ -23,6 +25,8 @@ from skintrack.render.visibility import (
     silhouette_mask,
     visible_vertices,
 )
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True, eq=False)
@@ -51,7 +55,8 @@ class RenderMesh:
         """The model's own mesh (target_vertices None or at least its size), or a decimated one.
 
         Decimation (`skintrack.model.decimate`, cached on disk) keeps original vertices and their
-        skin weights, so the coarse mesh is posed by the same model.
+        skin weights, so the coarse mesh is posed by the same model. A mesh decimation cannot take
+        (not closed and manifold after welding) is rendered as it is.
         """
         rig = model.rig
         tris = np.asarray(rig.triangles, dtype=np.int64)
@@ -61,8 +66,11 @@ class RenderMesh:
             dense = np.zeros((model.n_vertices, rig.n_bones))
             np.add.at(dense, (np.repeat(np.arange(model.n_vertices), rig.skin_bones.shape[1]),
                               rig.skin_bones.ravel()), rig.skin_weights.ravel())
-            tris = decimate_cached(rig.vertices_rest, weld_triangles(tris, rig.vertices_rest),
-                                   int(target_vertices), dense)
+            try:
+                tris = decimate_cached(rig.vertices_rest, weld_triangles(tris, rig.vertices_rest),
+                                       int(target_vertices), dense)
+            except InputError as e:
+                log.info("model mesh not decimated (%s); rendering all %d triangles", e, len(tris))
         ids, local = np.unique(tris, return_inverse=True)
         local = local.reshape(-1, 3).astype(np.int64)
         adjacency = edge_adjacency(local, rig.vertices_rest[ids])

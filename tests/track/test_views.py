@@ -1,3 +1,5 @@
+import dataclasses
+
 import numpy as np
 
 from skintrack.evaluate.silhouette import iou
@@ -24,3 +26,11 @@ def test_decimated_mesh_renders_the_same_silhouette(builtin_model, cameras, worl
         # The raster's triangle ids index the view's own (model-id) triangles.
         tid = vc.raster.tri_id[vc.raster.tri_id >= 0]
         assert tid.max() < len(vc.triangles) and np.all(np.isin(vc.triangles[tid], coarse.vertex_ids))
+
+
+def test_an_open_mesh_is_rendered_undecimated(builtin_model, tmp_path, monkeypatch):
+    monkeypatch.setenv("SKINTRACK_CACHE_DIR", str(tmp_path))
+    rig = builtin_model.rig
+    holed = dataclasses.replace(builtin_model, rig=dataclasses.replace(rig, triangles=rig.triangles[5:]))
+    mesh = RenderMesh.of_model(holed, 3000)
+    assert not mesh.closed and len(mesh.triangles) == len(rig.triangles) - 5
