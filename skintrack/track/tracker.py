@@ -82,6 +82,9 @@ class TrackConfig:
             raise InputError(f"prediction must be 'previous' or 'constant_velocity', got {self.prediction!r}")
         if not (self.use_flow or self.use_silhouettes):
             raise InputError("at least one cue (flow or silhouettes) must be used")
+        if self.render_vertices is not None and self.render_vertices < 100:
+            raise InputError(f"render_vertices must be at least 100 (or 0/None for the full mesh), "
+                             f"got {self.render_vertices}")
 
 
 @dataclass(frozen=True, eq=False)

@@ -34,3 +34,14 @@ def test_an_open_mesh_is_rendered_undecimated(builtin_model, tmp_path, monkeypat
     holed = dataclasses.replace(builtin_model, rig=dataclasses.replace(rig, triangles=rig.triangles[5:]))
     mesh = RenderMesh.of_model(holed, 3000)
     assert not mesh.closed and len(mesh.triangles) == len(rig.triangles) - 5
+
+
+def test_track_config_rejects_a_tiny_render_mesh():
+    import pytest
+
+    from skintrack.errors import InputError
+    from skintrack.track.tracker import TrackConfig
+
+    with pytest.raises(InputError, match="render_vertices"):
+        TrackConfig(render_vertices=5)
+    assert TrackConfig(render_vertices=None).render_vertices is None
