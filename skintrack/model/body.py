@@ -158,6 +158,12 @@ class BodyModel:
             raise ValueError(f"theta must have shape (D,) or (F, D) with D = {self.n_dofs}, got {theta.shape}")
         return theta
 
+    def _check_one_theta(self, theta: np.ndarray) -> np.ndarray:
+        theta = self._check_theta(theta)
+        if theta.ndim != 1:
+            raise ValueError(f"theta must have shape (D,), got {theta.shape}")
+        return theta
+
     def bone_transforms(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Forward kinematics.
 
@@ -200,9 +206,7 @@ class BodyModel:
 
     def vertices(self, theta: np.ndarray, vertex_ids: np.ndarray) -> np.ndarray:
         """Posed vertices of chosen vertices at one pose: theta (D,), vertex_ids (N,) int -> (N, 3) float64, model frame."""
-        theta = self._check_theta(theta)
-        if theta.ndim != 1:
-            raise ValueError(f"theta must have shape (D,), got {theta.shape}")
+        theta = self._check_one_theta(theta)
         ids = self._check_ids(vertex_ids)
         S, _, _ = self._posed(theta)
         r = self.rig
@@ -249,24 +253,14 @@ class BodyModel:
         Returns:
             (vertices (N, 3), J (N, 3, D)) float64, model frame, J = d vertices / d theta.
         """
-        theta = self._check_theta(theta)
-        if theta.ndim != 1:
-            raise ValueError(f"theta must have shape (D,), got {theta.shape}")
+        theta = self._check_one_theta(theta)
         ids = self._check_ids(vertex_ids)
-        model_from_bone, omega = self.bone_transforms(theta)
+        skin_from_rest, axes, heads = self._posed(theta)
         c = self._consts
         r = self.rig
-        return skinning.skin_vertices_and_jacobian(
-            self._skin_from_rest(model_from_bone),
-            r.skin_bones[ids],
-            r.skin_weights[ids],
-            r.vertices_rest[ids],
-            c.ancestor,
-            c.dof_bone,
-            c.dof_is_rot,
-            self._dof_world_axes(model_from_bone, omega),
-            model_from_bone[:, :3, 3],
-        )
+        return skinning.skin_vertices_and_jacobian(skin_from_rest, r.skin_bones[ids], r.skin_weights[ids],
+                                                   r.vertices_rest[ids], c.ancestor, c.dof_bone, c.dof_is_rot,
+                                                   axes, heads)
 
     def row_jacobian(self, theta: np.ndarray, vertex_ids: np.ndarray, bary: np.ndarray, rows: np.ndarray) -> np.ndarray:
         """J[n, p] = rows[n, p] . d x_n / d theta for surface points x_n = sum_m bary[n, m] v_{vertex_ids[n, m]}.
@@ -280,11 +274,9 @@ class BodyModel:
         Returns:
             (N, P, D) float64.
         """
-        theta = self._check_theta(theta)
-        if theta.ndim != 1:
-            raise ValueError(f"theta must have shape (D,), got {theta.shape}")
+        theta = self._check_one_theta(theta)
         ids = np.asarray(vertex_ids, dtype=np.int64)
-        self._check_ids(ids)
+        self._check_ids(ids)  # (N, M): checked flattened, passed as it is
         skin_from_rest, axes, heads = self._posed(theta)
         c = self._consts
         r = self.rig
@@ -293,13 +285,9 @@ class BodyModel:
 
     def joints_and_jacobian(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Bone heads and their Jacobian at one pose: theta (D,) -> (joints (B, 3), J (B, 3, D)), model frame."""
-        theta = self._check_theta(theta)
-        if theta.ndim != 1:
-            raise ValueError(f"theta must have shape (D,), got {theta.shape}")
-        model_from_bone, omega = self.bone_transforms(theta)
+        theta = self._check_one_theta(theta)
+        _, axes, heads = self._posed(theta)  # axes (D, 3)
         c = self._consts
-        heads = model_from_bone[:, :3, 3]
-        axes = self._dof_world_axes(model_from_bone, omega)  # (D, 3)
         mask = c.ancestor[c.dof_bone].T  # (B, D): DoF j's bone is ancestor-or-self of bone c
         lever = heads[:, None, :] - heads[c.dof_bone][None, :, :]  # (B, D, 3)
         rot = np.cross(axes[None], lever)
