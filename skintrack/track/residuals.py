@@ -14,6 +14,7 @@ from typing import Sequence
 import numpy as np
 
 from skintrack.track.correspondence import Correspondences
+from skintrack.track.views import project_vertices
 
 
 def model_points(model, theta: np.ndarray, corr: Correspondences) -> np.ndarray:
@@ -81,9 +82,8 @@ def projection_residuals(
         if with_jacobian:
             uv, juv, z = cameras[c].project_with_jacobian(points_world[sel])
         else:
-            cam_from_world = cameras[c].cam_from_world
-            z = points_world[sel] @ cam_from_world[2, :3] + cam_from_world[2, 3]
-            uv = cameras[c].project(points_world[sel])
+            uvz = project_vertices(points_world[sel], cameras[c])
+            uv, z = uvz[:, :2], uvz[:, 2]
         w = corr.weights[sel] * (z > 1e-6)
         err = uv - corr.targets_px[sel]
         if corr.normals_px is not None:
