@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from skintrack.errors import InputError
+from skintrack.geometry.mesh import mesh_edges, weld_map
 
 log = logging.getLogger(__name__)
 
@@ -43,10 +44,7 @@ def weld_triangles(triangles: np.ndarray, positions: np.ndarray) -> np.ndarray:
     Args:
         triangles: (T, 3) int; positions: (V, 3) float64 (rest pose, any frame).
     """
-    _, first, inverse = np.unique(np.asarray(positions, dtype=np.float64), axis=0,
-                                  return_index=True, return_inverse=True)
-    weld = first[inverse.reshape(-1)].astype(np.int64)
-    return weld[np.asarray(triangles, dtype=np.int64)]
+    return weld_map(positions)[np.asarray(triangles, dtype=np.int64)]
 
 
 def _plane_quadrics(pos: np.ndarray, tris: np.ndarray) -> np.ndarray:
@@ -107,9 +105,8 @@ def decimate(
     if tris.size and (tris.min() < 0 or tris.max() >= len(pos)):
         raise InputError("triangle indices out of range")
     used = np.unique(tris)
-    sides = np.sort(np.concatenate([tris[:, [0, 1]], tris[:, [1, 2]], tris[:, [2, 0]]]), axis=1)
-    _, counts = np.unique(sides, axis=0, return_counts=True)
-    if np.any(counts != 2):
+    edges, halfedge_edge = mesh_edges(tris)
+    if np.any(np.bincount(halfedge_edge, minlength=len(edges)) != 2):
         raise InputError("decimation needs a closed manifold mesh (every edge shared by two triangles)")
     if target_vertices >= len(used):
         return tris.copy()
@@ -129,7 +126,6 @@ def decimate(
     alive[used] = True
     n_alive = len(used)
 
-    edges = np.unique(sides, axis=0)
     u0 = np.concatenate([edges[:, 0], edges[:, 1]])
     v0 = np.concatenate([edges[:, 1], edges[:, 0]])
     costs = _collapse_costs(Q, pos_h, attr, u0, v0)

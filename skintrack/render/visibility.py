@@ -13,6 +13,7 @@ import numba
 import numpy as np
 
 from skintrack.errors import InputError
+from skintrack.geometry.mesh import mesh_edges, weld_map
 from skintrack.render.raster import Raster
 
 #: Default depth tolerance of `visible_vertices`, relative to the vertex depth (1.2 cm at 3 m).
@@ -123,19 +124,11 @@ def edge_adjacency(triangles: np.ndarray, positions: np.ndarray | None = None) -
     tris = np.asarray(triangles, dtype=np.int64).reshape(-1, 3)
     n_vertices = int(tris.max()) + 1 if tris.size else 0
     if positions is not None:
-        pos = np.asarray(positions, dtype=np.float64)
-        if pos.ndim != 2 or pos.shape[1] != 3:
-            raise InputError(f"positions must have shape (V, 3), got {pos.shape}")
-        n_vertices = max(n_vertices, pos.shape[0])
-        _, first, inverse = np.unique(pos, axis=0, return_index=True, return_inverse=True)
-        weld = first[inverse.reshape(-1)].astype(np.int64)
+        weld = weld_map(positions)
     else:
         weld = np.arange(n_vertices, dtype=np.int64)
-    wt = weld[tris]
-    sides = np.stack([wt, np.roll(wt, -1, axis=1)], axis=2).reshape(-1, 2)
-    sides.sort(axis=1)
-    edges, halfedge_edge = np.unique(sides, axis=0, return_inverse=True)
-    return EdgeAdjacency(weld=weld, edges=edges, halfedge_edge=halfedge_edge.reshape(-1).astype(np.int64))
+    edges, halfedge_edge = mesh_edges(weld[tris])
+    return EdgeAdjacency(weld=weld, edges=edges, halfedge_edge=halfedge_edge)
 
 
 @dataclass(frozen=True, eq=False)
