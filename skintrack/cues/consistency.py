@@ -4,9 +4,9 @@ A second person's shadow, a badly keyed patch or a reflection appears in one cam
 not in the others'. The visual hull of all the silhouettes (voxels whose projection falls inside every
 silhouette that sees them) contains the subject but not such a region; projected back into a camera it
 gives a footprint, and the camera's consistent silhouette is its observed silhouette inside that
-footprint. The hull is carved in a box around the subject (from the predicted pose), coarse voxels
-first and then the occupied ones refined, with the conservative test of `autoinit` (a voxel's bounding
-sphere must reach the silhouette), so the subject's own outline is kept at full resolution.
+footprint. The hull is carved (`hull.carve`) in a box around the subject, coarse voxels first and then
+the occupied ones refined, with a conservative test (a voxel's bounding sphere must reach the
+silhouette), so the subject's own outline is kept at full resolution.
 """
 
 from __future__ import annotations
@@ -17,6 +17,7 @@ from typing import Sequence
 import cv2
 import numpy as np
 
+from skintrack.cues.hull import DistanceMap, carve, voxel_grid
 from skintrack.errors import InputError
 
 
@@ -40,41 +41,6 @@ class ConsistencyConfig:
     def __post_init__(self) -> None:
         if not (self.coarse_voxel_m > 0 and self.margin_m >= 0 and self.footprint_margin_px >= 0):
             raise InputError("consistency voxel size must be > 0, margins >= 0")
-
-
-def _grid(lo: np.ndarray, hi: np.ndarray, step: float) -> np.ndarray:
-    n = np.maximum(np.ceil((hi - lo) / step).astype(int), 1)
-    axes = [lo[i] + (np.arange(n[i]) + 0.5) * step for i in range(3)]
-    a, b, c = np.meshgrid(*axes, indexing="ij")
-    return np.stack([a.ravel(), b.ravel(), c.ravel()], axis=1)
-
-
-def _carve(points: np.ndarray, cameras: Sequence, dists: Sequence, radius_m: float, max_misses: int) -> np.ndarray:
-    """(N,) bool: voxels seen by two or more cameras whose bounding sphere reaches the silhouette of
-    all but at most `max_misses` of the cameras that see them."""
-    misses = np.zeros(len(points), dtype=np.int32)
-    seen = np.zeros(len(points), dtype=np.int32)
-    for cam, (dist, x0, y0) in zip(cameras, dists):
-        p = cam.to_cam(points)
-        z = p[:, 2]
-        idx = np.flatnonzero((misses <= max_misses) & (z > 1e-3))
-        uv = cam.project(points[idx])
-        col = np.rint(uv[:, 0]) - x0
-        row = np.rint(uv[:, 1]) - y0
-        h, w = dist.shape
-        inside = np.isfinite(col) & np.isfinite(row) & (col >= 0) & (col < w) & (row >= 0) & (row < h)
-        full_u = col + x0
-        full_v = row + y0
-        in_image = (full_u >= 0) & (full_u < cam.width) & (full_v >= 0) & (full_v < cam.height)
-        # In the image but outside the crop: far from the silhouette (the crop holds it with a margin).
-        reject = in_image & ~inside
-        ii = idx[inside]
-        r_px = max(cam.focal) * radius_m / z[ii] + 0.75
-        reject_in = dist[row[inside].astype(np.intp), col[inside].astype(np.intp)] > r_px
-        seen[idx[in_image]] += 1
-        misses[idx[reject]] += 1
-        misses[ii[reject_in]] += 1
-    return (misses <= max_misses) & (seen >= 2)
 
 
 def consistent_masks(
@@ -101,28 +67,18 @@ def consistent_masks(
     lo = np.asarray(box_world[0], dtype=np.float64) - config.margin_m
     hi = np.asarray(box_world[1], dtype=np.float64) + config.margin_m
     # Distance to the silhouette on each mask's bounding box (grown), not the whole image.
-    dists = []
-    grow = 64
-    for b in binary:
-        x, y, w, h = cv2.boundingRect(b.astype(np.uint8))
-        if w == 0:
-            dists.append((np.full((1, 1), np.inf, np.float32), 0, 0))
-            continue
-        x0, y0 = max(x - grow, 0), max(y - grow, 0)
-        x1, y1 = min(x + w + grow, b.shape[1]), min(y + h + grow, b.shape[0])
-        crop = ~b[y0:y1, x0:x1]
-        dists.append((cv2.distanceTransform(crop.astype(np.uint8), cv2.DIST_L2, 3), x0, y0))
+    dists = [DistanceMap.of_mask(b, margin_px=64) for b in binary]
     step = config.coarse_voxel_m
     misses = config.max_misses if len(cameras) >= 3 else 0
-    coarse = _grid(lo, hi, step)
-    coarse = coarse[_carve(coarse, cameras, dists, 0.5 * np.sqrt(3.0) * step, misses)]
+    coarse, _ = voxel_grid(lo, hi, step)
+    coarse = coarse[carve(coarse, cameras, dists, 0.5 * np.sqrt(3.0) * step, 2, misses)]
     if len(coarse) == 0:
         return [np.where(b, 255, 0).astype(np.uint8) for b in binary]
     fine_step = step / 3.0
     offsets = (np.stack(np.meshgrid(*([np.arange(3) - 1.0] * 3), indexing="ij"), axis=-1).reshape(-1, 3)
                * fine_step)
     fine = (coarse[:, None, :] + offsets[None, :, :]).reshape(-1, 3)
-    fine = fine[_carve(fine, cameras, dists, 0.5 * np.sqrt(3.0) * fine_step, misses)]
+    fine = fine[carve(fine, cameras, dists, 0.5 * np.sqrt(3.0) * fine_step, 2, misses)]
     if len(fine) == 0:
         return [np.where(b, 255, 0).astype(np.uint8) for b in binary]
     out = []

@@ -34,6 +34,7 @@ import numpy as np
 from scipy import ndimage
 
 from skintrack.cues.border import BorderMap
+from skintrack.cues.hull import DistanceMap, carve, voxel_grid
 from skintrack.errors import InputError
 from skintrack.track.correspondence import Correspondences
 from skintrack.track.solver import SolverConfig, solve_frame
@@ -252,47 +253,6 @@ def pooled_pde(views: Sequence, masks_small: Sequence[np.ndarray]) -> float:
 
 # ----- visual hull -----
 
-def _carve(points: np.ndarray, cameras: Sequence, dist_out: Sequence[np.ndarray], radius_m: float,
-           min_seen: int, max_misses: int) -> np.ndarray:
-    """(N,) bool: voxels (N, 3) world seen by >= min_seen cameras whose bounding sphere misses the
-    silhouette in at most max_misses of them.
-
-    A camera only judges the voxels it sees (projecting into its image): a subject partly out of one
-    camera's view is still carved by the others.
-    """
-    seen = np.zeros(len(points), dtype=np.int32)
-    misses = np.zeros(len(points), dtype=np.int32)
-    for cam, dist in zip(cameras, dist_out):
-        p = cam.to_cam(points)
-        z = p[:, 2]
-        front = z > 1e-3
-        K = cam.K
-        zs = np.where(front, z, 1.0)
-        # Pinhole pre-check: far outside the field of view distortion polynomials can fold back in.
-        u0 = K[0, 0] * p[:, 0] / zs + K[0, 2]
-        v0 = K[1, 1] * p[:, 1] / zs + K[1, 2]
-        near = front & (u0 > -0.5 * cam.width) & (u0 < 1.5 * cam.width) & (v0 > -0.5 * cam.height) & (v0 < 1.5 * cam.height)
-        idx = np.flatnonzero(near)
-        uv = cam.project(points[idx])
-        col = np.rint(uv[:, 0])
-        row = np.rint(uv[:, 1])
-        inside = np.isfinite(col) & np.isfinite(row) & (col >= 0) & (col < cam.width) & (row >= 0) & (row < cam.height)
-        idx, col, row = idx[inside], col[inside].astype(np.intp), row[inside].astype(np.intp)
-        r_px = max(cam.focal) * radius_m / z[idx] + 0.75
-        seen[idx] += 1
-        misses[idx[dist[row, col] > r_px]] += 1
-    return (seen >= min_seen) & (misses <= max_misses)
-
-
-def _grid(lo: np.ndarray, hi: np.ndarray, step: float, basis: np.ndarray) -> tuple[np.ndarray, tuple[int, int, int]]:
-    """Voxel centres (N, 3) world of the box [lo, hi] in `basis` coordinates, and the grid shape."""
-    n = np.maximum(np.ceil((hi - lo) / step).astype(int), 1)
-    axes = [lo[i] + (np.arange(n[i]) + 0.5) * step for i in range(3)]
-    a, b, c = np.meshgrid(*axes, indexing="ij")
-    coords = np.stack([a.ravel(), b.ravel(), c.ravel()], axis=1)
-    return coords @ basis, (int(n[0]), int(n[1]), int(n[2]))
-
-
 def _largest_component(keep: np.ndarray, shape: tuple[int, int, int]) -> np.ndarray:
     grid = keep.reshape(shape)
     labels, n = ndimage.label(grid, structure=np.ones((3, 3, 3), dtype=bool))
@@ -316,7 +276,7 @@ def visual_hull(cameras: Sequence, masks: Sequence[np.ndarray], config: AutoInit
     min_views = config.hull_min_views
     if min_views > len(cameras):
         raise InputError(f"hull_min_views {min_views} exceeds the {len(cameras)} cameras")
-    dist_out = [cv2.distanceTransform((~m).astype(np.uint8), cv2.DIST_L2, 3) for m in masks]
+    dist_out = [DistanceMap.of_mask(m) for m in masks]
     centres = np.array([c.center_world for c in cameras])
     axes = np.array([np.asarray(c.cam_from_world)[2, :3] for c in cameras])
     reach = np.linspace(0.0, config.hull_reach_m, 7)
@@ -328,16 +288,16 @@ def visual_hull(cameras: Sequence, masks: Sequence[np.ndarray], config: AutoInit
     volume = float(np.prod(hi - lo))
     if volume / step**3 > config.hull_max_voxels:
         step = (volume / config.hull_max_voxels) ** (1.0 / 3.0)
-    points, shape = _grid(lo, hi, step, basis)
-    keep = _carve(points, cameras, dist_out, 0.5 * np.sqrt(3.0) * step, min_views, config.hull_max_misses)
+    points, shape = voxel_grid(lo, hi, step, basis)
+    keep = carve(points, cameras, dist_out, 0.5 * np.sqrt(3.0) * step, min_views, config.hull_max_misses)
     keep = _largest_component(keep, shape)
     if not keep.any():
         raise InputError("the silhouettes have no common volume: is the subject seen by every camera?")
     local = points[keep] @ basis.T
     flo = local.min(axis=0) - 1.5 * step
     fhi = local.max(axis=0) + 1.5 * step
-    fine, fshape = _grid(flo, fhi, config.hull_fine_voxel_m, basis)
-    fkeep = _carve(fine, cameras, dist_out, 0.5 * np.sqrt(3.0) * config.hull_fine_voxel_m, min_views,
+    fine, fshape = voxel_grid(flo, fhi, config.hull_fine_voxel_m, basis)
+    fkeep = carve(fine, cameras, dist_out, 0.5 * np.sqrt(3.0) * config.hull_fine_voxel_m, min_views,
                   config.hull_max_misses)
     fkeep = _largest_component(fkeep, fshape)
     if not fkeep.any():
