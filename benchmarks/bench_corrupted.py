@@ -30,6 +30,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from skintrack.cues.extract import CueConfig  # noqa: E402
 from skintrack.cues.silhouette import SilhouetteConfig  # noqa: E402
+from skintrack.evaluate.joints import joint_errors  # noqa: E402
 from skintrack.take.take import open_take  # noqa: E402
 from skintrack.take.video import VideoWriter  # noqa: E402
 from skintrack.track.run import run_track  # noqa: E402
@@ -92,17 +93,16 @@ def score(take_dir: Path, out: Path, skip_camera: str) -> dict:
     """MPJPE (mm) of a finished run against gt.npz, and the mean PDE of the cameras but `skip_camera`."""
     m = np.load(out / "motion.npz")
     g = np.load(take_dir / "gt.npz")
-    gnames = [str(b) for b in g["bone_names"]]
-    pairs = [(i, gnames.index(str(b))) for i, b in enumerate(m["bone_names"]) if str(b) in gnames]
     f = m["frame_indices"]
-    err = np.linalg.norm(m["bone_heads_world"][:, [i for i, _ in pairs]]
-                         - g["bone_heads_world"][f][:, [j for _, j in pairs]], axis=2).mean(axis=1) * 1e3
+    errors = joint_errors(tuple(str(b) for b in m["bone_names"]), m["bone_heads_world"],
+                          tuple(str(b) for b in g["bone_names"]), g["bone_heads_world"][f])
+    err = errors.per_frame * 1e3
     cams = [str(c) for c in m["camera_names"]]
     keep = [k for k, c in enumerate(cams) if c != skip_camera]
     d = json.loads((out / "diagnostics.json").read_text())
     return {"mpjpe_mm": float(err.mean()), "p95_mm": float(np.percentile(err, 95)), "max_mm": float(err.max()),
             "pde_other_cameras": float(np.nanmean(m["pde"][:, keep])), "recovered": d["frames_recovered"],
-            "lost_frames": int(np.sum(err > 100.0))}
+            "lost_frames": len(errors.lost_frames)}
 
 
 def main() -> None:
