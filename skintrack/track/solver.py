@@ -50,15 +50,13 @@ class SolverConfig:
     prior_sigma_translation: float = 0.3
     #: Raster resolution for silhouette correspondences, relative to the image.
     raster_scale: float = 0.5
-    #: Stop the outer loop when the pose changes less than this (max abs over DoFs).
+    #: Stop the outer loop when the pose changes less than this (max abs over DoFs). Small end bones
+    #: (toes, hands) keep turning by a few degrees a round, so in practice every frame of the 2 s
+    #: benchmark walk uses all rounds. A rule on vertex displacement instead was measured on 100
+    #: frames of the 8 s walk / hop: 8 rounds with 2 mm gave 3.4 / 3.7 mm MPJPE at 2.8 / 2.6
+    #: frames/s, 6 rounds with 3 mm 4.5 / 3.6 mm, against 3.6 / 3.4 mm at 3.2 frames/s for this
+    #: rule with 5 rounds: no gain, so not kept.
     outer_tol: float = 1e-3
-    #: ... or when no vertex of the rendered mesh moves more than this in a round (metres; 0: off).
-    #: Small end bones (toes, hands) keep turning by a few degrees a round while moving the surface
-    #: by millimetres, so the angle rule alone hardly ever stops the loop (every frame of the 2 s
-    #: benchmark walk used all 5 rounds). Measured on 100 frames of the 8 s walk / hop: 8 rounds with
-    #: 2 mm gave 3.4 / 3.7 mm MPJPE at 2.8 / 2.6 frames/s, 6 rounds with 3 mm 4.5 / 3.6 mm, against
-    #: 3.6 / 3.4 mm at 3.2 frames/s for the default (5 rounds, off): no gain, so off.
-    outer_tol_m: float = 0.0
     #: Stop a round's LM when an accepted step lowers the cost by less than this fraction.
     lm_cost_rtol: float = 1e-3
     silhouette: SilhouetteMatchConfig = field(default_factory=SilhouetteMatchConfig)
@@ -173,13 +171,9 @@ def solve_frame(
                                      LMConfig(max_iterations=config.inner_iterations, cost_rtol=config.lm_cost_rtol))
         total_iterations += result.iterations
         change = float(np.max(np.abs(result.x - theta)))
-        moved = 0.0
-        if config.outer_tol_m > 0:
-            moved = float(np.max(np.linalg.norm(model.vertices(result.x, mesh.vertex_ids)
-                                                - model.vertices(theta, mesh.vertex_ids), axis=1)))
         theta = result.x
         cost = result.cost
-        if change < config.outer_tol or (config.outer_tol_m > 0 and moved < config.outer_tol_m):
+        if change < config.outer_tol:
             break
     return FrameSolution(
         theta=theta,

@@ -288,7 +288,8 @@ def _one_ahead(iterator):
 
 def _box(model, theta: np.ndarray, world_from_model: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(lo (3,), hi (3,)) world box of the model's bone heads at theta."""
-    joints = model.pose(theta).joints @ world_from_model[:3, :3].T + world_from_model[:3, 3]
+    heads = model.bone_transforms(theta)[0][:, :3, 3]
+    joints = heads @ world_from_model[:3, :3].T + world_from_model[:3, 3]
     return joints.min(axis=0) - 0.15, joints.max(axis=0) + 0.15
 
 
