@@ -1,1 +1,1 @@
-"""Rotation and rigid-transform math (pure numpy functions)."""
+"""Geometry (pure numpy functions): rotations and rigid transforms (`so3`), triangle-mesh topology (`mesh`)."""
