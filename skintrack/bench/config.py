@@ -106,6 +106,7 @@ class Variant:
         cameras: camera names to use (empty: all); the runner tracks a take holding only these.
         use_flow, use_silhouettes: the cues (None: as the base tracking configuration says).
         prediction, recovery: the start pose and lost-frame recovery (None: as the base says).
+        fit_shape: fit the subject's shape at the first frame (None: as the base says).
     """
 
     name: str
@@ -117,6 +118,7 @@ class Variant:
     use_silhouettes: bool | None = None
     prediction: str | None = None
     recovery: bool | None = None
+    fit_shape: bool | None = None
 
     def track_config(self, base: TrackConfig) -> TrackConfig:
         """The TrackConfig of this variant on top of `base` (the command line's tracking options).
@@ -132,6 +134,8 @@ class Variant:
             changes["prediction"] = self.prediction
         if self.recovery is not None:
             changes["recovery"] = self.recovery
+        if self.fit_shape is not None:
+            changes["fit_shape"] = self.fit_shape
         return dataclasses.replace(base, **changes)
 
 
@@ -145,6 +149,8 @@ VARIANTS: tuple[Variant, ...] = (
     Variant("cameras_3", "ablation", "exact", "3 cameras (01, 02, 03)", cameras=("01", "02", "03")),
     Variant("cameras_2", "ablation", "exact", "2 cameras (01, 02)", cameras=("01", "02")),
     Variant("mismatched", "ablation", "mismatched", "mismatched model (take from another subject)"),
+    Variant("mismatched_fit", "ablation", "mismatched", "mismatched model, shape fitted at the first frame "
+            "(--fit-shape)", fit_shape=True),
     Variant("blur", "robustness", "blur", "motion blur (4 sub-frames)"),
     Variant("noise", "robustness", "noise", "strong sensor noise (sigma 8)"),
     Variant("previous_pose", "beyond", "exact", "start from theta(t-1) (the paper), no constant-velocity prediction",
@@ -167,6 +173,7 @@ class BenchConfig:
         mismatched_model: subject the "mismatched" takes are rendered from (None: no mismatched variant).
         ablations, robustness, beyond: also run those variant groups.
         only: motion names (file stems) or motion types to keep (empty: all).
+        variants: variant names to run, whatever their group (empty: default plus the groups asked for).
         track: base tracking configuration (variants change cues and cameras on top of it).
         image_scale: image size factor of the paper rig (1: 1034 x 778).
         fps: take frame rate.
@@ -185,6 +192,7 @@ class BenchConfig:
     robustness: bool = False
     beyond: bool = False
     only: tuple[str, ...] = ()
+    variants: tuple[str, ...] = ()
     track: TrackConfig = dataclasses.field(default_factory=TrackConfig)
     image_scale: float = 1.0
     fps: float = 21.0
@@ -238,10 +246,19 @@ def select_motions(config: BenchConfig) -> tuple[BenchMotion, ...]:
 
 
 def select_variants(config: BenchConfig) -> tuple[Variant, ...]:
-    """The variants to run: default, plus the ablation and robustness groups when asked for.
+    """The variants to run: `config.variants` by name, else default plus the groups asked for.
 
-    The mismatched variant needs `config.mismatched_model`; without it, it is left out.
+    A mismatched-model variant needs `config.mismatched_model`; without it, it is left out of the
+    groups, and asking for it by name is an error.
     """
+    if config.variants:
+        unknown = [n for n in config.variants if n not in VARIANTS_BY_NAME]
+        if unknown:
+            raise InputError(f"--variants: no variant {', '.join(unknown)} (choose from {', '.join(VARIANTS_BY_NAME)})")
+        chosen = [v for v in VARIANTS if v.name in config.variants]
+        if config.mismatched_model is None and any(v.take == "mismatched" for v in chosen):
+            raise InputError("--variants: the mismatched-model variants need --mismatched-model")
+        return tuple(chosen)
     out = []
     for v in VARIANTS:
         wanted = {"default": True, "ablation": config.ablations, "robustness": config.robustness,

@@ -66,16 +66,18 @@ def check_targets(result: BenchResult) -> tuple[TargetCheck, ...]:
     else:
         out.append(TargetCheck(text, "not measured", "no default run"))
 
-    mism = result.rows("mismatched")
-    text = f"mismatched model: PDE <= {MISMATCHED_PDE_MAX:g}%, MPJPE <= {MISMATCHED_MPJPE_MAX_MM:g} mm"
-    if mism:
-        wp, wm = _worst(mism, "pde_mean"), _worst(mism, "mpjpe_mean_mm")
-        met = all(_ok(r.pde_mean, MISMATCHED_PDE_MAX) and _ok(r.mpjpe_mean_mm, MISMATCHED_MPJPE_MAX_MM) for r in mism)
-        out.append(TargetCheck(text, "met" if met else "not met",
-                               f"worst PDE {_f(wp.pde_mean)}% ({wp.motion}), worst MPJPE {_f(wm.mpjpe_mean_mm, 1)} mm "
-                               f"({wm.motion})"))
-    else:
-        out.append(TargetCheck(text, "not measured", "no mismatched-model run (--ablations --mismatched-model)"))
+    for name, label in (("mismatched", "mismatched model"), ("mismatched_fit", "mismatched model, shape fitted")):
+        mism = result.rows(name)
+        text = f"{label}: PDE <= {MISMATCHED_PDE_MAX:g}%, MPJPE <= {MISMATCHED_MPJPE_MAX_MM:g} mm"
+        if mism:
+            wp, wm = _worst(mism, "pde_mean"), _worst(mism, "mpjpe_mean_mm")
+            met = all(_ok(r.pde_mean, MISMATCHED_PDE_MAX) and _ok(r.mpjpe_mean_mm, MISMATCHED_MPJPE_MAX_MM)
+                      for r in mism)
+            out.append(TargetCheck(text, "met" if met else "not met",
+                                   f"worst PDE {_f(wp.pde_mean)}% ({wp.motion}), worst MPJPE "
+                                   f"{_f(wm.mpjpe_mean_mm, 1)} mm ({wm.motion})"))
+        else:
+            out.append(TargetCheck(text, "not measured", f"no {name} run (--ablations --mismatched-model)"))
 
     walk2 = tuple(r for r in result.rows("cameras_2") if r.motion_type == WALK)
     text = f"two cameras: MPJPE <= {TWO_CAMERAS_WALK_MPJPE_MAX_MM:g} mm on the walk"

@@ -28,7 +28,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="subject the mismatched-model takes are rendered from (tracked with --model); "
                         "needed for the mismatched variant of --ablations")
     p.add_argument("--ablations", action="store_true",
-                   help="also track silhouettes only, flow only, 3 and 2 cameras, mismatched model")
+                   help="also track silhouettes only, flow only, 3 and 2 cameras, mismatched model (as it is, and with "
+                        "its shape fitted at the first frame)")
     p.add_argument("--robustness", action="store_true",
                    help="also track takes with motion blur (4 sub-frames) and strong noise (sigma 8)")
     p.add_argument("--beyond", action="store_true",
@@ -36,6 +37,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         "theta(t-1) instead of the constant-velocity prediction, no lost-frame recovery")
     p.add_argument("--only", default="", metavar="NAME[,NAME]",
                    help="comma-separated motion names (BVH file stems) or motion types to run")
+    p.add_argument("--variants", default="", metavar="NAME[,NAME]",
+                   help="comma-separated variant names to run instead of the groups above (default, "
+                        "silhouettes_only, flow_only, cameras_3, cameras_2, mismatched, mismatched_fit, blur, "
+                        "noise, previous_pose, no_recovery)")
     p.add_argument("--image-scale", type=float, default=1.0,
                    help="image size factor of the rig (default 1 = 1034 x 778; < 1 for quick checks)")
     p.add_argument("--rest-frames", type=int, default=5,
@@ -55,7 +60,8 @@ def _bench(args: argparse.Namespace) -> int:
     config = BenchConfig(
         motions=Path(args.motions), model=args.model, out=Path(args.out), quick=args.quick, seconds=args.seconds,
         mismatched_model=args.mismatched_model, ablations=args.ablations, robustness=args.robustness,
-        beyond=args.beyond, only=tuple(n.strip() for n in args.only.split(",") if n.strip()), track=tracking_config(args),
+        beyond=args.beyond, only=tuple(n.strip() for n in args.only.split(",") if n.strip()),
+        variants=tuple(n.strip() for n in args.variants.split(",") if n.strip()), track=tracking_config(args),
         image_scale=args.image_scale, rest_frames=args.rest_frames, blend_frames=args.blend_frames,
         progress=not args.no_progress,
     )

@@ -51,6 +51,12 @@ def add_tracking_options(p: argparse.ArgumentParser) -> None:
                         "a frame, in the cue thread)")
     g.add_argument("--no-recovery", action="store_true",
                    help="do not detect lost frames (PDE spike, correspondence collapse) and re-search them")
+    g.add_argument("--fit-shape", action="store_true",
+                   help="before tracking, fit the subject's shape (per-bone scales of the model's skeleton and "
+                        "skin, left and right tied) and pose to the first frame's silhouettes: for a model that "
+                        "does not match its subject exactly (a generic body, an old scan). The first frame should "
+                        "show the subject in an A- or T-pose. The fitted shape is kept only where it lowers that "
+                        "frame's PDE. Writes OUT/shape.json; the exports use the fitted bone lengths")
     g.add_argument("--refine-start", type=int, default=d_track.first_frame_rounds, metavar="ROUNDS",
                    help="silhouette rounds refining the start placement at the first frame (default %(default)s: "
                         "take init.json as exact)")
@@ -90,6 +96,7 @@ def tracking_config(args: argparse.Namespace) -> TrackConfig:
         recovery=not args.no_recovery,
         consistent_silhouettes=args.consistent_silhouettes,
         first_frame_rounds=args.refine_start,
+        fit_shape=args.fit_shape,
         floor_height=args.floor,
         render_vertices=args.render_vertices or None,
         cameras=tuple(c for c in args.cameras.split(",") if c),

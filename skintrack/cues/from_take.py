@@ -50,20 +50,26 @@ def extractor_for_take(take: Take, config: CueConfig = CueConfig(), n_samples: i
 
 
 def cues_at_frame(
-    take: Take, frame: int, config: CueConfig = CueConfig(), n_samples: int = 12
+    take: Take, frame: int, config: CueConfig = CueConfig(), n_samples: int = 12,
+    camera_indices: list[int] | None = None,
 ) -> tuple[TakeFrame, FrameCues]:
     """The take frame `frame` and its cues, flow from frame - 1 (no flow at frame 0).
 
     Args:
         take: an opened take.
         frame: take frame index, 0 <= frame < take.n_frames.
+        camera_indices: the cameras the cues are for, in that order (default all); the TakeFrame
+            keeps every camera.
     """
     if not 0 <= frame < take.n_frames:
         raise InputError(f"frame {frame} is outside 0-{take.n_frames - 1}", take.path)
-    with extractor_for_take(take, config, n_samples) as extractor:
+    idx = list(range(len(take.cameras))) if camera_indices is None else list(camera_indices)
+    use_masks = config.silhouette.method in ("take", "auto")
+    with extractor_for_take(take, config, n_samples, camera_indices=camera_indices) as extractor:
         result = None
-        for tf in take.frames(max(frame - 1, 0), frame + 1):
-            result = (tf, extractor.process(tf.index, tf.images, tf.masks))
+        for tf in take.frames(max(frame - 1, 0), frame + 1, masks=use_masks):
+            masks = None if tf.masks is None else [tf.masks[i] for i in idx]
+            result = (tf, extractor.process(tf.index, [tf.images[i] for i in idx], masks))
     if result is None:
         raise InputError(f"frame {frame} could not be read", take.path)
     return result

@@ -21,10 +21,16 @@ DEFAULT_FORMATS = ("bvh", "csv")
 
 
 def load_motion_model(motion: Motion):
-    """The `BodyModel` a motion was tracked with (its `model` and `spec` entries)."""
+    """The `BodyModel` a motion was tracked with (its `model` and `spec` entries, reshaped by its bone_scales)."""
     from skintrack.model.load import load_model
 
-    return load_model(motion.model, motion.spec or None)
+    model = load_model(motion.model, motion.spec or None)
+    if motion.bone_scales is None:
+        return model
+    if motion.bone_scales.shape != (model.n_bones, 3):
+        raise InputError(f"bone_scales are for {motion.bone_scales.shape[0]} bones, the model has {model.n_bones}",
+                         motion.path)
+    return model.reshaped(motion.bone_scales)
 
 
 def export_motion(

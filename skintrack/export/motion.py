@@ -2,8 +2,8 @@
 
 The file (numpy .npz, no pickles) holds: bone_names (B,), bone_heads_world (F, B, 3) float64 metres,
 theta (F, D), dof_names (D,), fps, pde (F, C) percent, world_from_model (4, 4), model (a path or
-"builtin"), spec (a path or ""), take (a path); optionally vertices (F, V, 3) float32 (model frame)
-and camera_names (C,).
+"builtin"), spec (a path or ""), take (a path); optionally vertices (F, V, 3) float32 (model frame),
+camera_names (C,) and bone_scales (B, 3), the subject shape fitted to the model (`skintrack.model.shape`).
 """
 
 from __future__ import annotations
@@ -36,6 +36,7 @@ class Motion:
         vertices: (F, V, 3) float32 posed vertices, model frame, or None.
         camera_names: (C,) camera names (generated "cam0".. when the file has none).
         path: the file read.
+        bone_scales: (B, 3) float64 shape the model was reshaped by for this motion, or None (as loaded).
     """
 
     bone_names: tuple[str, ...]
@@ -51,6 +52,7 @@ class Motion:
     vertices: np.ndarray | None
     camera_names: tuple[str, ...]
     path: Path
+    bone_scales: np.ndarray | None = None
 
     @property
     def n_frames(self) -> int:
@@ -122,6 +124,11 @@ def read_motion(out: str | Path) -> Motion:
             verts = np.asarray(z["vertices"])
             if verts.ndim != 3 or verts.shape[0] != n or verts.shape[2] != 3:
                 raise InputError(f"vertices must be ({n}, V, 3), got {verts.shape}", path)
+        scales = None
+        if "bone_scales" in z.files:
+            scales = np.asarray(z["bone_scales"], dtype=np.float64)
+            if scales.shape != (len(names), 3) or not np.all(np.isfinite(scales)) or np.any(scales <= 0):
+                raise InputError(f"bone_scales must be ({len(names)}, 3), finite and positive", path)
         return Motion(
             bone_names=names,
             bone_heads_world=heads,
@@ -136,4 +143,5 @@ def read_motion(out: str | Path) -> Motion:
             vertices=verts,
             camera_names=cams,
             path=path,
+            bone_scales=scales,
         )

@@ -77,12 +77,17 @@ class BodyModel:
         merges: ((source_bone, target_bone), ...): each untracked bone of the original rig and where its
             skin weights went.
         up_axis: (3,) float64 unit up axis of the model frame at rest (for the subject's height).
+        bone_scales: (B, 3) float64 subject shape this model's rig was scaled by (`skintrack.model.shape`),
+            or None for the model as loaded.
+        unscaled: the model as loaded, when this one is scaled (`reshaped`); else None.
     """
 
     rig: Rig
     dofs: tuple[Dof, ...]
     merges: tuple[tuple[str, str], ...] = ()
     up_axis: np.ndarray = field(default_factory=lambda: np.array([0.0, 1.0, 0.0]))
+    bone_scales: np.ndarray | None = None
+    unscaled: "BodyModel | None" = None
 
     @classmethod
     def from_rig(cls, rig: Rig, spec: DofSpec) -> "BodyModel":
@@ -136,6 +141,31 @@ class BodyModel:
     @property
     def n_vertices(self) -> int:
         return self.rig.n_vertices
+
+    # ----- subject shape -----
+    @property
+    def shape_base(self) -> "BodyModel":
+        """The model as loaded (this one unless it was `reshaped`)."""
+        return self if self.unscaled is None else self.unscaled
+
+    @property
+    def scales(self) -> np.ndarray:
+        """(B, 3) float64 bone scales of this model against `shape_base` (ones when not reshaped)."""
+        return np.ones((self.n_bones, 3)) if self.bone_scales is None else self.bone_scales.copy()
+
+    def reshaped(self, bone_scales: np.ndarray) -> "BodyModel":
+        """The model as loaded with its rest skeleton and skin scaled by bone_scales (B, 3) float64.
+
+        Scales are always taken against `shape_base` (not compounded); same DoFs, names and topology.
+        """
+        from skintrack.model.shape import check_bone_scales, reshape_rig
+
+        base = self.shape_base
+        s = check_bone_scales(bone_scales, base.n_bones)
+        if np.all(s == 1.0):
+            return base
+        return BodyModel(rig=reshape_rig(base.rig, s), dofs=base.dofs, merges=base.merges, up_axis=base.up_axis,
+                         bone_scales=s.copy(), unscaled=base)
 
     def clip(self, theta: np.ndarray) -> np.ndarray:
         """theta (..., D) clipped into the box [lower, upper]."""

@@ -2,7 +2,8 @@
 
 * `projection_residuals`: reprojection of model surface points into their cameras against observed
   pixels, point-to-point (2 residuals each) or point-to-line along a normal (1 each); Jacobian =
-  d projection / d world point  x  world_from_model rotation  x  d skinned point / d theta.
+  d projection / d world point  x  world_from_model rotation  x  d skinned point / d theta;
+  `point_residuals` is the same from given model points, with d residual / d point.
 * `prior_residuals`: (theta - theta_ref) / sigma, a Tikhonov pull towards a reference pose.
 * `robust_sqrt_weights`: iteratively-reweighted least-squares weights of the Huber and Cauchy losses.
 """
@@ -72,14 +73,44 @@ def projection_residuals(
     d = len(theta)
     if n == 0:
         return np.zeros(0), (np.zeros((0, d)) if with_jacobian else None)
-    points_model = model_points(model, theta, corr)
+    r, rows = point_residuals(model_points(model, theta, corr), world_from_model, cameras, corr, with_jacobian)
+    if not with_jacobian:
+        return r.reshape(-1), None
+    return r.reshape(-1), theta_jacobian(model, theta, corr, rows).reshape(n * p, d)
+
+
+def theta_jacobian(model, theta: np.ndarray, corr: Correspondences, rows: np.ndarray) -> np.ndarray:
+    """(N, p, D) float64 d residual / d theta from rows (N, p, 3) = d residual / d model point."""
+    if corr.at_vertex:
+        return model.row_jacobian(theta, corr.vertex_ids[:, :1], np.ones((len(corr), 1)), rows)
+    return model.row_jacobian(theta, corr.vertex_ids, corr.bary, rows)
+
+
+def point_residuals(
+    points_model: np.ndarray,
+    world_from_model: np.ndarray,
+    cameras: Sequence,
+    corr: Correspondences,
+    with_rows: bool = True,
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """Weighted reprojection residuals of given model points against `corr`'s targets.
+
+    Args:
+        points_model: (N, 3) float64 the correspondences' model points, model frame.
+        world_from_model: (4, 4) float64; cameras: indexed by corr.camera_ids.
+    Returns:
+        r: (N, p) float64 (p = corr.residuals_per_point), pixels times weight;
+        rows: (N, p, 3) float64 d r / d points_model, or None when not asked for.
+    """
+    n = len(corr)
+    p = corr.residuals_per_point
     R = world_from_model[:3, :3]
     points_world = points_model @ R.T + world_from_model[:3, 3]
     r = np.zeros((n, p))
-    rows = np.zeros((n, p, 3)) if with_jacobian else None  # d r / d point_model
+    rows = np.zeros((n, p, 3)) if with_rows else None
     for c in np.unique(corr.camera_ids):
         sel = np.flatnonzero(corr.camera_ids == c)
-        if with_jacobian:
+        if with_rows:
             uv, juv, z = cameras[c].project_with_jacobian(points_world[sel])
         else:
             uvz = project_vertices(points_world[sel], cameras[c])
@@ -89,20 +120,14 @@ def projection_residuals(
         if corr.normals_px is not None:
             nrm = corr.normals_px[sel]
             r[sel, 0] = w * np.sum(nrm * err, axis=1)
-            if with_jacobian:
+            if with_rows:
                 # d(n . uv)/d point_model = n^T J_uv R
                 rows[sel, 0] = w[:, None] * (np.einsum("nc,nck->nk", nrm, juv) @ R)
         else:
             r[sel] = w[:, None] * err
-            if with_jacobian:
+            if with_rows:
                 rows[sel] = w[:, None, None] * (juv @ R)
-    if not with_jacobian:
-        return r.reshape(-1), None
-    if corr.at_vertex:
-        J = model.row_jacobian(theta, corr.vertex_ids[:, :1], np.ones((n, 1)), rows)
-    else:
-        J = model.row_jacobian(theta, corr.vertex_ids, corr.bary, rows)
-    return r.reshape(-1), J.reshape(n * p, d)
+    return r, rows
 
 
 def prior_residuals(

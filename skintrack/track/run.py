@@ -14,9 +14,9 @@ from pathlib import Path
 import numpy as np
 
 from skintrack.errors import InputError, require_file
-from skintrack.io_utils import save_npz_atomic
+from skintrack.io_utils import save_npz_atomic, write_json_atomic
 from skintrack.take.init import read_init
-from skintrack.track.tracker import TrackConfig, TrackResult, track
+from skintrack.track.tracker import TrackConfig, TrackResult, camera_indices, track
 
 log = logging.getLogger(__name__)
 
@@ -101,11 +101,13 @@ def run_track(
         "spec": "" if spec_path is None else str(Path(spec_path).resolve()),
         "init": start_pose.source,
     }
+    out = Path(out_dir)
+    if config.fit_shape:
+        model, start_pose = fit_subject_shape(take, model, start_pose, config, start, out)
     log.info("tracking %s (%d cameras, %d frames) with %s (%d DoF)", take.path, len(take.cameras),
              take.n_frames, model_path, model.n_dofs)
     result = track(take, model, out_dir, start_pose.world_from_model, start_pose.theta, config, start, stop,
                    identity=identity, progress=progress)
-    out = Path(out_dir)
     if save_vertices:
         with np.load(out / "motion.npz", allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}
@@ -117,3 +119,61 @@ def run_track(
         export_all(out, exports, model=model)
     log.info("wrote %s", out / "motion.npz")
     return result
+
+
+def fit_subject_shape(take, model, start_pose: StartPose, config: TrackConfig, frame: int,
+                      out_dir: Path) -> tuple:
+    """Fit bone scales and the start pose to frame `frame` (`skintrack.track.shape_fit`).
+
+    Writes OUT/shape.json (scales per bone, PDE before and after) and returns the reshaped model and
+    the refined StartPose, or the model and start as they were when the fit does not lower the frame's
+    PDE. The fit is deterministic, so a resumed run fits the same shape again.
+    """
+    import time
+
+    from skintrack.cues.from_take import cues_at_frame
+    from skintrack.evaluate.silhouette import pde
+    from skintrack.track.floor import FloorOccluder
+    from skintrack.track.shape_fit import fit_shape
+    from skintrack.track.views import RenderMesh, render_views
+
+    t0 = time.perf_counter()
+    idx = camera_indices(take, config.cameras)
+    cameras = [take.cameras[i] for i in idx]
+    _, cues = cues_at_frame(take, frame, config.cues, camera_indices=idx)
+    borders = [c.border for c in cues.cameras]
+    floor = None if config.floor_height is None else FloorOccluder(cameras, config.floor_height)
+    mesh = RenderMesh.of_model(model, config.render_vertices)
+    fit = fit_shape(model, cameras, start_pose.world_from_model, start_pose.theta, borders, config.shape_fit,
+                    config.solver, mesh=mesh, floor=floor)
+    fitted = model.reshaped(fit.bone_scales)
+    full = RenderMesh.of_model(model)
+
+    def frame_pde(m, theta):
+        views = render_views(m, theta, start_pose.world_from_model, cameras, mesh=full, floor=floor)
+        return [round(float(pde(c.mask > 0, v.mask())), 3) for c, v in zip(cues.cameras, views)]
+
+    before, after = frame_pde(model, start_pose.theta), frame_pde(fitted, fit.theta)
+    # The frame's PDE judges the fit independently of its own objective: where the model already was
+    # the subject's, the silhouettes leave some scales loose and the fit drifts (on the benchmark walk
+    # of the exact model, PDE 1.98 -> 2.55 %); the model is then kept as loaded.
+    accepted = bool(np.nanmean(after) < np.nanmean(before))
+    seconds = time.perf_counter() - t0
+    log.info("subject shape fitted at frame %d in %.1f s: PDE %.2f%% -> %.2f%%, height %.3f -> %.3f m; %s", frame,
+             seconds, np.nanmean(before), np.nanmean(after), model.subject_height(), fitted.subject_height(),
+             "tracking with the fitted shape" if accepted else "no better than the model as loaded, which is kept")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    write_json_atomic(out_dir / "shape.json", {
+        "frame": frame,
+        "accepted": accepted,
+        "seconds": round(seconds, 3),
+        "pde_before": before,
+        "pde_after": after,
+        "height_m": [round(model.subject_height(), 4), round(fitted.subject_height(), 4)],
+        "rounds": fit.rounds,
+        "iterations": fit.iterations,
+        "bone_scales": {name: fit.bone_scales[b].round(5).tolist() for b, name in enumerate(model.bone_names)},
+    })
+    if not accepted:
+        return model, start_pose
+    return fitted, StartPose(start_pose.world_from_model, fit.theta, start_pose.source)

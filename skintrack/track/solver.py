@@ -96,7 +96,7 @@ def _residual_norms(model, theta, world_from_model, cameras, corr: Correspondenc
     return np.linalg.norm(r.reshape(len(corr), -1), axis=1)
 
 
-def _weighted(model, theta, world_from_model, cameras, corr, cue_weight, config: SolverConfig,
+def weighted_correspondences(model, theta, world_from_model, cameras, corr, cue_weight, config: SolverConfig,
               norms: np.ndarray | None = None):
     """`corr` with cue, camera-balance and robust weights; `norms` (N,): its residual norms if known."""
     if len(corr) == 0:
@@ -156,8 +156,10 @@ def solve_frame(
             limit = max(config.flow_outlier_factor * float(np.median(norms)), config.flow_outlier_floor_px)
             keep = norms <= limit
             flow, flow_norms = flow.subset(keep), norms[keep]
-        flow_w = _weighted(model, theta, world_from_model, cameras, flow, config.flow_weight, config, flow_norms)
-        sil_w = _weighted(model, theta, world_from_model, cameras, sil, config.silhouette_weight, config)
+        flow_w = weighted_correspondences(model, theta, world_from_model, cameras, flow, config.flow_weight, config,
+                                          flow_norms)
+        sil_w = weighted_correspondences(model, theta, world_from_model, cameras, sil, config.silhouette_weight,
+                                         config)
 
         def fun(x, with_jacobian, flow_w=flow_w, sil_w=sil_w):
             blocks = [

@@ -34,6 +34,7 @@ from skintrack.track.correspondence import Correspondences
 from skintrack.track.floor import FloorOccluder
 from skintrack.track.matching import FlowMatchConfig, flow_correspondences
 from skintrack.track.recovery import LossConfig, RecoveryConfig, detect_loss, recover
+from skintrack.track.shape_fit import ShapeFitConfig
 from skintrack.track.solver import FrameSolution, SolverConfig, solve_frame
 from skintrack.track.views import ModelView, RenderMesh, render_views
 
@@ -58,6 +59,11 @@ class TrackConfig:
     #: take) turned the exact placement by 30 degrees (35 mm MPJPE at frame 0, against 0.0 unrefined).
     #: Automatic placement refines on its own.
     first_frame_rounds: int = 0
+    #: Fit the subject's shape (per-bone scales, `shape_fit.py`) and pose to the first frame's
+    #: silhouettes before tracking, for a model that does not match its subject exactly; the first
+    #: frame should show the subject in an open (A- or T-) pose.
+    fit_shape: bool = False
+    shape_fit: ShapeFitConfig = field(default_factory=ShapeFitConfig)
     #: Vertices of the decimated mesh the solver renders in its rounds for the silhouette
     #: correspondences (`skintrack.model.decimate`); None renders the model's own mesh. The PDE and
     #: the flow correspondences always use the model's own mesh at full resolution.
@@ -101,6 +107,17 @@ def config_dict(config: TrackConfig) -> dict:
     return dataclasses.asdict(config)
 
 
+def camera_indices(take, names: Sequence[str]) -> list[int]:
+    """Indices into take.cameras of the cameras named (all of them when `names` is empty)."""
+    have = take.camera_names
+    if not names:
+        return list(range(len(have)))
+    missing = [c for c in names if c not in have]
+    if missing:
+        raise InputError(f"no camera named {', '.join(missing)} (the take has {', '.join(have)})", take.path)
+    return [have.index(c) for c in names]
+
+
 def _predict(ck: Checkpoint, mode: str, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
     prev = ck.theta[-1]
     if mode == "constant_velocity" and len(ck) >= 2:
@@ -140,14 +157,7 @@ def track(
     stop = take.n_frames if stop is None else stop
     if not 0 <= start < stop <= take.n_frames:
         raise InputError(f"frame range {start}-{stop} is outside the take's 0-{take.n_frames}", take.path)
-    names = take.camera_names
-    if config.cameras:
-        missing = [c for c in config.cameras if c not in names]
-        if missing:
-            raise InputError(f"no camera named {', '.join(missing)} (the take has {', '.join(names)})", take.path)
-        cam_idx = [names.index(c) for c in config.cameras]
-    else:
-        cam_idx = list(range(len(names)))
+    cam_idx = camera_indices(take, config.cameras)
     cameras = [take.cameras[i] for i in cam_idx]
     theta0 = np.zeros(model.n_dofs) if theta_init is None else np.asarray(theta_init, dtype=np.float64)
     resolved = {
@@ -333,6 +343,7 @@ def _finish(take, model, out_dir: Path, world_from_model, ck: Checkpoint, camera
         take=np.array(str(take.path)),
         camera_names=np.array([c.name for c in cameras]),
         frame_indices=ck.frame_indices,
+        bone_scales=model.scales,
     )
     diagnostics = {
         "skintrack_version": __version__,

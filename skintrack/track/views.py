@@ -56,9 +56,10 @@ class RenderMesh:
 
         Decimation (`skintrack.model.decimate`, cached on disk) keeps original vertices and their
         skin weights, so the coarse mesh is posed by the same model. A mesh decimation cannot take
-        (not closed and manifold after welding) is rendered as it is.
+        (not closed and manifold after welding) is rendered as it is. A reshaped model (same topology,
+        `BodyModel.reshaped`) gets the mesh of the model as loaded, so a new shape is not decimated again.
         """
-        rig = model.rig
+        rig = model.shape_base.rig
         tris = np.asarray(rig.triangles, dtype=np.int64)
         if target_vertices is not None and target_vertices < model.n_vertices:
             from skintrack.model.decimate import decimate_cached, weld_triangles

@@ -145,12 +145,20 @@ def test_unknown_clip_is_other_and_only_filters(tmp_path):
     assert variant_seconds(quick, walk, VARIANTS_BY_NAME["default"]) == 2.0
     full = BenchConfig(motions=tmp_path, model="builtin", out=tmp_path, ablations=True, robustness=True,
                        mismatched_model="other.glb")
-    assert len(select_variants(full)) == 8
+    assert len(select_variants(full)) == 9
+    assert VARIANTS_BY_NAME["mismatched_fit"].track_config(full.track).fit_shape
+    assert not VARIANTS_BY_NAME["mismatched"].track_config(full.track).fit_shape
     beyond = dataclasses.replace(full, beyond=True)
     assert [v.name for v in select_variants(beyond)][-2:] == ["previous_pose", "no_recovery"]
     paper_start = VARIANTS_BY_NAME["previous_pose"].track_config(full.track)
     assert paper_start.prediction == "previous" and paper_start.recovery
     assert not VARIANTS_BY_NAME["no_recovery"].track_config(full.track).recovery
+    picked = dataclasses.replace(full, variants=("mismatched_fit", "default"))
+    assert [v.name for v in select_variants(picked)] == ["default", "mismatched_fit"]
+    with pytest.raises(InputError, match="no variant nope"):
+        select_variants(dataclasses.replace(full, variants=("nope",)))
+    with pytest.raises(InputError, match="need --mismatched-model"):
+        select_variants(dataclasses.replace(full, variants=("mismatched",), mismatched_model=None))
     cfg2 = VARIANTS_BY_NAME["flow_only"].track_config(full.track)
     assert cfg2.use_flow and not cfg2.use_silhouettes
 
@@ -162,11 +170,13 @@ def test_targets_and_writers_on_fabricated_results(tmp_path):
         _row("cmu_131_01_walk", "walk", "cameras_2", 3.0, 38.0),
         _row("cmu_131_01_walk", "walk", "mismatched", 9.0, 30.0),
         _row("cmu_49_08_cartwheels", "somersault / cartwheel", "mismatched", float("nan"), 30.0),
+        _row("cmu_131_01_walk", "walk", "mismatched_fit", 5.0, 12.0),
     ]
     checks = {t.target.split(":")[0]: t for t in check_targets(_fabricated(rows))}
     assert checks["exact model, 4 cameras"].status == "met"
     assert "worst PDE 2.90% (cmu_49_08_cartwheels)" in checks["exact model, 4 cameras"].figure
     assert checks["mismatched model"].status == "not met"  # 9% > 8%, and a NaN PDE is never met
+    assert checks["mismatched model, shape fitted"].status == "met"
     assert checks["two cameras"].status == "met" and "38.0 mm" in checks["two cameras"].figure
     assert checks["speed"].status == "not met" and "slowest 4.00" in checks["speed"].figure
 
@@ -176,7 +186,7 @@ def test_targets_and_writers_on_fabricated_results(tmp_path):
 
     json_path, md_path = write_outputs(_fabricated(rows), tmp_path)
     data = json.loads(json_path.read_text())  # strict JSON: NaN written as null
-    assert data["machine"]["cpu_count"] == 2 and len(data["results"]) == 5
+    assert data["machine"]["cpu_count"] == 2 and len(data["results"]) == 6
     assert data["results"][4]["pde_mean"] is None
     md = md_path.read_text()
     assert md == bench_markdown(_fabricated(rows))
@@ -185,7 +195,7 @@ def test_targets_and_writers_on_fabricated_results(tmp_path):
     assert "cameras_2" not in table1
     variants = md.split("## Variants")[1].split("##")[0]
     assert "| mismatched: " in variants and "9.00 / 30.0" in variants and "– / 30.0" in variants
-    assert md.count("**met**") == 2 and md.count("**not met**") == 2
+    assert md.count("**met**") == 3 and md.count("**not met**") == 2
     assert bench_dict(_fabricated(rows))["targets"][0]["status"] == "met"
 
 

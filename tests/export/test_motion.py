@@ -30,7 +30,7 @@ def test_reads_directory_or_file(tmp_path):
     m = read_motion(tmp_path)
     assert m.n_frames == 4 and m.bone_names == ("a", "b", "c") and m.fps == 30.0
     assert m.camera_names == ("cam0", "cam1") and m.take == "/some/take" and m.model == "builtin"
-    assert m.vertices is None
+    assert m.vertices is None and m.bone_scales is None
     assert np.allclose(m.times, np.arange(4) / 30.0)
     assert read_motion(tmp_path / "motion.npz").n_frames == 4
 
@@ -45,6 +45,8 @@ def test_reads_directory_or_file(tmp_path):
         (dict(bone_heads_world=np.full((4, 3, 3), np.nan)), "non-finite"),
         (dict(pde=np.ones((3, 2))), "pde must be"),
         (dict(camera_names=np.array(["x"])), "camera_names"),
+        (dict(bone_scales=np.ones((3, 2))), "bone_scales"),
+        (dict(bone_scales=np.zeros((3, 3))), "bone_scales"),
     ],
 )
 def test_rejects_bad_content(tmp_path, change, message):
@@ -66,3 +68,8 @@ def test_missing_file_and_array(tmp_path):
     (tmp_path / "bad.npz").write_text("not a zip")
     with pytest.raises(InputError, match="cannot read"):
         read_motion(tmp_path / "bad.npz")
+
+
+def test_reads_bone_scales(tmp_path):
+    save_npz_atomic(tmp_path / "motion.npz", **_arrays(), bone_scales=np.full((3, 3), 1.1))
+    assert np.array_equal(read_motion(tmp_path).bone_scales, np.full((3, 3), 1.1))

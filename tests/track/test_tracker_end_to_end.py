@@ -68,3 +68,49 @@ def test_camera_subset(small_take, tmp_path):
     assert list(motion["camera_names"]) == ["02", "04"] and motion["pde"].shape == (4, 2)
     assert _mpjpe_mm(tmp_path / "out", small_take.gt).max() < 50.0
     assert len(result.frames) == 4
+
+
+def test_fit_shape_keeps_the_subjects_own_model_unless_it_helps(small_take, tmp_path):
+    import json
+
+    from skintrack.track.tracker import TrackConfig
+
+    out = tmp_path / "out"
+    run_track(small_take.take, "builtin", out, stop=4, config=TrackConfig(fit_shape=True), progress=False, exports=())
+    shape = json.loads((out / "shape.json").read_text())
+    assert shape["frame"] == 0 and len(shape["bone_scales"]) == 22
+    assert shape["accepted"] == (np.mean(shape["pde_after"]) < np.mean(shape["pde_before"]))
+    scales = np.load(out / "motion.npz")["bone_scales"]
+    assert np.array_equal(scales, np.ones((22, 3))) != shape["accepted"]
+    assert _mpjpe_mm(out, small_take.gt).max() < 50.0
+
+
+def test_fit_shape_tracks_another_subject_better(tmp_path, builtin_model):
+    """A take of a taller, longer-legged subject, tracked with the built-in model, with and without the fit."""
+    from skintrack.export import load_motion_model
+    from skintrack.export.motion import read_motion
+    from skintrack.track.tracker import TrackConfig
+
+    m = builtin_model
+    scales = np.full((m.n_bones, 3), 1.06)
+    for b, name in enumerate(m.bone_names):
+        if name.startswith(("upperleg", "lowerleg")):
+            scales[b, 1] *= 1.05  # along the bone
+    subject = m.reshaped(scales)
+    theta = stepping_motion(subject, seconds=0.3, fps=21.0, rest_frames=3, blend_frames=3)
+    cfg = SynthConfig(model="builtin", motion="procedural", output=str(tmp_path / "take"), image_scale=0.5,
+                      codec="png", rest_frames=3, blend_frames=3, texture_size=512)
+    take = render_take(subject, theta, cfg, progress=False)
+    plain, fitted = tmp_path / "plain", tmp_path / "fitted"
+    run_track(take.take, "builtin", plain, stop=6, progress=False, exports=())
+    run_track(take.take, "builtin", fitted, stop=6, config=TrackConfig(fit_shape=True), progress=False,
+              exports=("bvh",))
+    err_plain, err_fit = _mpjpe_mm(plain, take.gt), _mpjpe_mm(fitted, take.gt)
+    assert err_fit.mean() < 0.5 * err_plain.mean() and err_fit.mean() < 15.0, (err_plain, err_fit)
+    motion = read_motion(fitted)
+    assert motion.bone_scales is not None and np.all(motion.bone_scales > 1.0)
+    # What the exports and the report load is the fitted model: its joints are the motion's.
+    model = load_motion_model(motion)
+    joints = model.pose(motion.theta).joints @ motion.world_from_model[:3, :3].T + motion.world_from_model[:3, 3]
+    assert np.allclose(joints, motion.bone_heads_world, atol=1e-9)
+    assert (fitted / "motion.bvh").is_file()

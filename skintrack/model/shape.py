@@ -1,0 +1,151 @@
+"""Subject shape as per-bone scales of the rest skeleton and its skin (fitting a model to its subject).
+
+A body model rarely matches its subject exactly (a generic MakeHuman/Anny body, last year's scan). The
+shape here is `bone_scales`: (B, 3) float64, for each bone three scale factors along the axes of its
+rest frame (`model_from_bone_rest[b]`), about its head; all ones is the model as loaded. A bone's scale
+stretches the part of the skin it carries and moves its children's heads with it:
+
+    j'_b = j'_p + R_p diag(s_p) R_p^T (j_b - j_p)                (heads; j'_root = j_root)
+    v'_i = sum_k w_ik [ j'_k + R_k diag(s_k) R_k^T (v_i - j_k) ]   (rest vertices)
+
+with R_k the rest rotation of bone k and w the skin weights. Bone orientations, the skin weights and
+the degrees of freedom stay as they are, so poses carry over between shapes. For a fixed pose the posed
+vertices are affine in the scales (`shaped_points` relies on it for exact derivatives).
+
+Measured on the two Anny subjects (same mesh topology): per-bone scales tied left/right take the
+neutral body's rest vertices to the short female's within 3.5 mm on average (10.7 mm p95), against 62 mm
+unscaled and 12 mm for the best single scale.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from skintrack.model.rig import Rig
+
+#: Suffixes of mirrored bones, whose scales are tied in `scale_groups`.
+_SIDES = (".L", ".R", "_L", "_R", ".l", ".r", "_l", "_r")
+
+
+def check_bone_scales(bone_scales: np.ndarray, n_bones: int) -> np.ndarray:
+    """bone_scales as (B, 3) float64, checked finite and positive (ValueError otherwise)."""
+    s = np.asarray(bone_scales, dtype=np.float64)
+    if s.shape != (n_bones, 3):
+        raise ValueError(f"bone_scales must have shape ({n_bones}, 3), got {s.shape}")
+    if not np.all(np.isfinite(s)) or np.any(s <= 0):
+        raise ValueError("bone_scales must be finite and positive")
+    return s
+
+
+def scale_groups(bone_names: tuple[str, ...], parents: np.ndarray | None = None) -> tuple[tuple[int, ...], ...]:
+    """Bones sharing one set of scales: each left/right pair (by name suffix) together, others alone.
+
+    With `parents` (B,) given, an end bone (no children: toes, hands, head) also shares its parent's
+    scales: the silhouettes hardly tell its length from its parent's (fitted alone on the exact model,
+    the toes shrank to 0.73 along their length while the feet grew to 1.08).
+    """
+    owner = list(range(len(bone_names)))
+    if parents is not None:
+        has_child = np.zeros(len(bone_names), dtype=bool)
+        has_child[[p for p in parents if p >= 0]] = True
+        for b, p in enumerate(parents):
+            if p >= 0 and not has_child[b]:
+                owner[b] = int(p)
+    groups: dict[str, list[int]] = {}
+    for b in range(len(bone_names)):
+        name = bone_names[owner[b]]
+        key = next((name[: -len(s)] + "|side" for s in _SIDES if name.endswith(s)), name)
+        groups.setdefault(key, []).append(b)
+    return tuple(tuple(g) for g in groups.values())
+
+
+def rest_joints(rig: Rig, bone_scales: np.ndarray) -> np.ndarray:
+    """Rest bone heads of the scaled skeleton.
+
+    Args:
+        rig: the (reduced) rig; bone_scales: (..., B, 3) float64.
+    Returns:
+        (..., B, 3) float64 heads j', model frame.
+    """
+    s = np.asarray(bone_scales, dtype=np.float64)
+    R = rig.model_from_bone_rest[:, :3, :3]
+    j = rig.model_from_bone_rest[:, :3, 3]
+    out = np.broadcast_to(j, s.shape).copy()
+    for b, p in enumerate(rig.parents):
+        if p >= 0:
+            local = R[p].T @ (j[b] - j[p])  # (3,) in the parent's rest frame
+            out[..., b, :] = out[..., p, :] + (s[..., p, :] * local) @ R[p].T
+    return out
+
+
+def rest_points(rig: Rig, bone_scales: np.ndarray, vertex_ids: np.ndarray | None = None,
+                joints: np.ndarray | None = None) -> np.ndarray:
+    """Rest positions of chosen vertices of the scaled model.
+
+    Args:
+        rig: the (reduced) rig; bone_scales: (..., B, 3) float64.
+        vertex_ids: (N,) int vertex indices (default all).
+        joints: (..., B, 3) `rest_joints(rig, bone_scales)` if already computed.
+    Returns:
+        (..., N, 3) float64, model frame.
+    """
+    s = np.asarray(bone_scales, dtype=np.float64)
+    ids = np.arange(rig.n_vertices) if vertex_ids is None else np.asarray(vertex_ids, dtype=np.int64)
+    jn = rest_joints(rig, s) if joints is None else joints
+    R = rig.model_from_bone_rest[:, :3, :3]
+    j = rig.model_from_bone_rest[:, :3, 3]
+    bones, weights, v = rig.skin_bones[ids], rig.skin_weights[ids], rig.vertices_rest[ids]  # (N, K), (N, K), (N, 3)
+    local = np.einsum("nkji,nkj->nki", R[bones], v[:, None, :] - j[bones])  # (N, K, 3) in each bone's rest frame
+    scaled = s[..., bones, :] * local  # (..., N, K, 3)
+    moved = jn[..., bones, :] + np.einsum("nkij,...nkj->...nki", R[bones], scaled)
+    return np.einsum("nk,...nki->...ni", weights, moved)
+
+
+def reshape_rig(rig: Rig, bone_scales: np.ndarray) -> Rig:
+    """`rig` with its rest skeleton and skin scaled by bone_scales (B, 3) (see the module docstring)."""
+    s = check_bone_scales(bone_scales, rig.n_bones)
+    joints = rest_joints(rig, s)
+    rest = rig.model_from_bone_rest.copy()
+    rest[:, :3, 3] = joints
+    return dataclasses.replace(rig, model_from_bone_rest=rest, vertices_rest=rest_points(rig, s, joints=joints))
+
+
+def shaped_points(model, theta: np.ndarray, bone_scales: np.ndarray, vertex_ids: np.ndarray) -> np.ndarray:
+    """Posed vertices of `model`'s shape-neutral rig under several shapes at one pose (vectorised over shapes).
+
+    Equal to ``model.reshaped(s).vertices(theta, vertex_ids)`` for each s, without building the models:
+    posed heads h'_b = h'_p + R_p(theta) (t_b + R_p0^T (j'_b - j'_p)) and
+    v = sum_k w_ik [R_k(theta) R_k0^T (v'_i - j'_k) + h'_k].
+
+    Args:
+        model: a `BodyModel` (its `shape_base`, the shape-neutral model, is what is scaled).
+        theta: (D,) float64; bone_scales: (P, B, 3) float64; vertex_ids: (N,) int.
+    Returns:
+        (P, N, 3) float64, model frame.
+    """
+    base = model.shape_base
+    rig = base.rig
+    s = np.asarray(bone_scales, dtype=np.float64)
+    ids = np.asarray(vertex_ids, dtype=np.int64)
+    theta = np.asarray(theta, dtype=np.float64)
+    c = base._consts
+    model_from_bone, _ = base.bone_transforms(theta)
+    R_pose = model_from_bone[:, :3, :3]
+    R_rest = rig.model_from_bone_rest[:, :3, :3]
+    trans = (theta @ c.trans_map).reshape(rig.n_bones, 3)  # (B, 3) translational DoFs, parent frame
+    jn = rest_joints(rig, s)  # (P, B, 3)
+    heads = np.zeros_like(jn)
+    for b, p in enumerate(rig.parents):
+        if p < 0:
+            heads[:, b] = trans[b] + c.parent_from_bone_rest[b, :3, 3]
+        else:
+            offset = (jn[:, b] - jn[:, p]) @ R_rest[p]  # (P, 3) = R_p0^T (j'_b - j'_p)
+            heads[:, b] = heads[:, p] + (trans[b] + offset) @ R_pose[p].T
+    v_rest = rest_points(rig, s, ids, joints=jn)  # (P, N, 3)
+    bones, weights = rig.skin_bones[ids], rig.skin_weights[ids]
+    rot = np.einsum("nkij,nklj->nkil", R_pose[bones], R_rest[bones])  # (N, K, 3, 3) = R_k(theta) R_k0^T
+    rel = v_rest[:, :, None, :] - jn[:, bones, :]  # (P, N, K, 3)
+    posed = np.einsum("nkij,pnkj->pnki", rot, rel) + heads[:, bones, :]
+    return np.einsum("nk,pnki->pni", weights, posed)

@@ -1,0 +1,210 @@
+"""Fit the subject's shape (per-bone scales, `skintrack.model.shape`) and pose to one frame's silhouettes.
+
+A calibration step before tracking, for a model that does not match its subject exactly. The unknowns
+are one uniform scale of the whole body, three scale factors per bone group (`scale_groups`: left and
+right tied, end bones with their parent) and the pose theta; the
+objective is the solver's: silhouette correspondences (point-to-line, robust and camera-balanced
+weights) recomputed each round, then bounded LM with them held fixed, plus priors pulling the scales
+towards 1 and the pose towards its start. The pose part of the Jacobian is the model's analytic one; the
+shape part is exact too, because posed points are affine in the scales for a fixed pose
+(`skintrack.model.shape.shaped_points` evaluates them at unit steps of every scale at once).
+
+The frame should show the subject in an open pose (A- or T-pose: limbs apart from the body in every
+camera), as at the start of a session.
+
+Measured on the benchmark's 2 s walk (`skintrack bench` takes; 85 scored frames), tracked with
+anny_neutral.glb, PDE % / MPJPE mm: the take of anny_female_short.glb 9.87 / 22.2 unfitted, 4.32 / 10.1
+fitted; the take of anny_neutral.glb itself 2.96 / 3.5 unfitted, 3.68 / 6.0 fitted (one frame's
+silhouettes do not pin every scale: the fit drifts a little where the model was right). Variants
+measured on the same two takes (mismatched / exact): group scales alone with sigma 0.1 and end bones
+fitted on their own 4.95 / 12.5 and 3.81 / 8.1; the matches' border offset 0 instead of the tracker's
+0.5 px (0 is unbiased at the true pose: mean point-to-line residual -0.05 to +0.07 px, against -0.43 to
+-0.55 px with 0.5) 4.63 / 12.0 and 3.59 / 7.0.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from skintrack.errors import InputError
+from skintrack.model.shape import scale_groups, shaped_points
+from skintrack.track.correspondence import Correspondences
+from skintrack.track.lm import LMConfig, minimize_bounded_lm
+from skintrack.track.matching import silhouette_correspondences
+from skintrack.track.residuals import model_points, point_residuals, prior_residuals, theta_jacobian
+from skintrack.track.solver import SolverConfig, weighted_correspondences
+from skintrack.track.views import RenderMesh, render_views
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class ShapeFitConfig:
+    """Rounds, priors and bounds of the shape fit."""
+
+    #: ICP-style rounds (silhouette correspondences recomputed at the current shape and pose).
+    rounds: int = 10
+    #: LM iterations per round.
+    inner_iterations: int = 8
+    #: A bone's scales are u * d_g: one uniform scale u of the whole body, times three factors d_g of
+    #: its group. Priors (u - 1) / sigma_global and (d_g - 1) / sigma.
+    sigma_global: float = 0.2
+    sigma: float = 0.05
+    #: Box on u and on each d_g.
+    lower: float = 0.7
+    upper: float = 1.4
+    #: Pose prior towards the start pose (radians, metres); looser than tracking's, as the start pose
+    #: was stated for another body.
+    prior_sigma_rotation: float = 1.0
+    prior_sigma_translation: float = 0.3
+    #: The observed border's offset along its normal (pixels) in the fit's matches; None: the
+    #: tracker's (`SilhouetteMatchConfig.border_offset_px`).
+    border_offset_px: float | None = None
+    #: End bones (toes, hands, head) share their parent's scales (`scale_groups`).
+    tie_end_bones: bool = True
+
+    def __post_init__(self) -> None:
+        if self.rounds < 1 or self.inner_iterations < 1:
+            raise InputError("shape fit rounds and inner_iterations must be at least 1")
+        if not 0 < self.lower <= 1.0 <= self.upper or not self.sigma > 0:
+            raise InputError(f"shape fit needs 0 < lower <= 1 <= upper and sigma > 0, got "
+                             f"{self.lower}, {self.upper}, {self.sigma}")
+
+
+@dataclass(frozen=True, eq=False)
+class ShapeFit:
+    """Result of `fit_shape`.
+
+    Attributes:
+        bone_scales: (B, 3) float64 scales against the model as loaded (`BodyModel.reshaped`).
+        theta: (D,) float64 pose at the fitted frame.
+        cost_start, cost: the weighted cost of the first round at the start and of the last at the end.
+        rounds, iterations: rounds run and LM iterations over all of them.
+    """
+
+    bone_scales: np.ndarray
+    theta: np.ndarray
+    cost_start: float
+    cost: float
+    rounds: int
+    iterations: int
+
+
+def _expand(q: np.ndarray, groups: Sequence[Sequence[int]], n_bones: int) -> np.ndarray:
+    """(B, 3) bone scales from the shape vector q = [u, d_0 (3,), d_1 (3,), ...] (1 + 3 G,)."""
+    s = np.ones((n_bones, 3))
+    for g, bones in enumerate(groups):
+        s[list(bones)] = q[1 + 3 * g : 4 + 3 * g]
+    return q[0] * s
+
+
+def _shape_jacobian_points(model, theta, q: np.ndarray, groups, unique: np.ndarray) -> np.ndarray:
+    """d posed points / d q: (U, 3, 1 + 3 G), exact (points are affine in the bone scales)."""
+    s = _expand(q, groups, model.n_bones)
+    steps = np.repeat(s[None], 1 + 3 * len(groups), axis=0)
+    for g, bones in enumerate(groups):
+        for a in range(3):
+            steps[1 + 3 * g + a, list(bones), a] += 1.0
+    pts = shaped_points(model, theta, steps, unique)  # (1 + 3G, U, 3)
+    per_group = np.moveaxis(pts[1:] - pts[0], 0, -1)  # (U, 3, 3G): d points / d (group scale)
+    # s = u d: d/du = sum_g d/d(s_g) d_g, d/d(d_g) = u d/d(s_g).
+    return np.concatenate([per_group @ q[1:][:, None], q[0] * per_group], axis=-1)
+
+
+def fit_shape(
+    model,
+    cameras: Sequence,
+    world_from_model: np.ndarray,
+    theta_start: np.ndarray,
+    borders: Sequence,
+    config: ShapeFitConfig = ShapeFitConfig(),
+    solver: SolverConfig = SolverConfig(),
+    mesh: RenderMesh | None = None,
+    floor=None,
+) -> ShapeFit:
+    """Fit bone scales and the pose of one frame to its observed silhouette borders.
+
+    Args:
+        model: a `BodyModel` (its `shape_base` is what is scaled); cameras: the take's cameras.
+        world_from_model: (4, 4) float64 placement; theta_start: (D,) float64 start pose.
+        borders: per camera the observed `BorderMap` (None for a camera without one).
+        solver: the tracker's solver settings (silhouette matching, robust loss, raster scale).
+        mesh: the `RenderMesh` rendered for the correspondences (default the model's own).
+    """
+    base = model.shape_base
+    groups = scale_groups(base.bone_names, base.parents if config.tie_end_bones else None)
+    n_shape = 1 + 3 * len(groups)
+    if mesh is None:
+        mesh = RenderMesh.of_model(base)
+    sc = solver
+    if config.border_offset_px is not None:
+        sc = dataclasses.replace(solver, silhouette=dataclasses.replace(solver.silhouette,
+                                                                        border_offset_px=config.border_offset_px))
+    theta0 = base.clip(np.asarray(theta_start, dtype=np.float64))
+    sigma_pose = np.where(np.array([d.kind == "trans" for d in base.dofs]),
+                          config.prior_sigma_translation, config.prior_sigma_rotation)
+    lower = np.concatenate([np.full(n_shape, config.lower), base.lower])
+    upper = np.concatenate([np.full(n_shape, config.upper), base.upper])
+    x = np.concatenate([np.ones(n_shape), theta0])
+    ones = np.ones(n_shape)
+    sigma_shape = np.full(n_shape, config.sigma)
+    sigma_shape[0] = config.sigma_global
+    iterations, cost_start, cost, rounds = 0, float("nan"), float("nan"), 0
+    for rounds in range(1, config.rounds + 1):
+        s, theta = _expand(x[:n_shape], groups, base.n_bones), x[n_shape:]
+        current = base.reshaped(s)
+        views = render_views(current, theta, world_from_model, cameras, scale=sc.raster_scale, mesh=mesh,
+                             floor=floor)
+        sil = silhouette_correspondences(views, borders, sc.silhouette)
+        if len(sil) == 0:
+            raise InputError("no silhouette correspondences for the shape fit (is the subject in view?)")
+        sil_w = weighted_correspondences(current, theta, world_from_model, cameras, sil, sc.silhouette_weight, sc)
+
+        def fun(xx, with_jacobian, sil_w=sil_w):
+            return _residuals(base, groups, xx, n_shape, world_from_model, cameras, sil_w,
+                              (ones, sigma_shape, theta0, sigma_pose), with_jacobian)
+
+        result = minimize_bounded_lm(fun, x, lower, upper,
+                                     LMConfig(max_iterations=config.inner_iterations, cost_rtol=sc.lm_cost_rtol))
+        if rounds == 1:
+            cost_start = result.initial_cost
+        iterations += result.iterations
+        x, cost = result.x, result.cost
+    bone_scales = _expand(x[:n_shape], groups, base.n_bones)
+    return ShapeFit(bone_scales=bone_scales, theta=x[n_shape:].copy(), cost_start=float(cost_start),
+                    cost=float(cost), rounds=rounds, iterations=iterations)
+
+
+def _residuals(base, groups, x, n_shape, world_from_model, cameras, corr: Correspondences, priors,
+               with_jacobian: bool):
+    """Stacked (silhouette, shape prior, pose prior) residuals at x = [group scales, theta] and their Jacobian."""
+    q, theta = x[:n_shape], x[n_shape:]
+    s = _expand(q, groups, base.n_bones)
+    model = base.reshaped(s)
+    points = model_points(model, theta, corr)
+    r_sil, rows = point_residuals(points, world_from_model, cameras, corr, with_jacobian)
+    ones, sigma_shape, theta0, sigma_pose = priors
+    r_shape, J_shape_prior = prior_residuals(q, ones, sigma_shape, with_jacobian)
+    r_pose, J_pose_prior = prior_residuals(theta, theta0, sigma_pose, with_jacobian)
+    r = np.concatenate([r_sil.reshape(-1), r_shape, r_pose])
+    if not with_jacobian:
+        return r, None
+    n, p = r_sil.shape
+    J_theta = theta_jacobian(model, theta, corr, rows)
+    unique, inverse = corr.unique_vertices
+    dv = _shape_jacobian_points(base, theta, q, groups, unique)  # (U, 3, S)
+    b = corr.bary
+    dpoints = sum(b[:, m, None, None] * dv[inverse[:, m]] for m in range(3))  # (N, 3, S)
+    J_q = np.einsum("npk,nks->nps", rows, dpoints)
+    d = len(theta)
+    J = np.zeros((len(r), n_shape + d))
+    J[: n * p, :n_shape] = J_q.reshape(n * p, n_shape)
+    J[: n * p, n_shape:] = J_theta.reshape(n * p, d)
+    J[n * p : n * p + n_shape, :n_shape] = J_shape_prior
+    J[n * p + n_shape :, n_shape:] = J_pose_prior
+    return r, J
