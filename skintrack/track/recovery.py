@@ -109,6 +109,17 @@ class RecoveryConfig:
                                    "lowerarm01.L", "lowerarm01.R", "lowerleg01.L", "lowerleg01.R")
     #: Also try each chain mirrored from the other side (bone names ending .L / .R).
     mirror: bool = True
+    #: Also try each chain's first bone pointed along each of 14 directions of its parent's frame
+    #: (the 6 axes and the 8 cube diagonals; the rest of the chain straight), for a limb lost far from
+    #: both its rest pose and its mirror image (overhead in a hand stand, spread in a cartwheel).
+    directions: bool = True
+    #: Search passes: a pass that lowers the PDE is searched again from its winner (several limbs lost).
+    #: Measured with directions and 2 passes against neither (benchmark takes, MPJPE mm / PDE %):
+    #: cartwheels 22.8 / 8.53 against 32.3 / 12.00; the mismatched hand stand with its shape fitted
+    #: 15.1 / 6.53 (no lost frame) against 27.2 / 9.73 (5 lost); the dance whirl 28.1 / 11.00 against
+    #: 27.6 / 10.97 at 1.7 x the time. A slow-drift detector (PDE 2.5 x the run's lower quartile) on top
+    #: made the hand stand worse (21.4 mm) and the whirl 1.6 x slower again, so it is not kept.
+    passes: int = 2
     #: Turns of the whole body about world up tried (degrees).
     heading_offsets_deg: tuple[float, ...] = (-30.0, 30.0)
     #: World up (3,), or None to derive it from the cameras.
@@ -125,8 +136,8 @@ class RecoveryConfig:
     score_scale: float = 0.5
 
     def __post_init__(self) -> None:
-        if self.max_refined < 1 or self.outer_iterations < 1:
-            raise InputError("max_refined and outer_iterations must be >= 1")
+        if self.max_refined < 1 or self.outer_iterations < 1 or self.passes < 1:
+            raise InputError("max_refined, outer_iterations and passes must be >= 1")
         for name in ("screen_scale", "raster_scale", "score_scale"):
             s = getattr(self, name)
             if not 0.0 < s <= 1.0:
@@ -138,7 +149,8 @@ class RecoveryCandidate:
     """One start hypothesis.
 
     Attributes:
-        name: "previous", "reset:<bone>", "mirror:<bone>" or "turn:<degrees>".
+        name: "previous", "reset:<bone>", "mirror:<bone>", "point:<bone>:<k>" or "turn:<degrees>"; in a
+            later pass prefixed with the earlier passes' winners ("reset:lowerleg01.L then mirror:...").
         theta_start: (D,) float64 start pose.
         screen_pde: pooled PDE (percent) of the start at `screen_scale`.
         theta: (D,) float64 refined pose, or None when it was not refined.
@@ -240,6 +252,53 @@ def turned_about_up(model, world_from_model: np.ndarray, theta: np.ndarray, angl
     return model.clip(out)
 
 
+#: Directions tried by `pointed_chain` (unit vectors in the parent bone's frame).
+_DIRECTIONS = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]]
+                       + [[x, y, z] for x in (1, -1) for y in (1, -1) for z in (1, -1)], dtype=np.float64)
+_DIRECTIONS /= np.linalg.norm(_DIRECTIONS, axis=1, keepdims=True)
+
+
+def pointed_chain(model, theta: np.ndarray, bone_name: str, direction_parent: np.ndarray) -> np.ndarray | None:
+    """theta (D,) with bone `bone_name` pointed along direction_parent (3,) (a unit vector in its parent's
+    frame) by the smallest rotation from its rest direction, and the rest of its chain at rest.
+
+    None when the bone has no child to point with, fewer than 3 rotational DoFs, or no parent.
+    """
+    names = model.bone_names
+    b = names.index(bone_name)
+    p = int(model.parents[b])
+    children = [c for c in range(model.n_bones) if model.parents[c] == b]
+    rot = np.array([j for j, d in enumerate(model.dofs) if d.bone == b and d.kind == "rot"], dtype=np.int64)
+    if p < 0 or not children or len(rot) < 3:
+        return None
+    A = np.stack([model.dofs[j].axis for j in rot], axis=1)  # omega = A theta_rot
+    if np.linalg.matrix_rank(A) < 3:
+        return None
+    rest = model.rig.model_from_bone_rest
+    P = (np.linalg.inv(rest[p]) @ rest[b])[:3, :3]  # parent_from_bone_rest rotation
+    tip = (np.linalg.inv(rest[b]) @ rest[children[0]])[:3, 3]  # child head in the bone's rest frame
+    d = P @ (tip / np.linalg.norm(tip))  # rest direction in the parent's frame
+    t = np.asarray(direction_parent, dtype=np.float64)
+    t = t / np.linalg.norm(t)
+    axis = np.cross(d, t)
+    s_, c_ = np.linalg.norm(axis), float(np.dot(d, t))
+    if s_ < 1e-9:
+        Q = np.eye(3) if c_ > 0 else so3.exp(np.pi * _any_normal(d))
+    else:
+        Q = so3.exp(axis / s_ * np.arctan2(s_, c_))
+    out = np.array(theta, dtype=np.float64)
+    out[chain_dofs(model, bone_name)] = 0.0
+    out[rot] = np.linalg.lstsq(A, so3.log(P.T @ Q @ P), rcond=None)[0]
+    return model.clip(out)
+
+
+def _any_normal(v: np.ndarray) -> np.ndarray:
+    """A unit vector normal to v (3,)."""
+    a = np.eye(3)[int(np.argmin(np.abs(v)))]
+    n = np.cross(v, a)
+    return n / np.linalg.norm(n)
+
+
 def start_hypotheses(model, world_from_model: np.ndarray, theta_prev: np.ndarray, up_world: np.ndarray,
                      config: RecoveryConfig = RecoveryConfig()) -> tuple[tuple[str, np.ndarray], ...]:
     """The named start poses (D,) `recover` screens, "previous" first; a start equal to an earlier one
@@ -262,6 +321,11 @@ def start_hypotheses(model, world_from_model: np.ndarray, theta_prev: np.ndarray
             mirrored = mirrored_chain(model, theta_prev, bone)
             if mirrored is not None:
                 add(f"mirror:{bone}", mirrored)
+        if config.directions:
+            for k, t in enumerate(_DIRECTIONS):
+                pointed = pointed_chain(model, theta_prev, bone, t)
+                if pointed is not None:
+                    add(f"point:{bone}:{k}", pointed)
     for deg in config.heading_offsets_deg:
         turned = turned_about_up(model, world_from_model, theta_prev, np.deg2rad(deg), up_world)
         if turned is not None:
@@ -301,8 +365,35 @@ def recover(
     if mesh is None:
         mesh = RenderMesh.of_model(model)
     up = world_up(cameras, config.up_world)
-    starts = start_hypotheses(model, world_from_model, theta_prev, up, config)
     small = downsample_masks(masks, config.screen_scale)
+    score_masks = downsample_masks(masks, config.score_scale)
+    solver_cfg = SolverConfig(outer_iterations=config.outer_iterations, raster_scale=config.raster_scale,
+                              prior_sigma_rotation=config.prior_sigma_rotation,
+                              prior_sigma_translation=config.prior_sigma_translation)
+    best, candidates, names = None, [], []
+    start_from = theta_prev
+    for _ in range(config.passes):
+        prefix = "".join(f"{n} then " for n in names)
+        found, tried = _search(model, cameras, world_from_model, start_from, borders, small, score_masks, up,
+                               config, solver_cfg, mesh, prefix)
+        candidates.extend(tried)
+        if best is not None and found[0] >= best[0]:
+            break
+        best = found
+        names.append(found[3])
+        start_from = found[1]
+    candidates.sort(key=lambda c: (c.theta is None, c.pde if c.theta is not None else c.screen_pde))
+    _, theta, pde, _ = best
+    name = names[-1]
+    log.info("recovery: %s wins with PDE %.1f%% (%d hypotheses)", name, float(np.nanmean(pde)), len(candidates))
+    return RecoveryResult(theta=theta, pde=pde, hypothesis=name, candidates=tuple(candidates))
+
+
+def _search(model, cameras, world_from_model, theta_from, borders, small, score_masks, up, config, solver_cfg,
+            mesh, prefix: str):
+    """One pass: screen the start hypotheses from theta_from, refine the best; ((score, theta, pde, name),
+    candidates), the names prefixed with `prefix` (the earlier passes' winners)."""
+    starts = [(prefix + n, th) for n, th in start_hypotheses(model, world_from_model, theta_from, up, config)]
     screen = np.array([
         pooled_pde(render_views(model, th, world_from_model, cameras, scale=config.screen_scale,
                                 mesh=mesh), small)
@@ -310,10 +401,6 @@ def recover(
     ])
     order = [0] + [int(i) for i in np.argsort(screen, kind="stable") if i != 0]
     refine = set(order[: config.max_refined])
-    solver_cfg = SolverConfig(outer_iterations=config.outer_iterations, raster_scale=config.raster_scale,
-                              prior_sigma_rotation=config.prior_sigma_rotation,
-                              prior_sigma_translation=config.prior_sigma_translation)
-    score_masks = downsample_masks(masks, config.score_scale)
     candidates = []
     best = None
     for i, (name, th) in enumerate(starts):
@@ -328,8 +415,4 @@ def recover(
         candidates.append(RecoveryCandidate(name, th, float(screen[i]), sol.theta, score))
         if best is None or score < best[0]:
             best = (score, sol.theta, views_pde(views, score_masks), name)
-    candidates.sort(key=lambda c: (c.theta is None, c.pde if c.theta is not None else c.screen_pde))
-    _, theta, pde, name = best
-    log.info("recovery: %s wins with PDE %.1f%% (%d hypotheses, %d refined)", name, float(np.nanmean(pde)),
-             len(starts), len(refine))
-    return RecoveryResult(theta=theta, pde=pde, hypothesis=name, candidates=tuple(candidates))
+    return best, candidates

@@ -24,7 +24,6 @@ fitted on their own 4.95 / 12.5 and 3.81 / 8.1; the matches' border offset 0 ins
 
 from __future__ import annotations
 
-import dataclasses
 import logging
 from dataclasses import dataclass
 from typing import Sequence
@@ -62,18 +61,15 @@ class ShapeFitConfig:
     #: was stated for another body.
     prior_sigma_rotation: float = 1.0
     prior_sigma_translation: float = 0.3
-    #: The observed border's offset along its normal (pixels) in the fit's matches; None: the
-    #: tracker's (`SilhouetteMatchConfig.border_offset_px`).
-    border_offset_px: float | None = None
     #: End bones (toes, hands, head) share their parent's scales (`scale_groups`).
     tie_end_bones: bool = True
 
     def __post_init__(self) -> None:
         if self.rounds < 1 or self.inner_iterations < 1:
             raise InputError("shape fit rounds and inner_iterations must be at least 1")
-        if not 0 < self.lower <= 1.0 <= self.upper or not self.sigma > 0:
-            raise InputError(f"shape fit needs 0 < lower <= 1 <= upper and sigma > 0, got "
-                             f"{self.lower}, {self.upper}, {self.sigma}")
+        if not 0 < self.lower <= 1.0 <= self.upper or not (self.sigma > 0 and self.sigma_global > 0):
+            raise InputError(f"shape fit needs 0 < lower <= 1 <= upper and sigmas > 0, got lower {self.lower}, "
+                             f"upper {self.upper}, sigma {self.sigma}, sigma_global {self.sigma_global}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -141,10 +137,6 @@ def fit_shape(
     n_shape = 1 + 3 * len(groups)
     if mesh is None:
         mesh = RenderMesh.of_model(base)
-    sc = solver
-    if config.border_offset_px is not None:
-        sc = dataclasses.replace(solver, silhouette=dataclasses.replace(solver.silhouette,
-                                                                        border_offset_px=config.border_offset_px))
     theta0 = base.clip(np.asarray(theta_start, dtype=np.float64))
     sigma_pose = np.where(np.array([d.kind == "trans" for d in base.dofs]),
                           config.prior_sigma_translation, config.prior_sigma_rotation)
@@ -158,19 +150,21 @@ def fit_shape(
     for rounds in range(1, config.rounds + 1):
         s, theta = _expand(x[:n_shape], groups, base.n_bones), x[n_shape:]
         current = base.reshaped(s)
-        views = render_views(current, theta, world_from_model, cameras, scale=sc.raster_scale, mesh=mesh,
+        views = render_views(current, theta, world_from_model, cameras, scale=solver.raster_scale, mesh=mesh,
                              floor=floor)
-        sil = silhouette_correspondences(views, borders, sc.silhouette)
+        sil = silhouette_correspondences(views, borders, solver.silhouette)
         if len(sil) == 0:
             raise InputError("no silhouette correspondences for the shape fit (is the subject in view?)")
-        sil_w = weighted_correspondences(current, theta, world_from_model, cameras, sil, sc.silhouette_weight, sc)
+        sil_w = weighted_correspondences(current, theta, world_from_model, cameras, sil, solver.silhouette_weight,
+                                         solver)
 
         def fun(xx, with_jacobian, sil_w=sil_w):
             return _residuals(base, groups, xx, n_shape, world_from_model, cameras, sil_w,
                               (ones, sigma_shape, theta0, sigma_pose), with_jacobian)
 
         result = minimize_bounded_lm(fun, x, lower, upper,
-                                     LMConfig(max_iterations=config.inner_iterations, cost_rtol=sc.lm_cost_rtol))
+                                     LMConfig(max_iterations=config.inner_iterations,
+                                              cost_rtol=solver.lm_cost_rtol))
         if rounds == 1:
             cost_start = result.initial_cost
         iterations += result.iterations

@@ -15,6 +15,7 @@ from skintrack.track.recovery import (
     detect_loss,
     loss_reason,
     mirrored_chain,
+    pointed_chain,
     recover,
     start_hypotheses,
     turned_about_up,
@@ -116,11 +117,41 @@ def test_turn_about_up_rotates_the_body_about_the_root(builtin_model, world_from
     np.testing.assert_allclose(after, (before - before[0]) @ Q.T + before[0], atol=1e-9)
 
 
+def test_pointed_chain_points_the_bone_and_straightens_the_rest(builtin_model, rng):
+    m = builtin_model
+    theta = m.clip(rng.normal(0.0, 0.3, m.n_dofs) * np.array([d.kind == "rot" for d in m.dofs]))
+    names = m.bone_names
+    b, child = names.index("upperarm01.L"), names.index("lowerarm01.L")
+    own = np.array([j for j, d in enumerate(m.dofs) if d.bone == b])
+    wide = m.__class__(rig=m.rig, dofs=tuple(d.__class__(d.name, d.bone, d.kind, d.axis, -10.0, 10.0) for d in m.dofs),
+                       merges=m.merges, up_axis=m.up_axis)  # no box: the pointing itself is checked
+    for target in (np.array([0.0, 0.0, 1.0]), np.array([1.0, -1.0, 1.0]) / np.sqrt(3.0), np.array([0.0, -1.0, 0.0])):
+        out = pointed_chain(wide, theta, "upperarm01.L", target)
+        frames = wide.pose(out).model_from_bone
+        bone_dir = frames[child, :3, 3] - frames[b, :3, 3]
+        in_parent = frames[m.parents[b], :3, :3].T @ (bone_dir / np.linalg.norm(bone_dir))
+        assert np.isclose(in_parent @ target, 1.0, atol=1e-9)
+        below = np.setdiff1d(chain_dofs(m, "upperarm01.L"), own)
+        assert np.all(out[below] == 0.0)
+        others = np.setdiff1d(np.arange(m.n_dofs), chain_dofs(m, "upperarm01.L"))
+        assert np.array_equal(out[others], theta[others])
+        boxed = pointed_chain(m, theta, "upperarm01.L", target)  # with the box: clipped into it
+        assert np.all(boxed >= m.lower) and np.all(boxed <= m.upper)
+    assert pointed_chain(m, theta, "root", np.array([0.0, 1.0, 0.0])) is None  # no parent
+
+
 def test_hypotheses_skip_duplicates(builtin_model, world_from_model):
     m = builtin_model
-    hyps = start_hypotheses(m, world_from_model, np.zeros(m.n_dofs), UP)
+    hyps = start_hypotheses(m, world_from_model, np.zeros(m.n_dofs), UP, RecoveryConfig(directions=False))
     # At rest every chain is at rest and symmetric already: only the turns are new.
     assert [n for n, _ in hyps] == ["previous", "turn:-30", "turn:+30"]
+    pointed = [n for n, _ in start_hypotheses(m, world_from_model, np.zeros(m.n_dofs), UP) if n.startswith("point:")]
+    for bone in RecoveryConfig().limb_roots:
+        count = sum(n.startswith(f"point:{bone}:") for n in pointed)
+        if bone.startswith("upper"):  # 14, less any that the box clips onto another
+            assert 10 <= count <= 14, (bone, count)
+        else:  # an elbow or a knee (one DoF) cannot be pointed
+            assert count == 0, (bone, count)
 
 
 @pytest.fixture(scope="module")

@@ -87,5 +87,7 @@ def test_empty_silhouettes_and_bad_config_are_input_errors(builtin_model, camera
         fit_shape(m, cameras, world_from_model, np.zeros(m.n_dofs), empty)
     with pytest.raises(InputError, match="lower <= 1 <= upper"):
         ShapeFitConfig(lower=1.1)
+    with pytest.raises(InputError, match="sigmas > 0"):
+        ShapeFitConfig(sigma_global=0.0)
     with pytest.raises(InputError, match="at least 1"):
         ShapeFitConfig(rounds=0)
