@@ -10,6 +10,7 @@ import numpy as np
 from skintrack.cues.extract import CueConfig
 from skintrack.cues.silhouette import SilhouetteConfig
 from skintrack.track.matching import FlowMatchConfig, SilhouetteMatchConfig
+from skintrack.track.recovery import RecoveryConfig
 from skintrack.track.solver import SolverConfig
 from skintrack.track.tracker import TrackConfig
 
@@ -51,6 +52,10 @@ def add_tracking_options(p: argparse.ArgumentParser) -> None:
                         "a frame, in the cue thread)")
     g.add_argument("--no-recovery", action="store_true",
                    help="do not detect lost frames (PDE spike, correspondence collapse) and re-search them")
+    g.add_argument("--wide-recovery", action="store_true",
+                   help="a wider, slower re-search of lost frames: each upper arm and thigh also pointed along 14 "
+                        "directions, and a second search from the first one's winner (for acrobatics: cartwheels, "
+                        "hand stands; about twice the time per lost frame)")
     g.add_argument("--fit-shape", action="store_true",
                    help="before tracking, fit the subject's shape (per-bone scales of the model's skeleton and "
                         "skin, left and right tied) and pose to the first frame's silhouettes: for a model that "
@@ -94,6 +99,7 @@ def tracking_config(args: argparse.Namespace) -> TrackConfig:
         use_silhouettes=not args.no_silhouettes,
         prediction=args.prediction,
         recovery=not args.no_recovery,
+        recovery_search=RecoveryConfig(directions=True, passes=2) if args.wide_recovery else RecoveryConfig(),
         consistent_silhouettes=args.consistent_silhouettes,
         first_frame_rounds=args.refine_start,
         fit_shape=args.fit_shape,

@@ -46,18 +46,11 @@ class SilhouetteMatchConfig:
     symmetric: bool = True
     #: Keep at most this many observed-border matches per camera (uniformly subsampled).
     max_reverse_per_camera: int = 150
-    #: Move observed border pixels this far (pixels) along their outward normal (a border pixel's
-    #: centre lies up to half a pixel inside the silhouette's outline; how far depends on the keying).
-    #: At the true pose of the benchmark walk's keyed frames 0, 40 and 80, the mean point-to-line
-    #: residual is -0.05 to +0.07 px with 0 and -0.43 to -0.55 px with 0.5 (model inside its targets).
-    #: Measured with the current tracker, PDE % / MPJPE mm, 0 against 0.5: benchmark default runs
-    #: (`skintrack bench --variants default`) walk 2.83 / 3.2 against 2.96 / 3.5, hop 2.99 / 3.6 against
-    #: 3.27 / 4.2, forward jumps 2.48 / 2.4 against 2.75 / 3.2, hand stand 4.00 / 6.8 against 5.77 / 16.8,
-    #: ground motion 3.74 / 4.2 against 3.84 / 4.3, dance whirl 10.46 / 25.6 against 10.80 / 25.8, run
-    #: 3.08 / 4.5 against 2.99 / 4.2; the 8 s walk 2.82 / 3.3 against 2.90 / 3.4, the 8 s hop 3.34 / 5.0
-    #: against 3.47 / 5.2. (An earlier tracker, before the decimated render mesh, had measured 0.5 better
-    #: on the 8 s walk.)
-    border_offset_px: float = 0.0
+    #: Move observed border pixels this far (pixels) along their outward normal: a border pixel's
+    #: centre lies half a pixel inside the outline of an exact mask. Chroma-keyed silhouettes have soft,
+    #: slightly dilated edges, and the tracker matches them with `TrackConfig.keyed_border_offset_px`
+    #: instead (0; the measurements are there).
+    border_offset_px: float = 0.5
     #: Point-to-line residuals along the observed normal (default) instead of point-to-point (the
     #: paper). Measured on a fast kick of the synthetic walk (frames 46-62 from the true pose):
     #: MPJPE 5.0 mm point-to-line against 24.5 mm point-to-point.

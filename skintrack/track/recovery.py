@@ -5,9 +5,10 @@
   collapses against its running median.
 * `recover` re-initialises one frame from a neighbouring frame's pose by a wider search than the
   tracker's local one: several start hypotheses (the previous pose; the previous pose with each limb
-  chain reset to the rest pose or mirrored from the other side; the whole body turned about world up by
-  +-30 degrees), screened by a low-resolution PDE, the best of them refined with `solve_frame` on
-  silhouettes only with more outer rounds; the lowest PDE wins.
+  chain reset to the rest pose, mirrored from the other side, or its first bone pointed along one of 14
+  directions; the whole body turned about world up by +-30 degrees), screened by a low-resolution PDE,
+  the best of them refined with `solve_frame` on silhouettes only with more outer rounds; the lowest
+  PDE wins, and a pass that lowered it is searched again from its winner.
 
 Mirroring copies the DoF values of the opposite chain: the DoF specs give right-side axes as the mirror
 images (pseudo-vectors) of the left ones, so equal values mean mirrored poses.
@@ -25,6 +26,7 @@ from skintrack.errors import InputError
 from skintrack.geometry import so3
 from skintrack.track.autoinit import downsample_masks, pooled_pde, rotation_about, views_pde, world_up
 from skintrack.track.correspondence import Correspondences
+from skintrack.track.matching import SilhouetteMatchConfig
 from skintrack.track.solver import SolverConfig, solve_frame
 from skintrack.track.views import RenderMesh, render_views
 
@@ -112,14 +114,16 @@ class RecoveryConfig:
     #: Also try each chain's first bone pointed along each of 14 directions of its parent's frame
     #: (the 6 axes and the 8 cube diagonals; the rest of the chain straight), for a limb lost far from
     #: both its rest pose and its mirror image (overhead in a hand stand, spread in a cartwheel).
-    directions: bool = True
+    directions: bool = False
     #: Search passes: a pass that lowers the PDE is searched again from its winner (several limbs lost).
-    #: Measured with directions and 2 passes against neither (benchmark takes, MPJPE mm / PDE %):
-    #: cartwheels 22.8 / 8.53 against 32.3 / 12.00; the mismatched hand stand with its shape fitted
-    #: 15.1 / 6.53 (no lost frame) against 27.2 / 9.73 (5 lost); the dance whirl 28.1 / 11.00 against
-    #: 27.6 / 10.97 at 1.7 x the time. A slow-drift detector (PDE 2.5 x the run's lower quartile) on top
-    #: made the hand stand worse (21.4 mm) and the whirl 1.6 x slower again, so it is not kept.
-    passes: int = 2
+    #: `--wide-recovery` sets directions and 2 passes. Measured against neither on the benchmark takes
+    #: (MPJPE mm / PDE %; one run each): cartwheels 22.8 / 8.53 against 32.3 / 12.00; the mismatched
+    #: hand stand with its shape fitted 15.1 / 6.53, no lost frame, against 27.2 / 9.73, 5 lost; but the
+    #: hand stand 5.5 / 3.87 against 4.4 / 3.52, the dance whirl 28.1 / 11.00 against 27.6 / 10.97, and
+    #: each search about twice as long (all default runs 1.51 against 2.50 frames/s end to end): so not the
+    #: default. Directions with one pass: cartwheels 44.2 mm (19 lost). A slow-drift detector (PDE 2.5 x
+    #: the run's lower quartile) on top made the hand stand worse (21.4 mm), so it is not kept.
+    passes: int = 1
     #: Turns of the whole body about world up tried (degrees).
     heading_offsets_deg: tuple[float, ...] = (-30.0, 30.0)
     #: World up (3,), or None to derive it from the cameras.
@@ -342,6 +346,7 @@ def recover(
     masks: Sequence[np.ndarray],
     config: RecoveryConfig = RecoveryConfig(),
     mesh=None,
+    silhouette: SilhouetteMatchConfig | None = None,
 ) -> RecoveryResult:
     """Re-initialise one frame's pose from a neighbouring frame's pose with a wide search.
 
@@ -351,6 +356,7 @@ def recover(
         borders: C `BorderMap`s of the frame's observed silhouettes (or None for a camera).
         masks: C (H, W) bool or uint8 observed silhouettes of the frame, full resolution.
         mesh: the `RenderMesh` to render (the model's own, built here, when None).
+        silhouette: the tracker's silhouette matching settings (default `SilhouetteMatchConfig()`).
     """
     theta_prev = np.asarray(theta_prev, dtype=np.float64)
     if theta_prev.shape != (model.n_dofs,) or not np.all(np.isfinite(theta_prev)):
@@ -369,7 +375,8 @@ def recover(
     score_masks = downsample_masks(masks, config.score_scale)
     solver_cfg = SolverConfig(outer_iterations=config.outer_iterations, raster_scale=config.raster_scale,
                               prior_sigma_rotation=config.prior_sigma_rotation,
-                              prior_sigma_translation=config.prior_sigma_translation)
+                              prior_sigma_translation=config.prior_sigma_translation,
+                              silhouette=silhouette if silhouette is not None else SilhouetteMatchConfig())
     best, candidates, names = None, [], []
     start_from = theta_prev
     for _ in range(config.passes):

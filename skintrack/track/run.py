@@ -16,7 +16,7 @@ import numpy as np
 from skintrack.errors import InputError, require_file
 from skintrack.io_utils import save_npz_atomic, write_json_atomic
 from skintrack.take.init import read_init
-from skintrack.track.tracker import TrackConfig, TrackResult, camera_indices, track
+from skintrack.track.tracker import TrackConfig, TrackResult, camera_indices, solver_for_take, track
 
 log = logging.getLogger(__name__)
 
@@ -145,7 +145,7 @@ def fit_subject_shape(take, model, start_pose: StartPose, config: TrackConfig, f
     floor = None if config.floor_height is None else FloorOccluder(cameras, config.floor_height)
     mesh = RenderMesh.of_model(model, config.render_vertices)
     fit = fit_shape(model, cameras, start_pose.world_from_model, start_pose.theta, borders, config.shape_fit,
-                    config.solver, mesh=mesh, floor=floor)
+                    solver_for_take(take, config), mesh=mesh, floor=floor)
     fitted = model.reshaped(fit.bone_scales)
     full = RenderMesh.of_model(model)
 

@@ -59,6 +59,17 @@ class TrackConfig:
     #: take) turned the exact placement by 30 degrees (35 mm MPJPE at frame 0, against 0.0 unrefined).
     #: Automatic placement refines on its own.
     first_frame_rounds: int = 0
+    #: Border offset of the silhouette matches (`SilhouetteMatchConfig.border_offset_px`) where the
+    #: silhouettes are keyed (chroma key or background plate) rather than the take's masks; None keeps
+    #: the solver's. At the true pose of the benchmark walk's keyed frames 0, 40 and 80 the mean
+    #: point-to-line residual is -0.05 to +0.07 px with 0 and -0.43 to -0.55 px with 0.5 (model inside
+    #: its targets). Measured, PDE % / MPJPE mm, 0 against 0.5 (`skintrack bench --variants default`):
+    #: walk 2.83 / 3.2 against 2.96 / 3.5, hop 2.99 / 3.6 against 3.27 / 4.2, forward jumps 2.48 / 2.4
+    #: against 2.75 / 3.2, hand stand 3.52 / 4.4 against 5.77 / 16.8, ground motion 3.78 / 4.3 against
+    #: 3.84 / 4.3, dance whirl 10.97 / 27.6 against 10.80 / 25.8, run 3.36 / 4.7 against 2.99 / 4.2;
+    #: the 8 s walk 2.82 / 3.3 against 2.90 / 3.4, the 8 s hop 3.34 / 5.0 against 3.47 / 5.2. With exact
+    #: masks 0 is biased the other way (+0.14 to +0.26 px on the built-in test take).
+    keyed_border_offset_px: float | None = 0.0
     #: Fit the subject's shape (per-bone scales, `shape_fit.py`) and pose to the first frame's
     #: silhouettes before tracking, for a model that does not match its subject exactly; the first
     #: frame should show the subject in an open (A- or T-) pose.
@@ -105,6 +116,20 @@ class TrackResult:
 
 def config_dict(config: TrackConfig) -> dict:
     return dataclasses.asdict(config)
+
+
+def masks_are_silhouettes(take, config: TrackConfig) -> bool:
+    """True when the silhouettes are the take's masks (the extractor's rule), False when they are keyed."""
+    method = config.cues.silhouette.method
+    return method == "take" or (method == "auto" and bool(take.has_masks))
+
+
+def solver_for_take(take, config: TrackConfig) -> SolverConfig:
+    """config.solver, with `keyed_border_offset_px` as the matches' offset where the silhouettes are keyed."""
+    if config.keyed_border_offset_px is None or masks_are_silhouettes(take, config):
+        return config.solver
+    sil = dataclasses.replace(config.solver.silhouette, border_offset_px=config.keyed_border_offset_px)
+    return dataclasses.replace(config.solver, silhouette=sil)
 
 
 def camera_indices(take, names: Sequence[str]) -> list[int]:
@@ -182,7 +207,7 @@ def track(
 
     full_mesh = RenderMesh.of_model(model)
     solve_mesh = full_mesh if config.render_vertices is None else RenderMesh.of_model(model, config.render_vertices)
-    solver_cfg = config.solver
+    solver_cfg = solver_for_take(take, config)
     lower, upper = model.lower, model.upper
     t_begin = time.perf_counter()
     bar = None
@@ -250,7 +275,7 @@ def track(
                     config.loss,
                 ):
                     rec = recover(model, cameras, world_from_model, sol.theta, borders, masks_t,
-                                  config.recovery_search, mesh=solve_mesh)
+                                  config.recovery_search, mesh=solve_mesh, silhouette=solver_cfg.silhouette)
                     views_rec = views_at(rec.theta)
                     pde_rec = _frame_pde(views_rec, masks_t)
                     log.info("frame %d looked lost (PDE %.1f%%); recovery (%s): PDE %.1f%%", tf.index,

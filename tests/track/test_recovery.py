@@ -142,10 +142,12 @@ def test_pointed_chain_points_the_bone_and_straightens_the_rest(builtin_model, r
 
 def test_hypotheses_skip_duplicates(builtin_model, world_from_model):
     m = builtin_model
-    hyps = start_hypotheses(m, world_from_model, np.zeros(m.n_dofs), UP, RecoveryConfig(directions=False))
+    hyps = start_hypotheses(m, world_from_model, np.zeros(m.n_dofs), UP)
     # At rest every chain is at rest and symmetric already: only the turns are new.
     assert [n for n, _ in hyps] == ["previous", "turn:-30", "turn:+30"]
-    pointed = [n for n, _ in start_hypotheses(m, world_from_model, np.zeros(m.n_dofs), UP) if n.startswith("point:")]
+    wide = RecoveryConfig(directions=True, passes=2)
+    pointed = [n for n, _ in start_hypotheses(m, world_from_model, np.zeros(m.n_dofs), UP, wide)
+               if n.startswith("point:")]
     for bone in RecoveryConfig().limb_roots:
         count = sum(n.startswith(f"point:{bone}:") for n in pointed)
         if bone.startswith("upper"):  # 14, less any that the box clips onto another

@@ -108,9 +108,37 @@ def test_fit_shape_tracks_another_subject_better(tmp_path, builtin_model):
     err_plain, err_fit = _mpjpe_mm(plain, take.gt), _mpjpe_mm(fitted, take.gt)
     assert err_fit.mean() < 0.5 * err_plain.mean() and err_fit.mean() < 15.0, (err_plain, err_fit)
     motion = read_motion(fitted)
-    assert motion.bone_scales is not None and np.all(motion.bone_scales > 1.0)
+    assert motion.bone_scales is not None
+    model_fit = load_motion_model(motion)
+    assert abs(model_fit.subject_height() - subject.subject_height()) < 0.015  # the start was 10+ cm off
+    assert m.subject_height() < subject.subject_height() - 0.1
+    legs = [b for b, name in enumerate(m.bone_names) if name.startswith(("upperleg", "lowerleg"))]
+    assert np.all(motion.bone_scales[legs, 1] > 1.03)  # longer along the bone
     # What the exports and the report load is the fitted model: its joints are the motion's.
-    model = load_motion_model(motion)
+    model = model_fit
     joints = model.pose(motion.theta).joints @ motion.world_from_model[:3, :3].T + motion.world_from_model[:3, 3]
     assert np.allclose(joints, motion.bone_heads_world, atol=1e-9)
     assert (fitted / "motion.bvh").is_file()
+
+
+def test_keyed_silhouettes_get_their_own_border_offset(small_take):
+    import dataclasses
+
+    from skintrack.cues.extract import CueConfig
+    from skintrack.cues.silhouette import SilhouetteConfig
+    from skintrack.take.take import open_take
+    from skintrack.track.tracker import TrackConfig, masks_are_silhouettes, solver_for_take
+
+    def with_method(method):
+        return TrackConfig(cues=dataclasses.replace(CueConfig(), silhouette=dataclasses.replace(SilhouetteConfig(),
+                                                                                               method=method)))
+
+    take = open_take(small_take.take)
+    assert not take.has_masks  # "auto" keys this take
+    masks, keyed = with_method("take"), with_method("chroma")
+    assert masks_are_silhouettes(take, masks) and not masks_are_silhouettes(take, keyed)
+    assert not masks_are_silhouettes(take, TrackConfig())
+    assert solver_for_take(take, masks).silhouette.border_offset_px == 0.5
+    assert solver_for_take(take, keyed).silhouette.border_offset_px == keyed.keyed_border_offset_px == 0.0
+    same = dataclasses.replace(keyed, keyed_border_offset_px=None)
+    assert solver_for_take(take, same) is same.solver

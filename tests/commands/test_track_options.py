@@ -1,0 +1,26 @@
+"""The tracking options of `skintrack track` (and bench) become the TrackConfig they describe."""
+
+import argparse
+
+from skintrack.commands.track import add_tracking_options, tracking_config
+from skintrack.track.tracker import TrackConfig
+
+
+def _config(*argv):
+    p = argparse.ArgumentParser()
+    add_tracking_options(p)
+    return tracking_config(p.parse_args(list(argv)))
+
+
+def test_defaults_are_the_track_config_defaults():
+    cfg = _config()
+    d = TrackConfig()
+    assert not cfg.fit_shape and cfg.recovery_search == d.recovery_search and cfg.recovery
+    assert cfg.solver.silhouette.border_offset_px == d.solver.silhouette.border_offset_px == 0.5
+    assert cfg.keyed_border_offset_px == d.keyed_border_offset_px == 0.0
+
+
+def test_fit_shape_and_wide_recovery():
+    cfg = _config("--fit-shape", "--wide-recovery")
+    assert cfg.fit_shape
+    assert cfg.recovery_search.directions and cfg.recovery_search.passes == 2
