@@ -34,16 +34,22 @@ def sample_take_images(take: Take, n_samples: int = 12,
     return samples
 
 
+def masks_are_silhouettes(take: Take, config: CueConfig) -> bool:
+    """True when the take's masks are the silhouettes (method "take", or "auto" on a take with masks),
+    False when the silhouettes are keyed from the images."""
+    method = config.silhouette.method
+    return method == "take" or (method == "auto" and bool(take.has_masks))
+
+
 def extractor_for_take(take: Take, config: CueConfig = CueConfig(), n_samples: int = 12,
                        camera_indices: list[int] | None = None) -> CueExtractor:
     """A `CueExtractor` for `take` (all its cameras, or those of `camera_indices`, in that order) with
     backgrounds prepared from sample frames (unless masks are used)."""
     n = len(take.cameras) if camera_indices is None else len(camera_indices)
     extractor = CueExtractor(config, n)
-    method = config.silhouette.method
-    if method == "take" and not take.has_masks:
+    if config.silhouette.method == "take" and not take.has_masks:
         raise InputError("silhouette method 'take' needs masks, and the take has none", take.path)
-    if method == "take" or (method == "auto" and take.has_masks):
+    if masks_are_silhouettes(take, config):
         return extractor
     extractor.prepare(sample_take_images(take, n_samples, camera_indices))
     return extractor
@@ -64,7 +70,7 @@ def cues_at_frame(
     if not 0 <= frame < take.n_frames:
         raise InputError(f"frame {frame} is outside 0-{take.n_frames - 1}", take.path)
     idx = list(range(len(take.cameras))) if camera_indices is None else list(camera_indices)
-    use_masks = config.silhouette.method in ("take", "auto")
+    use_masks = masks_are_silhouettes(take, config)
     with extractor_for_take(take, config, n_samples, camera_indices=camera_indices) as extractor:
         result = None
         for tf in take.frames(max(frame - 1, 0), frame + 1, masks=use_masks):

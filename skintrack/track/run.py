@@ -16,7 +16,8 @@ import numpy as np
 from skintrack.errors import InputError, require_file
 from skintrack.io_utils import save_npz_atomic, write_json_atomic
 from skintrack.take.init import read_init
-from skintrack.track.tracker import TrackConfig, TrackResult, camera_indices, solver_for_take, track
+from skintrack.track.tracker import (TrackConfig, TrackResult, camera_indices, silhouette_pde, solver_for_take,
+                                     track)
 
 log = logging.getLogger(__name__)
 
@@ -132,7 +133,6 @@ def fit_subject_shape(take, model, start_pose: StartPose, config: TrackConfig, f
     import time
 
     from skintrack.cues.from_take import cues_at_frame
-    from skintrack.evaluate.silhouette import pde
     from skintrack.track.floor import FloorOccluder
     from skintrack.track.shape_fit import fit_shape
     from skintrack.track.views import RenderMesh, render_views
@@ -151,12 +151,12 @@ def fit_subject_shape(take, model, start_pose: StartPose, config: TrackConfig, f
 
     def frame_pde(m, theta):
         views = render_views(m, theta, start_pose.world_from_model, cameras, mesh=full, floor=floor)
-        return [round(float(pde(c.mask > 0, v.mask())), 3) for c, v in zip(cues.cameras, views)]
+        return [round(float(x), 3) for x in silhouette_pde(views, [c.mask for c in cues.cameras])]
 
     before, after = frame_pde(model, start_pose.theta), frame_pde(fitted, fit.theta)
     # The frame's PDE judges the fit independently of its own objective: where the model already was
     # the subject's, the silhouettes leave some scales loose and the fit drifts (on the benchmark walk
-    # of the exact model, PDE 1.98 -> 2.55 %); the model is then kept as loaded.
+    # of the exact model, PDE 1.98 -> 2.67 %); the model is then kept as loaded.
     accepted = bool(np.nanmean(after) < np.nanmean(before))
     seconds = time.perf_counter() - t0
     log.info("subject shape fitted at frame %d in %.1f s: PDE %.2f%% -> %.2f%%, height %.3f -> %.3f m; %s", frame,

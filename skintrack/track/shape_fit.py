@@ -13,13 +13,14 @@ The frame should show the subject in an open pose (A- or T-pose: limbs apart fro
 camera), as at the start of a session.
 
 Measured on the benchmark's 2 s walk (`skintrack bench` takes; 85 scored frames), tracked with
-anny_neutral.glb and the matches' former half-pixel border offset, PDE % / MPJPE mm: the take of anny_female_short.glb 9.87 / 22.2 unfitted, 4.32 / 10.1
-fitted; the take of anny_neutral.glb itself 2.96 / 3.5 unfitted, 3.68 / 6.0 fitted (one frame's
-silhouettes do not pin every scale: the fit drifts a little where the model was right). Variants
-measured on the same two takes (mismatched / exact): group scales alone with sigma 0.1 and end bones
-fitted on their own 4.95 / 12.5 and 3.81 / 8.1; border offset 0 in the fit alone 4.63 / 12.0 and
-3.59 / 7.0. The tracker's matches now use offset 0 (`SilhouetteMatchConfig.border_offset_px`); the
-benchmark with it is in docs/benchmark.md.
+anny_neutral.glb and the matches' former half-pixel border offset, PDE % / MPJPE mm: the take of
+anny_female_short.glb 9.87 / 22.2 unfitted, 4.32 / 10.1 fitted; the take of anny_neutral.glb itself
+2.96 / 3.5 unfitted, 3.68 / 6.0 fitted (one frame's silhouettes do not pin every scale: the fit drifts
+a little where the model was right). Variants measured on the same two takes (mismatched / exact):
+group scales alone with sigma 0.1 and end bones fitted on their own 4.95 / 12.5 and 3.81 / 8.1; border
+offset 0 in the fit alone 4.63 / 12.0 and 3.59 / 7.0. The tracker now matches keyed silhouettes with
+offset 0 (`TrackConfig.keyed_border_offset_px`), and the fit with it; the benchmark with it is in
+docs/benchmark.md.
 """
 
 from __future__ import annotations

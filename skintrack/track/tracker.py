@@ -25,7 +25,7 @@ from skintrack import __version__
 from skintrack.cues.border import BorderMap
 from skintrack.cues.consistency import ConsistencyConfig, consistent_masks
 from skintrack.cues.extract import CameraCues, CueConfig, FrameCues
-from skintrack.cues.from_take import extractor_for_take
+from skintrack.cues.from_take import extractor_for_take, masks_are_silhouettes
 from skintrack.errors import InputError
 from skintrack.evaluate.silhouette import pde as pde_percent
 from skintrack.io_utils import save_npz_atomic, write_json_atomic
@@ -118,15 +118,9 @@ def config_dict(config: TrackConfig) -> dict:
     return dataclasses.asdict(config)
 
 
-def masks_are_silhouettes(take, config: TrackConfig) -> bool:
-    """True when the silhouettes are the take's masks (the extractor's rule), False when they are keyed."""
-    method = config.cues.silhouette.method
-    return method == "take" or (method == "auto" and bool(take.has_masks))
-
-
 def solver_for_take(take, config: TrackConfig) -> SolverConfig:
     """config.solver, with `keyed_border_offset_px` as the matches' offset where the silhouettes are keyed."""
-    if config.keyed_border_offset_px is None or masks_are_silhouettes(take, config):
+    if config.keyed_border_offset_px is None or masks_are_silhouettes(take, config.cues):
         return config.solver
     sil = dataclasses.replace(config.solver.silhouette, border_offset_px=config.keyed_border_offset_px)
     return dataclasses.replace(config.solver, silhouette=sil)
@@ -150,7 +144,8 @@ def _predict(ck: Checkpoint, mode: str, lower: np.ndarray, upper: np.ndarray) ->
     return prev
 
 
-def _frame_pde(views: Sequence[ModelView], masks: Sequence[np.ndarray]) -> np.ndarray:
+def silhouette_pde(views: Sequence[ModelView], masks: Sequence[np.ndarray]) -> np.ndarray:
+    """(C,) float64 PDE (percent) of each view's model silhouette against its observed mask (H, W)."""
     return np.array([pde_percent(m > 0, v.mask()) for v, m in zip(views, masks)], dtype=np.float64)
 
 
@@ -227,7 +222,7 @@ def track(
         with extractor_for_take(take, config.cues, camera_indices=cam_idx) as extractor:
 
             # The take's masks are read only where they are the silhouettes (the extractor's rule).
-            use_masks = config.cues.silhouette.method in ("take", "auto")
+            use_masks = masks_are_silhouettes(take, config.cues)
 
             # The subject's box for the consistency check: the last finished pose (read by the
             # prefetch thread, which runs up to two frames ahead of it).
@@ -268,7 +263,7 @@ def track(
                                       theta_prior=theta_start, mesh=solve_mesh, floor=floor)
                 views_prev = views_at(sol.theta)
                 masks_t = [c.mask for c in cues.cameras]
-                frame_pde = _frame_pde(views_prev, masks_t)
+                frame_pde = silhouette_pde(views_prev, masks_t)
                 recovered = False
                 if config.recovery and tf.index != start and detect_loss(
                     np.vstack([ck.pde, frame_pde]), np.append(ck.n_silhouette.sum(1), sol.n_silhouette.sum()),
@@ -277,7 +272,7 @@ def track(
                     rec = recover(model, cameras, world_from_model, sol.theta, borders, masks_t,
                                   config.recovery_search, mesh=solve_mesh, silhouette=solver_cfg.silhouette)
                     views_rec = views_at(rec.theta)
-                    pde_rec = _frame_pde(views_rec, masks_t)
+                    pde_rec = silhouette_pde(views_rec, masks_t)
                     log.info("frame %d looked lost (PDE %.1f%%); recovery (%s): PDE %.1f%%", tf.index,
                              np.nanmean(frame_pde), rec.hypothesis, np.nanmean(pde_rec))
                     if np.nanmean(pde_rec) < np.nanmean(frame_pde):

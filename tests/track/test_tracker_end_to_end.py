@@ -127,7 +127,8 @@ def test_keyed_silhouettes_get_their_own_border_offset(small_take):
     from skintrack.cues.extract import CueConfig
     from skintrack.cues.silhouette import SilhouetteConfig
     from skintrack.take.take import open_take
-    from skintrack.track.tracker import TrackConfig, masks_are_silhouettes, solver_for_take
+    from skintrack.cues.from_take import masks_are_silhouettes
+    from skintrack.track.tracker import TrackConfig, solver_for_take
 
     def with_method(method):
         return TrackConfig(cues=dataclasses.replace(CueConfig(), silhouette=dataclasses.replace(SilhouetteConfig(),
@@ -136,8 +137,8 @@ def test_keyed_silhouettes_get_their_own_border_offset(small_take):
     take = open_take(small_take.take)
     assert not take.has_masks  # "auto" keys this take
     masks, keyed = with_method("take"), with_method("chroma")
-    assert masks_are_silhouettes(take, masks) and not masks_are_silhouettes(take, keyed)
-    assert not masks_are_silhouettes(take, TrackConfig())
+    assert masks_are_silhouettes(take, masks.cues) and not masks_are_silhouettes(take, keyed.cues)
+    assert not masks_are_silhouettes(take, TrackConfig().cues)
     assert solver_for_take(take, masks).silhouette.border_offset_px == 0.5
     assert solver_for_take(take, keyed).silhouette.border_offset_px == keyed.keyed_border_offset_px == 0.0
     same = dataclasses.replace(keyed, keyed_border_offset_px=None)
