@@ -68,6 +68,28 @@ class Pose:
 
 
 @dataclass(frozen=True, eq=False)
+class SkinState:
+    """A posed model's skinning arrays at one pose (`BodyModel.skin_state`), model frame.
+
+    Attributes:
+        skin_from_rest: (B, 3, 4) float64 per-bone skinning transforms (`skintrack.model.skinning`).
+        skin_bones, skin_weights: (V, K) int64 / float64 influences; vertices_rest: (V, 3) float64.
+        parents: (B,) int64 (-1 for a root); dof_bone: (D,) int64; dof_is_rot: (D,) bool.
+        axis_model: (D, 3) float64 DoF axes at the pose; heads: (B, 3) float64 posed bone heads.
+    """
+
+    skin_from_rest: np.ndarray
+    skin_bones: np.ndarray
+    skin_weights: np.ndarray
+    vertices_rest: np.ndarray
+    parents: np.ndarray
+    dof_bone: np.ndarray
+    dof_is_rot: np.ndarray
+    axis_model: np.ndarray
+    heads: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
 class BodyModel:
     """A skinned body model over the tracked bones, posed by theta (D,) (see `skintrack.conventions`).
 
@@ -291,6 +313,16 @@ class BodyModel:
         return skinning.skin_vertices_and_jacobian(skin_from_rest, r.skin_bones[ids], r.skin_weights[ids],
                                                    r.vertices_rest[ids], c.ancestor, c.dof_bone, c.dof_is_rot,
                                                    axes, heads)
+
+    def skin_state(self, theta: np.ndarray) -> "SkinState":
+        """Everything a kernel needs to pose surface points and their Jacobian at one pose theta (D,)."""
+        theta = self._check_one_theta(theta)
+        skin_from_rest, axes, heads = self._posed(theta)
+        c = self._consts
+        r = self.rig
+        return SkinState(skin_from_rest=skin_from_rest, skin_bones=r.skin_bones, skin_weights=r.skin_weights,
+                         vertices_rest=r.vertices_rest, parents=r.parents, dof_bone=c.dof_bone,
+                         dof_is_rot=c.dof_is_rot, axis_model=axes, heads=heads)
 
     def row_jacobian(self, theta: np.ndarray, vertex_ids: np.ndarray, bary: np.ndarray, rows: np.ndarray) -> np.ndarray:
         """J[n, p] = rows[n, p] . d x_n / d theta for surface points x_n = sum_m bary[n, m] v_{vertex_ids[n, m]}.

@@ -2,8 +2,10 @@
 
 * `projection_residuals`: reprojection of model surface points into their cameras against observed
   pixels, point-to-point (2 residuals each) or point-to-line along a normal (1 each); Jacobian =
-  d projection / d world point  x  world_from_model rotation  x  d skinned point / d theta;
-  `point_residuals` is the same from given model points, with d residual / d point.
+  d projection / d world point  x  world_from_model rotation  x  d skinned point / d theta, fused in
+  one numba kernel (`surface_projection`); `model_points`, `point_residuals` (from given model points,
+  with d residual / d point) and `theta_jacobian` are the same steps one by one, for callers that
+  change the points (the shape fit) and as the kernel's reference in tests.
 * `prior_residuals`: (theta - theta_ref) / sigma, a Tikhonov pull towards a reference pose.
 * `robust_sqrt_weights`: iteratively-reweighted least-squares weights of the Huber and Cauchy losses.
 """
@@ -15,6 +17,7 @@ from typing import Sequence
 import numpy as np
 
 from skintrack.track.correspondence import Correspondences
+from skintrack.track.surface_projection import CameraArrays, surface_residuals
 from skintrack.track.views import project_vertices
 
 
@@ -63,7 +66,8 @@ def projection_residuals(
     Args:
         model: a `BodyModel`; theta: (D,) float64.
         world_from_model: (4, 4) float64 placement of the model in the world.
-        cameras: the take's cameras (`Camera.project_with_jacobian`), indexed by corr.camera_ids.
+        cameras: the take's cameras (`Camera.project_with_jacobian`), indexed by corr.camera_ids, or
+            their `CameraArrays` for this world_from_model (built once by a caller that calls often).
     Returns:
         r: (N * p,) float64 with p = corr.residuals_per_point, in pixels times weight;
         J: (N * p, D) float64, or None when not asked for.
@@ -73,10 +77,12 @@ def projection_residuals(
     d = len(theta)
     if n == 0:
         return np.zeros(0), (np.zeros((0, d)) if with_jacobian else None)
-    r, rows = point_residuals(model_points(model, theta, corr), world_from_model, cameras, corr, with_jacobian)
-    if not with_jacobian:
-        return r.reshape(-1), None
-    return r.reshape(-1), theta_jacobian(model, theta, corr, rows).reshape(n * p, d)
+    if isinstance(cameras, CameraArrays):
+        arrays = cameras
+    else:
+        arrays = CameraArrays.of(cameras, world_from_model)
+    r, J = surface_residuals(model.skin_state(theta), arrays, corr, with_jacobian)
+    return r.reshape(-1), (None if J is None else J.reshape(n * p, d))
 
 
 def theta_jacobian(model, theta: np.ndarray, corr: Correspondences, rows: np.ndarray) -> np.ndarray:

@@ -18,6 +18,7 @@ from skintrack.track.correspondence import Correspondences
 from skintrack.track.lm import LMConfig, minimize_bounded_lm
 from skintrack.track.matching import SilhouetteMatchConfig, silhouette_correspondences
 from skintrack.track.residuals import prior_residuals, projection_residuals, robust_sqrt_weights, stack
+from skintrack.track.surface_projection import CameraArrays
 from skintrack.track.views import ModelView, RenderMesh, render_views
 
 
@@ -144,6 +145,7 @@ def solve_frame(
         mesh = RenderMesh.of_model(model)
     total_iterations = 0
     cost = 0.0
+    proj = CameraArrays.of(cameras, world_from_model)  # the kernel's camera arrays, built once a frame
     sil = Correspondences.empty(config.silhouette.point_to_line)
     rounds = 0
     for rounds in range(1, config.outer_iterations + 1):
@@ -152,19 +154,19 @@ def solve_frame(
         sil = silhouette_correspondences(views, borders, config.silhouette)
         flow_norms = None
         if rounds == 2 and len(flow) > 0:
-            norms = _residual_norms(model, theta, world_from_model, cameras, flow)
+            norms = _residual_norms(model, theta, world_from_model, proj, flow)
             limit = max(config.flow_outlier_factor * float(np.median(norms)), config.flow_outlier_floor_px)
             keep = norms <= limit
             flow, flow_norms = flow.subset(keep), norms[keep]
-        flow_w = weighted_correspondences(model, theta, world_from_model, cameras, flow, config.flow_weight, config,
+        flow_w = weighted_correspondences(model, theta, world_from_model, proj, flow, config.flow_weight, config,
                                           flow_norms)
-        sil_w = weighted_correspondences(model, theta, world_from_model, cameras, sil, config.silhouette_weight,
+        sil_w = weighted_correspondences(model, theta, world_from_model, proj, sil, config.silhouette_weight,
                                          config)
 
         def fun(x, with_jacobian, flow_w=flow_w, sil_w=sil_w):
             blocks = [
-                projection_residuals(model, x, world_from_model, cameras, flow_w, with_jacobian),
-                projection_residuals(model, x, world_from_model, cameras, sil_w, with_jacobian),
+                projection_residuals(model, x, world_from_model, proj, flow_w, with_jacobian),
+                projection_residuals(model, x, world_from_model, proj, sil_w, with_jacobian),
                 prior_residuals(x, ref, sigma, with_jacobian),
             ]
             return stack(blocks, len(x), with_jacobian)

@@ -62,3 +62,43 @@ def test_prior_and_robust_weights(rng):
     assert np.allclose(robust_sqrt_weights(e, "cauchy", 1.0) ** 2, 1 / (1 + e**2))
     with pytest.raises(ValueError):
         robust_sqrt_weights(e, "tukey", 1.0)
+
+
+def _distorted(cameras):
+    from skintrack.camera.camera import Camera
+
+    coeffs = [(-0.21, 0.05, 1e-3, -2e-3, 0.01), (0.1, -0.02, -1e-3, 5e-4, 0.0, 0.02, -0.01, 0.003), (), (0.05, 0, 0, 0)]
+    return tuple(Camera(c.name, c.width, c.height, c.K, np.array(k, dtype=np.float64), c.cam_from_world)
+                 for c, k in zip(cameras, coeffs))
+
+
+@pytest.mark.parametrize("point_to_line", [False, True])
+def test_fused_kernel_matches_the_step_by_step_residuals(builtin_model, cameras, world_from_model, rng,
+                                                         point_to_line):
+    """projection_residuals (one numba kernel) = model_points -> point_residuals -> theta_jacobian."""
+    from skintrack.track.residuals import model_points, point_residuals, theta_jacobian
+
+    m = builtin_model
+    cams = _distorted(cameras)
+    theta = m.clip(rng.normal(0, 0.3, m.n_dofs) * is_rotation_dof(m))
+    corr = _corr(m, cams, rng, n=200, point_to_line=point_to_line)
+    r, J = projection_residuals(m, theta, world_from_model, cams, corr)
+    r_ref, rows = point_residuals(model_points(m, theta, corr), world_from_model, cams, corr)
+    J_ref = theta_jacobian(m, theta, corr, rows)
+    assert np.allclose(r, r_ref.reshape(-1), rtol=1e-12, atol=1e-9)
+    assert relative_error(J, J_ref.reshape(J.shape)) < 1e-12
+    num = _fd(lambda x: projection_residuals(m, x, world_from_model, cams, corr, False)[0], theta)
+    assert relative_error(J, num) < JACOBIAN_RTOL
+
+
+def test_points_behind_a_camera_give_no_residual(builtin_model, cameras, world_from_model, rng):
+    m = builtin_model
+    theta = np.zeros(m.n_dofs)
+    corr = _corr(m, cameras, rng, n=20)
+    W = world_from_model.copy()
+    cam = cameras[0]
+    # Put the model 1 m behind camera 0: every point projects through it from behind.
+    W[:3, 3] = cam.center_world - 1.0 * cam.R[2]
+    corr = Correspondences(corr.vertex_ids, corr.bary, np.zeros(len(corr), np.int64), corr.targets_px, corr.weights)
+    r, J = projection_residuals(m, theta, W, cameras, corr)
+    assert np.all(r == 0.0) and np.all(J == 0.0)

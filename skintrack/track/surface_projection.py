@@ -1,0 +1,224 @@
+"""Reprojection residuals of skinned surface points and their pose Jacobian in one numba kernel.
+
+The tracker's hot path: every LM iteration evaluates `residuals.projection_residuals`, which is
+LBS of the correspondences' vertices, projection into their cameras (`Camera.project_with_jacobian`:
+pinhole with OpenCV distortion, `skintrack.conventions`), the weighted point-to-point or point-to-line
+residual, and the chain rule to theta. Done as numpy steps per camera this cost about 2 ms a call for
+~2000 correspondences, most of it temporaries; this kernel does it point by point without them.
+
+The same formulas exist as composable numpy steps (`residuals.model_points`, `residuals.point_residuals`,
+`residuals.theta_jacobian`); tests check that both agree and that the Jacobian matches finite differences.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import numba
+import numpy as np
+
+from skintrack.camera import distortion
+
+
+@dataclass(frozen=True, eq=False)
+class CameraArrays:
+    """The take's cameras as arrays for the kernel, composed with the model's placement.
+
+    Attributes:
+        cam_from_model: (C, 3, 4) float64 = (cam_from_world @ world_from_model)[:3].
+        intrinsics: (C, 5) float64 (fx, skew, cx, fy, cy), pixels.
+        dist: (C, 8) float64 OpenCV coefficients (k1, k2, p1, p2, k3, k4, k5, k6).
+    """
+
+    cam_from_model: np.ndarray
+    intrinsics: np.ndarray
+    dist: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.cam_from_model.shape[0])
+
+    @staticmethod
+    def of(cameras: Sequence, world_from_model: np.ndarray) -> "CameraArrays":
+        """From `Camera`s and world_from_model (4, 4) float64."""
+        W = np.asarray(world_from_model, dtype=np.float64)
+        cam_from_model = np.array([(c.cam_from_world @ W)[:3] for c in cameras]).reshape(-1, 3, 4)
+        intr = np.array([[c.K[0, 0], c.K[0, 1], c.K[0, 2], c.K[1, 1], c.K[1, 2]] for c in cameras]).reshape(-1, 5)
+        dist = np.array([distortion.full_coefficients(c.dist) for c in cameras]).reshape(-1, 8)
+        return CameraArrays(cam_from_model, intr, dist)
+
+
+@numba.njit(cache=True, nogil=True)
+def _surface_residuals(skin_from_rest, bones, weights, vertices_rest, parents, dof_bone, dof_is_rot, axis, heads,
+                       vertex_ids, bary, camera_ids, targets, corr_weights, normals, point_to_line,
+                       cam_from_model, intr, dist, with_jacobian, r_out, J_out):
+    N, M = vertex_ids.shape
+    K = bones.shape[1]
+    B = parents.shape[0]
+    D = dof_bone.shape[0]
+    P = r_out.shape[1]
+    acc = np.zeros((B, 3))
+    mass = np.zeros(B)
+    row = np.zeros((2, 3))
+    for n in range(N):
+        # Skinned model point and, for the Jacobian, the influences summed along each bone's chain.
+        px = 0.0
+        py = 0.0
+        pz = 0.0
+        if with_jacobian:
+            acc[:, :] = 0.0
+            mass[:] = 0.0
+        for m in range(M):
+            beta = bary[n, m]
+            if beta == 0.0:
+                continue
+            i = vertex_ids[n, m]
+            x = vertices_rest[i, 0]
+            y = vertices_rest[i, 1]
+            z = vertices_rest[i, 2]
+            for k in range(K):
+                w = beta * weights[i, k]
+                if w == 0.0:
+                    continue
+                c = bones[i, k]
+                S = skin_from_rest[c]
+                vx = S[0, 0] * x + S[0, 1] * y + S[0, 2] * z + S[0, 3]
+                vy = S[1, 0] * x + S[1, 1] * y + S[1, 2] * z + S[1, 3]
+                vz = S[2, 0] * x + S[2, 1] * y + S[2, 2] * z + S[2, 3]
+                px += w * vx
+                py += w * vy
+                pz += w * vz
+                if with_jacobian:
+                    b = c
+                    while b >= 0:
+                        acc[b, 0] += w * vx
+                        acc[b, 1] += w * vy
+                        acc[b, 2] += w * vz
+                        mass[b] += w
+                        b = parents[b]
+        # Camera frame, pinhole, distortion, pixels.
+        cam = camera_ids[n]
+        A = cam_from_model[cam]
+        cx_ = A[0, 0] * px + A[0, 1] * py + A[0, 2] * pz + A[0, 3]
+        cy_ = A[1, 0] * px + A[1, 1] * py + A[1, 2] * pz + A[1, 3]
+        cz_ = A[2, 0] * px + A[2, 1] * py + A[2, 2] * pz + A[2, 3]
+        if cz_ <= 1e-6:  # at or behind the camera: no residual, no gradient
+            for p in range(P):
+                r_out[n, p] = 0.0
+            continue
+        iz = 1.0 / cz_
+        xn = cx_ * iz
+        yn = cy_ * iz
+        k1 = dist[cam, 0]
+        k2 = dist[cam, 1]
+        p1 = dist[cam, 2]
+        p2 = dist[cam, 3]
+        k3 = dist[cam, 4]
+        k4 = dist[cam, 5]
+        k5 = dist[cam, 6]
+        k6 = dist[cam, 7]
+        r2 = xn * xn + yn * yn
+        num = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+        den = 1.0 + r2 * (k4 + r2 * (k5 + r2 * k6))
+        inv_den = 1.0 / den
+        radial = num * inv_den
+        xy2 = 2.0 * xn * yn
+        xd = xn * radial + p1 * xy2 + p2 * (r2 + 2.0 * xn * xn)
+        yd = yn * radial + p1 * (r2 + 2.0 * yn * yn) + p2 * xy2
+        fx = intr[cam, 0]
+        sk = intr[cam, 1]
+        fy = intr[cam, 3]
+        u = fx * xd + sk * yd + intr[cam, 2]
+        v = fy * yd + intr[cam, 4]
+        wgt = corr_weights[n]
+        eu = u - targets[n, 0]
+        ev = v - targets[n, 1]
+        if point_to_line:
+            r_out[n, 0] = wgt * (normals[n, 0] * eu + normals[n, 1] * ev)
+        else:
+            r_out[n, 0] = wgt * eu
+            r_out[n, 1] = wgt * ev
+        if not with_jacobian:
+            continue
+        dnum = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2)
+        dden = k4 + r2 * (2.0 * k5 + 3.0 * k6 * r2)
+        g = 2.0 * (dnum - radial * dden) * inv_den
+        gxy = g * xn * yn
+        a = radial + g * xn * xn + 2.0 * p1 * yn + 6.0 * p2 * xn
+        bb = gxy + 2.0 * p1 * xn + 2.0 * p2 * yn
+        cc = gxy + 2.0 * p1 * xn + 2.0 * p2 * yn
+        dd = radial + g * yn * yn + 6.0 * p1 * yn + 2.0 * p2 * xn
+        m00 = fx * a + sk * cc
+        m01 = fx * bb + sk * dd
+        m10 = fy * cc
+        m11 = fy * dd
+        # d uv / d p_cam (2, 3), then d uv / d p_model = that @ A[:, :3].
+        q00 = m00 * iz
+        q01 = m01 * iz
+        q02 = -(m00 * xn + m01 * yn) * iz
+        q10 = m10 * iz
+        q11 = m11 * iz
+        q12 = -(m10 * xn + m11 * yn) * iz
+        for col in range(3):
+            row[0, col] = q00 * A[0, col] + q01 * A[1, col] + q02 * A[2, col]
+            row[1, col] = q10 * A[0, col] + q11 * A[1, col] + q12 * A[2, col]
+        if point_to_line:
+            nu = normals[n, 0]
+            nv = normals[n, 1]
+            for col in range(3):
+                row[0, col] = wgt * (nu * row[0, col] + nv * row[1, col])
+        else:
+            for col in range(3):
+                row[0, col] *= wgt
+                row[1, col] *= wgt
+        for j in range(D):
+            b = dof_bone[j]
+            if mass[b] == 0.0:
+                continue
+            ax = axis[j, 0]
+            ay = axis[j, 1]
+            az = axis[j, 2]
+            if dof_is_rot[j]:
+                dx = acc[b, 0] - mass[b] * heads[b, 0]
+                dy = acc[b, 1] - mass[b] * heads[b, 1]
+                dz = acc[b, 2] - mass[b] * heads[b, 2]
+                tx = ay * dz - az * dy
+                ty = az * dx - ax * dz
+                tz = ax * dy - ay * dx
+            else:
+                tx = mass[b] * ax
+                ty = mass[b] * ay
+                tz = mass[b] * az
+            for p in range(P):
+                J_out[n, p, j] = row[p, 0] * tx + row[p, 1] * ty + row[p, 2] * tz
+
+
+def surface_residuals(state, cameras: CameraArrays, corr, with_jacobian: bool = True):
+    """Weighted reprojection residuals of `corr`'s surface points and d r / d theta (numba).
+
+    Args:
+        state: the model's `SkinState` at the pose; cameras: `CameraArrays` indexed by corr.camera_ids.
+        corr: `Correspondences` (point-to-line when it has normals_px).
+    Returns:
+        r: (N, p) float64 pixels times weight (p = corr.residuals_per_point; 0 for points at or
+        behind their camera); J: (N, p, D) float64, or None when not asked for.
+    """
+    n = len(corr)
+    p = corr.residuals_per_point
+    d = state.dof_bone.shape[0]
+    r = np.zeros((n, p))
+    J = np.zeros((n, p, d)) if with_jacobian else np.zeros((0, p, d))
+    point_to_line = corr.normals_px is not None
+    normals = corr.normals_px if point_to_line else np.zeros((0, 2))
+    _surface_residuals(
+        state.skin_from_rest, np.ascontiguousarray(state.skin_bones, dtype=np.int64),
+        np.ascontiguousarray(state.skin_weights, dtype=np.float64),
+        np.ascontiguousarray(state.vertices_rest, dtype=np.float64),
+        np.ascontiguousarray(state.parents, dtype=np.int64), state.dof_bone, state.dof_is_rot,
+        np.ascontiguousarray(state.axis_model, dtype=np.float64), np.ascontiguousarray(state.heads, dtype=np.float64),
+        np.ascontiguousarray(corr.vertex_ids, dtype=np.int64), np.ascontiguousarray(corr.bary, dtype=np.float64),
+        np.ascontiguousarray(corr.camera_ids, dtype=np.int64), np.ascontiguousarray(corr.targets_px, dtype=np.float64),
+        np.ascontiguousarray(corr.weights, dtype=np.float64), np.ascontiguousarray(normals, dtype=np.float64),
+        point_to_line, cameras.cam_from_model, cameras.intrinsics, cameras.dist, with_jacobian, r, J,
+    )
+    return r, (J if with_jacobian else None)
