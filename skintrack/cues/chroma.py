@@ -149,12 +149,14 @@ def estimate_chroma_key(images_bgr: Sequence[np.ndarray], config: ChromaConfig =
     bands = []
     for image in images_bgr:
         _check_image(image)
-        bands.append(_border_band(to_hls(image), config.border_fraction))
+        # Only the border band votes: convert just its pixels (HLS is per pixel), not the whole frame.
+        bands.append(to_hls(_border_band(image, config.border_fraction)[:, None, :])[:, 0, :])
     band = np.concatenate(bands, axis=0)
-    hue = band[:, 0].astype(np.float64)
-    light = band[:, 1].astype(np.float64)
-    sat = band[:, 2].astype(np.float64)
-    voters = (sat >= config.vote_saturation_min) & (light > 10.0) & (light < 245.0)
+    # The channels are uint8: every statistic below is taken exactly on 256-bin histograms and
+    # per-value lookup tables (the band holds millions of pixels).
+    hue, light, sat = band[:, 0], band[:, 1], band[:, 2]
+    levels = np.arange(256.0)
+    voters = (sat >= config.vote_saturation_min) & (light > 10) & (light < 245)
     tol = config.hue_tolerance_deg * _HUE_PER_DEG
     if config.key_hue_deg is not None:
         centre = (config.key_hue_deg % 360.0) * _HUE_PER_DEG
@@ -164,15 +166,16 @@ def estimate_chroma_key(images_bgr: Sequence[np.ndarray], config: ChromaConfig =
                 "cannot estimate the chroma key: the image border shows no saturated colour; "
                 "give the key hue or use background subtraction"
             )
-        hist = np.bincount(band[voters, 0], minlength=256).astype(np.float64)
+        hist = np.bincount(hue[voters], minlength=256).astype(np.float64)
         kernel_half = 4
         padded = np.concatenate([hist[-kernel_half:], hist, hist[:kernel_half]])
         smooth = np.convolve(padded, np.ones(2 * kernel_half + 1), mode="valid")
         peak = float(np.argmax(smooth))
-        near = voters & (_circular_distance(hue, peak) <= tol)
-        angles = hue[near] * (2.0 * np.pi / 256.0)
-        centre = float(np.arctan2(np.sin(angles).mean(), np.cos(angles).mean()) * 256.0 / (2.0 * np.pi)) % 256.0
-    keyed = voters & (_circular_distance(hue, centre) <= tol)
+        near_hues = _circular_distance(levels, peak) <= tol
+        votes = np.where(near_hues, hist, 0.0)
+        angles = levels * (2.0 * np.pi / 256.0)
+        centre = float(np.arctan2(votes @ np.sin(angles), votes @ np.cos(angles)) * 256.0 / (2.0 * np.pi)) % 256.0
+    keyed = voters & (_circular_distance(levels, centre) <= tol)[hue]
     if np.count_nonzero(keyed) < 100 and (
         config.saturation_min is None or config.lightness_min is None or config.lightness_max is None
     ):
@@ -180,23 +183,26 @@ def estimate_chroma_key(images_bgr: Sequence[np.ndarray], config: ChromaConfig =
     # Subject pixels of a similar hue (dark denim against a blue room) are outliers of the key's
     # saturation/lightness distribution: keep the pixels within a robust band around its median.
     for channel in (sat, light):
-        values = channel[keyed]
-        med = np.median(values)
-        sigma = max(1.4826 * np.median(np.abs(values - med)), 1.0)
-        keyed &= np.abs(channel - med) <= config.outlier_sigmas * sigma
+        counts = np.bincount(channel[keyed], minlength=256)
+        med = _percentile_of_counts(levels, counts, 50.0)
+        sigma = max(1.4826 * _percentile_of_counts(np.abs(levels - med), counts, 50.0), 1.0)
+        keyed &= (np.abs(levels - med) <= config.outlier_sigmas * sigma)[channel]
     q = config.estimate_percentile
+    sat_counts = np.bincount(sat[keyed], minlength=256)
+    light_counts = np.bincount(light[keyed], minlength=256)
     if config.saturation_min is not None:
         s_min = float(config.saturation_min)
     else:
-        s_min = float(np.clip(np.percentile(sat[keyed], q) - config.saturation_margin, 1.0, 255.0))
+        s_min = float(np.clip(_percentile_of_counts(levels, sat_counts, q) - config.saturation_margin, 1.0, 255.0))
     if config.lightness_min is not None:
         l_min = float(config.lightness_min)
     else:
-        l_min = float(np.clip(np.percentile(light[keyed], q) - config.lightness_margin, 1.0, 255.0))
+        l_min = float(np.clip(_percentile_of_counts(levels, light_counts, q) - config.lightness_margin, 1.0, 255.0))
     if config.lightness_max is not None:
         l_max = float(config.lightness_max)
     else:
-        l_max = float(np.clip(np.percentile(light[keyed], 100.0 - q) + config.lightness_margin, 0.0, 254.0))
+        l_max = float(np.clip(_percentile_of_counts(levels, light_counts, 100.0 - q) + config.lightness_margin,
+                              0.0, 254.0))
     if l_max < l_min:
         raise InputError(f"chroma lightness range is empty: [{l_min}, {l_max}]")
     return ChromaKey(
@@ -206,6 +212,24 @@ def estimate_chroma_key(images_bgr: Sequence[np.ndarray], config: ChromaConfig =
         lightness_min=l_min,
         lightness_max=l_max,
     )
+
+
+def _percentile_of_counts(values: np.ndarray, counts: np.ndarray, q: float) -> float:
+    """`np.percentile(x, q)` (linear interpolation) of the data holding counts[k] copies of values[k].
+
+    values: (K,) float64 (any order); counts: (K,) int, summing to at least 1.
+    """
+    order = np.argsort(values, kind="stable")
+    v, c = values[order], np.cumsum(counts[order])
+    n = int(c[-1])
+    if n == 0:
+        return float("nan")
+    pos = (n - 1) * q / 100.0
+    lo = int(np.floor(pos))
+    hi = min(lo + 1, n - 1)
+    v_lo = v[np.searchsorted(c, lo, side="right")]
+    v_hi = v[np.searchsorted(c, hi, side="right")]
+    return float(v_lo + (v_hi - v_lo) * (pos - lo))
 
 
 def _circular_distance(hue: np.ndarray, centre: float) -> np.ndarray:

@@ -59,7 +59,8 @@ class CameraBackground:
 
     Attributes:
         key: the chroma key, or None (plate or take masks).
-        plate: (H, W, 3) uint8 BGR clean plate, or None.
+        plate: (H, W, 3) uint8 BGR clean plate, or None. With a key, only the matte's box is read,
+            and a plate estimated from the samples is filled there only (zeros elsewhere).
         matte: (H, W) uint8 {0, 255} static matte (255 where the plate decides), or None.
     """
 
@@ -98,8 +99,6 @@ def prepare_background(
     key = estimate_chroma_key(samples_bgr, config.chroma)
     if not config.static_matte or (plate_bgr is None and len(samples_bgr) < config.min_matte_samples):
         return CameraBackground(key=key, plate=plate_bgr, matte=None)
-    if plate_bgr is None:
-        plate_bgr = median_plate(samples_bgr)
     if len(samples_bgr) >= config.min_matte_samples:
         always = None
         for image in samples_bgr:
@@ -109,8 +108,14 @@ def prepare_background(
         always = chroma_foreground(plate_bgr, key)
     matte = _border_touching(cv2.morphologyEx(always, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8)))
     if not matte.any():
+        # The key decides everywhere: a plate would never be read (`raw_foreground`), none is made.
         return CameraBackground(key=key, plate=plate_bgr, matte=None)
     matte = cv2.dilate(matte, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (7, 7)))
+    if plate_bgr is None:
+        # The plate is read inside the matte's box only: the median is taken there (the slow part).
+        x, y, w, h = cv2.boundingRect(matte)
+        plate_bgr = np.zeros_like(samples_bgr[0])
+        plate_bgr[y : y + h, x : x + w] = median_plate([s[y : y + h, x : x + w] for s in samples_bgr])
     return CameraBackground(key=key, plate=plate_bgr, matte=matte)
 
 
