@@ -389,7 +389,8 @@ def auto_initialise(model, cameras: Sequence, masks: Sequence[np.ndarray],
     headings = 2.0 * np.pi * np.arange(config.n_headings) / config.n_headings
     starts = [upright_placement(model, up, h, centroid, floor) for h in headings]
     scores = np.array([
-        pooled_pde(render_views(model, zeros, W, cameras, scale=config.search_scale, mesh=mesh), small)
+        pooled_pde(render_views(model, zeros, W, cameras, scale=config.search_scale, mesh=mesh, with_contour=False),
+                   small)
         for W in starts
     ])
     kept = _suppressed(np.argsort(scores, kind="stable"), headings, config.keep_best, np.deg2rad(config.suppress_deg))
@@ -404,7 +405,7 @@ def auto_initialise(model, cameras: Sequence, masks: Sequence[np.ndarray],
         sol = solve_frame(rigid, cameras, starts[i], zeros, Correspondences.empty(), borders, solver_cfg,
                           mesh=mesh)
         W = fold_root(model, starts[i], sol.theta)
-        views = render_views(model, zeros, W, cameras, scale=config.score_scale, mesh=mesh)
+        views = render_views(model, zeros, W, cameras, scale=config.score_scale, mesh=mesh, with_contour=False)
         candidates.append((HeadingCandidate(float(np.rad2deg(headings[i])), float(scores[i]),
                                             pooled_pde(views, score_masks), W), views_pde(views, score_masks)))
     candidates.sort(key=lambda c: c[0].pde)

@@ -403,7 +403,7 @@ def _search(model, cameras, world_from_model, theta_from, borders, small, score_
     starts = [(prefix + n, th) for n, th in start_hypotheses(model, world_from_model, theta_from, up, config)]
     screen = np.array([
         pooled_pde(render_views(model, th, world_from_model, cameras, scale=config.screen_scale,
-                                mesh=mesh), small)
+                                mesh=mesh, with_contour=False), small)
         for _, th in starts
     ])
     order = [0] + [int(i) for i in np.argsort(screen, kind="stable") if i != 0]
@@ -417,7 +417,7 @@ def _search(model, cameras, world_from_model, theta_from, borders, small, score_
         sol = solve_frame(model, cameras, world_from_model, th, Correspondences.empty(), borders, solver_cfg,
                           theta_prior=th, mesh=mesh)
         views = render_views(model, sol.theta, world_from_model, cameras, scale=config.score_scale,
-                             mesh=mesh)
+                             mesh=mesh, with_contour=False)
         score = pooled_pde(views, score_masks)
         candidates.append(RecoveryCandidate(name, th, float(screen[i]), sol.theta, score))
         if best is None or score < best[0]:

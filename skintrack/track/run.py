@@ -150,7 +150,8 @@ def fit_subject_shape(take, model, start_pose: StartPose, config: TrackConfig, f
     full = RenderMesh.of_model(model)
 
     def frame_pde(m, theta):
-        views = render_views(m, theta, start_pose.world_from_model, cameras, mesh=full, floor=floor)
+        views = render_views(m, theta, start_pose.world_from_model, cameras, mesh=full, floor=floor,
+                             with_contour=False)
         return [round(float(x), 3) for x in silhouette_pde(views, [c.mask for c in cues.cameras])]
 
     before, after = frame_pde(model, start_pose.theta), frame_pde(fitted, fit.theta)

@@ -214,7 +214,9 @@ def track(
     floor = None if config.floor_height is None else FloorOccluder(cameras, config.floor_height)
 
     def views_at(theta, scale=1.0):
-        return render_views(model, theta, world_from_model, cameras, scale=scale, mesh=full_mesh, floor=floor)
+        # Scored (PDE) and used to attach the next frame's flow: no contour needed.
+        return render_views(model, theta, world_from_model, cameras, scale=scale, mesh=full_mesh, floor=floor,
+                            with_contour=False)
 
     if first_todo < stop:
         decode_from = max(start, first_todo - 1)

@@ -132,7 +132,7 @@ def project_vertices(vertices_world: np.ndarray, camera) -> np.ndarray:
 
 def render_view(
     vertices_world: np.ndarray, mesh: RenderMesh, camera, scale: float = 1.0,
-    floor_depth: np.ndarray | None = None,
+    floor_depth: np.ndarray | None = None, with_contour: bool = True,
 ) -> ModelView:
     """Rasterise the posed mesh in one camera at `scale` x its resolution.
 
@@ -140,6 +140,8 @@ def render_view(
         vertices_world: (Vs, 3) float64 posed positions of mesh.vertex_ids, world frame.
         mesh: the `RenderMesh`; camera: a `Camera`.
         floor_depth: (h, w) float32 (see `floor.py`): model pixels and vertices behind the floor are hidden.
+        with_contour: find the contour vertices (else `contour` is empty: for views that are only
+            scored or attach flow; it is a fifth of a full-resolution view's time).
     """
     local_px = project_vertices(vertices_world, camera)
     w = max(1, int(round(camera.width * scale)))
@@ -156,7 +158,10 @@ def render_view(
         col = np.clip(np.rint(scaled[:, 0]).astype(np.int64), 0, w - 1)
         row = np.clip(np.rint(scaled[:, 1]).astype(np.int64), 0, h - 1)
         visible &= scaled[:, 2] <= floor_depth[row, col] + 0.01
-    contour = contour_vertices(scaled, mesh.local_triangles, raster, visible, adjacency=mesh.adjacency)
+    if with_contour:
+        contour = contour_vertices(scaled, mesh.local_triangles, raster, visible, adjacency=mesh.adjacency)
+    else:
+        contour = ContourVertices(ids=np.zeros(0, np.int64), normals_px=np.zeros((0, 2)))
     if mesh.is_whole:
         verts_px, visible_all = local_px, visible
     else:
@@ -171,10 +176,10 @@ def render_view(
 
 def render_views(
     model, theta: np.ndarray, world_from_model: np.ndarray, cameras: Sequence, scale: float = 1.0,
-    mesh: RenderMesh | None = None, floor=None,
+    mesh: RenderMesh | None = None, floor=None, with_contour: bool = True,
 ) -> tuple[ModelView, ...]:
     """Pose `model` at theta (D,) and render `mesh` (default: the model's own, built here) in every
-    camera (`floor`: a `FloorOccluder` or None)."""
+    camera (`floor`: a `FloorOccluder` or None; `with_contour`: as in `render_view`)."""
     if mesh is None:
         mesh = RenderMesh.of_model(model)
     if mesh.is_whole:
@@ -183,6 +188,6 @@ def render_views(
         verts_model = model.vertices(theta, mesh.vertex_ids)
     verts_world = verts_model @ world_from_model[:3, :3].T + world_from_model[:3, 3]
     return tuple(
-        render_view(verts_world, mesh, cam, scale, None if floor is None else floor.depth(c, scale))
+        render_view(verts_world, mesh, cam, scale, None if floor is None else floor.depth(c, scale), with_contour)
         for c, cam in enumerate(cameras)
     )

@@ -45,3 +45,13 @@ def test_track_config_rejects_a_tiny_render_mesh():
     with pytest.raises(InputError, match="render_vertices"):
         TrackConfig(render_vertices=5)
     assert TrackConfig(render_vertices=None).render_vertices is None
+
+
+def test_views_without_contour_have_the_same_raster_and_visibility(builtin_model, cameras, world_from_model):
+    theta = np.zeros(builtin_model.n_dofs)
+    full = render_views(builtin_model, theta, world_from_model, cameras, scale=0.5)
+    bare = render_views(builtin_model, theta, world_from_model, cameras, scale=0.5, with_contour=False)
+    for a, b in zip(full, bare):
+        assert len(a.contour.ids) > 0 and len(b.contour.ids) == 0 and b.contour.normals_px.shape == (0, 2)
+        assert np.array_equal(a.raster.tri_id, b.raster.tri_id) and np.array_equal(a.visible, b.visible)
+        assert np.array_equal(a.verts_px, b.verts_px, equal_nan=True)
