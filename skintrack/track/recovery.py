@@ -131,7 +131,11 @@ class RecoveryConfig:
     #: Raster scale of the screening of the starts, and how many are refined (the previous pose always).
     screen_scale: float = 0.25
     max_refined: int = 6
-    #: Refinement: outer rounds, raster scale, temporal-prior sigmas (radians, metres).
+    #: Refinement: outer rounds, raster scale, temporal-prior sigmas (radians, metres). Successive
+    #: halving (every refined start 3 rounds, the 2 best the other 7) was measured on the 6 runs that
+    #: recover most (whirl, cartwheels, hand stand; exact and mismatched-and-fitted; MPJPE mm, one run
+    #: each): 26.4 -> 26.4, 40.1 -> 64.0, 5.1 -> 3.4, 30.1 -> 29.4, 27.8 -> 18.4, 17.6 -> 22.9, for 14 %
+    #: less time over the six: these trajectories are chaotic, and it is not kept.
     outer_iterations: int = 10
     raster_scale: float = 0.5
     prior_sigma_rotation: float = 1.0
