@@ -44,8 +44,15 @@ class LossConfig:
     #: PDE spike: the latest mean PDE exceeds factor x median and median + margin (percent points)...
     pde_factor: float = 1.8
     pde_margin: float = 4.0
-    #: ...or exceeds this ceiling whatever the history (percent).
-    pde_ceiling: float = 40.0
+    #: ...or exceeds this ceiling whatever the history (percent). The spike test compares with the
+    #: last frames, so a slow drift that ends lost is never a spike: the benchmark cartwheels drifted
+    #: from 3 % to 10 % PDE over 30 frames, then lost a leg at 20-40 %. 15 % against 40 % (one run each,
+    #: MPJPE mm / PDE %): cartwheels 20.1 / 8.44 with 6 lost frames against 40.1 / 11.70 with 24 (but
+    #: 81 against 42 s), with the shape fitted to the mismatched subject 20.6 / 8.42 against 27.8 /
+    #: 10.67; the whirl 26.6 / 10.55 against 26.4 / 10.58 (69 against 59 s), its fitted run and the
+    #: hand stand unchanged; the mismatched hop, not fitted (PDE about 10 %), 24.2 against 25.0 mm with
+    #: 1 frame recovered. No exact-model frame of the walk, hop, jumps, run or ground motion reaches 6 %.
+    pde_ceiling: float = 15.0
     #: Correspondence collapse: the latest count falls below this fraction of the median.
     collapse_fraction: float = 0.4
 

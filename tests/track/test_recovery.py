@@ -53,9 +53,10 @@ def test_small_rise_and_short_history_are_not_lost(rng):
     pde = _steady(rng)
     pde[-1] = 9.0  # 9% < 1.8 x 6%: a rise, not a spike
     assert not detect_loss(pde, None)
-    short = np.array([[5.0, 5.0], [30.0, 30.0]])
-    assert not detect_loss(short, None)  # one earlier frame: only the ceiling applies
-    assert detect_loss(np.array([[5.0, 5.0], [45.0, 50.0]]), None)
+    short = np.array([[5.0, 5.0], [12.0, 12.0]])
+    assert not detect_loss(short, None)  # one earlier frame: only the ceiling (15 %) applies
+    assert detect_loss(np.array([[5.0, 5.0], [28.0, 32.0]]), None)
+    assert not detect_loss(np.array([[5.0, 5.0], [28.0, 32.0]]), None, LossConfig(pde_ceiling=40.0))
 
 
 def test_correspondence_collapse_is_lost(rng):
