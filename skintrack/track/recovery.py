@@ -51,7 +51,11 @@ class LossConfig:
     #: 81 against 42 s), with the shape fitted to the mismatched subject 20.6 / 8.42 against 27.8 /
     #: 10.67; the whirl 26.6 / 10.55 against 26.4 / 10.58 (69 against 59 s), its fitted run and the
     #: hand stand unchanged; the mismatched hop, not fitted (PDE about 10 %), 24.2 against 25.0 mm with
-    #: 1 frame recovered. No exact-model frame of the walk, hop, jumps, run or ground motion reaches 6 %.
+    #: 1 frame recovered. Worse: the fitted hand stand 26.4 / 7.98 against 17.6 / 7.05, with two cameras
+    #: the hand stand 36.0 against 28.1 mm and the whirl 34.5 against 28.9 (13 lost against 7); better
+    #: with two cameras the cartwheels, 22.4 against 27.5 (1 lost against 4). Over these 9 benchmark
+    #: runs 34 lost frames against 49. No exact-model frame of the walk, hop, jumps, run or ground
+    #: motion reaches 6 %, so they do not change.
     pde_ceiling: float = 15.0
     #: Correspondence collapse: the latest count falls below this fraction of the median.
     collapse_fraction: float = 0.4
