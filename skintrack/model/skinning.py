@@ -174,35 +174,41 @@ def skin_vertices_and_jacobian_reference(skin_from_rest, bones, weights, vertice
 
 
 @numba.njit(cache=True, nogil=True)
-def _row_jacobian(skin_from_rest, bones, weights, vertices_rest, parents, dof_bone, dof_is_rot, axis_world, heads,
-                  vertex_ids, bary, rows, out):
-    N, M = vertex_ids.shape
+def point_chains(skin_from_rest, bones, weights, vertices_rest, parents, vertex_ids, bary, n, acc, mass,
+                 with_chains):
+    """Skinned surface point n, x_n = sum_m bary[n, m] v_{vertex_ids[n, m]}: returns (x, y, z).
+
+    With `with_chains`, acc (B, 3) and mass (B,) are reset and filled with, per bone b, the weighted sum
+    of the influences b moves (those of its subtree) and their total weight: what `dof_tangent` reads.
+    """
     K = bones.shape[1]
-    B = parents.shape[0]
-    D = dof_bone.shape[0]
-    P = rows.shape[1]
-    acc = np.zeros((B, 3))
-    mass = np.zeros(B)
-    for n in range(N):
+    px = 0.0
+    py = 0.0
+    pz = 0.0
+    if with_chains:
         acc[:, :] = 0.0
         mass[:] = 0.0
-        for m in range(M):
-            beta = bary[n, m]
-            if beta == 0.0:
+    for m in range(vertex_ids.shape[1]):
+        beta = bary[n, m]
+        if beta == 0.0:
+            continue
+        i = vertex_ids[n, m]
+        x = vertices_rest[i, 0]
+        y = vertices_rest[i, 1]
+        z = vertices_rest[i, 2]
+        for k in range(K):
+            w = beta * weights[i, k]
+            if w == 0.0:
                 continue
-            i = vertex_ids[n, m]
-            x = vertices_rest[i, 0]
-            y = vertices_rest[i, 1]
-            z = vertices_rest[i, 2]
-            for k in range(K):
-                w = beta * weights[i, k]
-                if w == 0.0:
-                    continue
-                c = bones[i, k]
-                S = skin_from_rest[c]
-                vx = S[0, 0] * x + S[0, 1] * y + S[0, 2] * z + S[0, 3]
-                vy = S[1, 0] * x + S[1, 1] * y + S[1, 2] * z + S[1, 3]
-                vz = S[2, 0] * x + S[2, 1] * y + S[2, 2] * z + S[2, 3]
+            c = bones[i, k]
+            S = skin_from_rest[c]
+            vx = S[0, 0] * x + S[0, 1] * y + S[0, 2] * z + S[0, 3]
+            vy = S[1, 0] * x + S[1, 1] * y + S[1, 2] * z + S[1, 3]
+            vz = S[2, 0] * x + S[2, 1] * y + S[2, 2] * z + S[2, 3]
+            px += w * vx
+            py += w * vy
+            pz += w * vz
+            if with_chains:
                 b = c
                 while b >= 0:  # every bone on the chain from c to the root moves this influence
                     acc[b, 0] += w * vx
@@ -210,24 +216,40 @@ def _row_jacobian(skin_from_rest, bones, weights, vertices_rest, parents, dof_bo
                     acc[b, 2] += w * vz
                     mass[b] += w
                     b = parents[b]
+    return px, py, pz
+
+
+@numba.njit(cache=True, nogil=True)
+def dof_tangent(j, dof_bone, dof_is_rot, axis_world, heads, acc, mass):
+    """d x / d theta_j (tx, ty, tz) of the point whose chain sums `point_chains` left in acc, mass
+    (zeros when DoF j's bone does not move it)."""
+    b = dof_bone[j]
+    if mass[b] == 0.0:
+        return 0.0, 0.0, 0.0
+    ax = axis_world[j, 0]
+    ay = axis_world[j, 1]
+    az = axis_world[j, 2]
+    if dof_is_rot[j]:
+        dx = acc[b, 0] - mass[b] * heads[b, 0]
+        dy = acc[b, 1] - mass[b] * heads[b, 1]
+        dz = acc[b, 2] - mass[b] * heads[b, 2]
+        return ay * dz - az * dy, az * dx - ax * dz, ax * dy - ay * dx
+    return mass[b] * ax, mass[b] * ay, mass[b] * az
+
+
+@numba.njit(cache=True, nogil=True)
+def _row_jacobian(skin_from_rest, bones, weights, vertices_rest, parents, dof_bone, dof_is_rot, axis_world, heads,
+                  vertex_ids, bary, rows, out):
+    N = vertex_ids.shape[0]
+    B = parents.shape[0]
+    D = dof_bone.shape[0]
+    P = rows.shape[1]
+    acc = np.zeros((B, 3))
+    mass = np.zeros(B)
+    for n in range(N):
+        point_chains(skin_from_rest, bones, weights, vertices_rest, parents, vertex_ids, bary, n, acc, mass, True)
         for j in range(D):
-            b = dof_bone[j]
-            if mass[b] == 0.0:
-                continue
-            ax = axis_world[j, 0]
-            ay = axis_world[j, 1]
-            az = axis_world[j, 2]
-            if dof_is_rot[j]:
-                dx = acc[b, 0] - mass[b] * heads[b, 0]
-                dy = acc[b, 1] - mass[b] * heads[b, 1]
-                dz = acc[b, 2] - mass[b] * heads[b, 2]
-                cx = ay * dz - az * dy
-                cy = az * dx - ax * dz
-                cz = ax * dy - ay * dx
-            else:
-                cx = mass[b] * ax
-                cy = mass[b] * ay
-                cz = mass[b] * az
+            cx, cy, cz = dof_tangent(j, dof_bone, dof_is_rot, axis_world, heads, acc, mass)
             for p in range(P):
                 out[n, p, j] = rows[n, p, 0] * cx + rows[n, p, 1] * cy + rows[n, p, 2] * cz
 

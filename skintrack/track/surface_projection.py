@@ -19,6 +19,7 @@ import numba
 import numpy as np
 
 from skintrack.camera import distortion
+from skintrack.model.skinning import dof_tangent, point_chains
 
 
 @dataclass(frozen=True, eq=False)
@@ -52,8 +53,7 @@ class CameraArrays:
 def _surface_residuals(skin_from_rest, bones, weights, vertices_rest, parents, dof_bone, dof_is_rot, axis, heads,
                        vertex_ids, bary, camera_ids, targets, corr_weights, normals, point_to_line,
                        cam_from_model, intr, dist, with_jacobian, r_out, J_out):
-    N, M = vertex_ids.shape
-    K = bones.shape[1]
+    N = vertex_ids.shape[0]
     B = parents.shape[0]
     D = dof_bone.shape[0]
     P = r_out.shape[1]
@@ -62,40 +62,8 @@ def _surface_residuals(skin_from_rest, bones, weights, vertices_rest, parents, d
     row = np.zeros((2, 3))
     for n in range(N):
         # Skinned model point and, for the Jacobian, the influences summed along each bone's chain.
-        px = 0.0
-        py = 0.0
-        pz = 0.0
-        if with_jacobian:
-            acc[:, :] = 0.0
-            mass[:] = 0.0
-        for m in range(M):
-            beta = bary[n, m]
-            if beta == 0.0:
-                continue
-            i = vertex_ids[n, m]
-            x = vertices_rest[i, 0]
-            y = vertices_rest[i, 1]
-            z = vertices_rest[i, 2]
-            for k in range(K):
-                w = beta * weights[i, k]
-                if w == 0.0:
-                    continue
-                c = bones[i, k]
-                S = skin_from_rest[c]
-                vx = S[0, 0] * x + S[0, 1] * y + S[0, 2] * z + S[0, 3]
-                vy = S[1, 0] * x + S[1, 1] * y + S[1, 2] * z + S[1, 3]
-                vz = S[2, 0] * x + S[2, 1] * y + S[2, 2] * z + S[2, 3]
-                px += w * vx
-                py += w * vy
-                pz += w * vz
-                if with_jacobian:
-                    b = c
-                    while b >= 0:
-                        acc[b, 0] += w * vx
-                        acc[b, 1] += w * vy
-                        acc[b, 2] += w * vz
-                        mass[b] += w
-                        b = parents[b]
+        px, py, pz = point_chains(skin_from_rest, bones, weights, vertices_rest, parents, vertex_ids, bary, n,
+                                  acc, mass, with_jacobian)
         # Camera frame, pinhole, distortion, pixels.
         cam = camera_ids[n]
         A = cam_from_model[cam]
@@ -172,23 +140,7 @@ def _surface_residuals(skin_from_rest, bones, weights, vertices_rest, parents, d
                 row[0, col] *= wgt
                 row[1, col] *= wgt
         for j in range(D):
-            b = dof_bone[j]
-            if mass[b] == 0.0:
-                continue
-            ax = axis[j, 0]
-            ay = axis[j, 1]
-            az = axis[j, 2]
-            if dof_is_rot[j]:
-                dx = acc[b, 0] - mass[b] * heads[b, 0]
-                dy = acc[b, 1] - mass[b] * heads[b, 1]
-                dz = acc[b, 2] - mass[b] * heads[b, 2]
-                tx = ay * dz - az * dy
-                ty = az * dx - ax * dz
-                tz = ax * dy - ay * dx
-            else:
-                tx = mass[b] * ax
-                ty = mass[b] * ay
-                tz = mass[b] * az
+            tx, ty, tz = dof_tangent(j, dof_bone, dof_is_rot, axis, heads, acc, mass)
             for p in range(P):
                 J_out[n, p, j] = row[p, 0] * tx + row[p, 1] * ty + row[p, 2] * tz
 
