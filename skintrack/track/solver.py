@@ -26,7 +26,14 @@ from skintrack.track.views import ModelView, RenderMesh, render_views
 class SolverConfig:
     """Weights, robust losses and iteration counts of the per-frame minimisation."""
 
-    #: Most ICP-style rounds (silhouette correspondences recomputed each round).
+    #: Most ICP-style rounds (silhouette correspondences recomputed each round). `--rounds 7` against
+    #: 5 (`skintrack bench --variants default,mismatched_fit,cameras_2`, PDE % / MPJPE mm, one run each):
+    #: exact model better on the clips without recoveries (hand stand 3.02 / 2.9 against 3.74 / 5.1,
+    #: ground 2.99 / 2.6 against 3.24 / 2.9, run 2.52 / 2.8 against 2.73 / 3.4, hop 2.59 / 2.5 against
+    #: 2.68 / 2.5), cartwheels 24.0 mm (2 lost) against 20.1 (6); mixed elsewhere (two cameras: walk
+    #: 11.6 against 5.7, cartwheels 33.8 against 22.4, hand stand 13.5 against 36.0; fitted mismatched
+    #: cartwheels 30.0 against 20.6, hand stand 8.12 % against 7.98); 13 % slower on the clips without
+    #: recoveries (3.86 against 4.31 and 4.60 frames/s, runs alternated). So 5 stays the default.
     outer_iterations: int = 5
     #: LM iterations per round.
     inner_iterations: int = 6
