@@ -49,6 +49,10 @@ class CameraArrays:
         return CameraArrays(cam_from_model, intr, dist)
 
 
+#: The one distortion model (`skintrack.camera.distortion`), compiled for scalars inside the kernel.
+_distort_with_jacobian = numba.njit(cache=True, nogil=True)(distortion.distort_with_jacobian)
+
+
 @numba.njit(cache=True, nogil=True)
 def _surface_residuals(skin_from_rest, bones, weights, vertices_rest, parents, dof_bone, dof_is_rot, axis, heads,
                        vertex_ids, bary, camera_ids, targets, corr_weights, normals, point_to_line,
@@ -77,22 +81,8 @@ def _surface_residuals(skin_from_rest, bones, weights, vertices_rest, parents, d
         iz = 1.0 / cz_
         xn = cx_ * iz
         yn = cy_ * iz
-        k1 = dist[cam, 0]
-        k2 = dist[cam, 1]
-        p1 = dist[cam, 2]
-        p2 = dist[cam, 3]
-        k3 = dist[cam, 4]
-        k4 = dist[cam, 5]
-        k5 = dist[cam, 6]
-        k6 = dist[cam, 7]
-        r2 = xn * xn + yn * yn
-        num = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
-        den = 1.0 + r2 * (k4 + r2 * (k5 + r2 * k6))
-        inv_den = 1.0 / den
-        radial = num * inv_den
-        xy2 = 2.0 * xn * yn
-        xd = xn * radial + p1 * xy2 + p2 * (r2 + 2.0 * xn * xn)
-        yd = yn * radial + p1 * (r2 + 2.0 * yn * yn) + p2 * xy2
+        # The camera's distortion and its Jacobian: `distortion.distort_with_jacobian`, compiled.
+        xd, yd, a, bb, cc, dd = _distort_with_jacobian(xn, yn, dist[cam])
         fx = intr[cam, 0]
         sk = intr[cam, 1]
         fy = intr[cam, 3]
@@ -108,14 +98,6 @@ def _surface_residuals(skin_from_rest, bones, weights, vertices_rest, parents, d
             r_out[n, 1] = wgt * ev
         if not with_jacobian:
             continue
-        dnum = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2)
-        dden = k4 + r2 * (2.0 * k5 + 3.0 * k6 * r2)
-        g = 2.0 * (dnum - radial * dden) * inv_den
-        gxy = g * xn * yn
-        a = radial + g * xn * xn + 2.0 * p1 * yn + 6.0 * p2 * xn
-        bb = gxy + 2.0 * p1 * xn + 2.0 * p2 * yn
-        cc = gxy + 2.0 * p1 * xn + 2.0 * p2 * yn
-        dd = radial + g * yn * yn + 6.0 * p1 * yn + 2.0 * p2 * xn
         m00 = fx * a + sk * cc
         m01 = fx * bb + sk * dd
         m10 = fy * cc
