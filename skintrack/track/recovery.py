@@ -17,6 +17,7 @@ images (pseudo-vectors) of the left ones, so equal values mean mirrored poses.
 from __future__ import annotations
 
 import logging
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Sequence
 
@@ -153,10 +154,15 @@ class RecoveryConfig:
     prior_sigma_translation: float = 0.5
     #: Raster scale at which the refined hypotheses' PDE is compared.
     score_scale: float = 0.5
+    #: Threads refining the hypotheses (independent of each other, so the result does not depend on
+    #: it). The rendering, skinning and residual kernels release the GIL, and while a frame is
+    #: re-searched the cue thread waits (it runs one frame ahead), so a 2-core machine's second core is
+    #: free.
+    workers: int = 2
 
     def __post_init__(self) -> None:
-        if self.max_refined < 1 or self.outer_iterations < 1 or self.passes < 1:
-            raise InputError("max_refined, outer_iterations and passes must be >= 1")
+        if self.max_refined < 1 or self.outer_iterations < 1 or self.passes < 1 or self.workers < 1:
+            raise InputError("max_refined, outer_iterations, passes and workers must be >= 1")
         for name in ("screen_scale", "raster_scale", "score_scale"):
             s = getattr(self, name)
             if not 0.0 < s <= 1.0:
@@ -422,19 +428,30 @@ def _search(model, cameras, world_from_model, theta_from, borders, small, score_
         for _, th in starts
     ])
     order = [0] + [int(i) for i in np.argsort(screen, kind="stable") if i != 0]
-    refine = set(order[: config.max_refined])
-    candidates = []
-    best = None
-    for i, (name, th) in enumerate(starts):
-        if i not in refine:
-            candidates.append(RecoveryCandidate(name, th, float(screen[i]), None, float("nan")))
-            continue
+    refine = order[: config.max_refined]
+
+    def refined(i: int):
+        th = starts[i][1]
         sol = solve_frame(model, cameras, world_from_model, th, Correspondences.empty(), borders, solver_cfg,
                           theta_prior=th, mesh=mesh)
         views = render_views(model, sol.theta, world_from_model, cameras, scale=config.score_scale,
                              mesh=mesh, with_contour=False)
+        return sol.theta, views
+
+    if config.workers > 1 and len(refine) > 1:
+        with ThreadPoolExecutor(max_workers=min(config.workers, len(refine))) as pool:
+            done = dict(zip(refine, pool.map(refined, refine)))
+    else:
+        done = {i: refined(i) for i in refine}
+    candidates = []
+    best = None
+    for i, (name, th) in enumerate(starts):
+        if i not in done:
+            candidates.append(RecoveryCandidate(name, th, float(screen[i]), None, float("nan")))
+            continue
+        theta, views = done[i]
         score = pooled_pde(views, score_masks)
-        candidates.append(RecoveryCandidate(name, th, float(screen[i]), sol.theta, score))
+        candidates.append(RecoveryCandidate(name, th, float(screen[i]), theta, score))
         if best is None or score < best[0]:
-            best = (score, sol.theta, views_pde(views, score_masks), name)
+            best = (score, theta, views_pde(views, score_masks), name)
     return best, candidates

@@ -191,6 +191,10 @@ def test_recovery_straightens_a_stuck_knee(builtin_model, world_from_model, came
     previous = next(c for c in result.candidates if c.name == "previous")
     assert previous.theta is not None and previous.pde > result.mean_pde + 3.0
     assert np.all(result.theta >= m.lower) and np.all(result.theta <= m.upper)
+    # The hypotheses are refined independently: one thread gives exactly what two give.
+    serial = recover(m, cameras, world_from_model, stuck, borders, masks, RecoveryConfig(workers=1))
+    assert serial.hypothesis == result.hypothesis and np.array_equal(serial.theta, result.theta)
+    assert [c.name for c in serial.candidates] == [c.name for c in result.candidates]
 
 
 def test_recover_bad_input(builtin_model, world_from_model, cameras, stuck_knee):
@@ -201,3 +205,5 @@ def test_recover_bad_input(builtin_model, world_from_model, cameras, stuck_knee)
         recover(builtin_model, cameras, world_from_model, stuck, borders[:2], masks)
     with pytest.raises(InputError, match="max_refined"):
         RecoveryConfig(max_refined=0)
+    with pytest.raises(InputError, match="workers"):
+        RecoveryConfig(workers=0)
