@@ -26,7 +26,11 @@ Rotations: axis-angle vectors (exponential map coordinates) omega (3,), R = exp(
 ``skintrack.geometry.so3`` has exp/log and their Jacobians. Matrices act on column vectors.
 
 Pose vector theta (D,) float64: the model's degrees of freedom in the order of ``model.dof_names``;
-rotational DoFs in radians, translational DoFs in metres.
+rotational DoFs in radians, translational DoFs in metres. A bone's rotation is the exp map of its DoFs;
+an angle a about unit axis n is also the angle a - 2 pi about n. Where that rotation is free (three
+orthonormal axes, limits containing [-pi, pi]: the root), poses are kept in the form of angle <= pi
+(``BodyModel.canonical``), and differences of poses are taken between the nearest equivalent forms
+(``BodyModel.nearest_equivalent``).
 """
 
 #: Pixel-centre convention: pixel (u, v) covers [u - 0.5, u + 0.5) x [v - 0.5, v + 0.5).

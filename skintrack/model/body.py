@@ -193,6 +193,56 @@ class BodyModel:
         """theta (..., D) clipped into the box [lower, upper]."""
         return np.clip(theta, self.lower, self.upper)
 
+    @functools.cached_property
+    def free_rotations(self) -> tuple[np.ndarray, ...]:
+        """(3,) int64 DoF indices of each bone whose rotation is a free exponential map: three rotational
+        DoFs on orthonormal axes whose limits all contain [-pi, pi] (the root). Its angle can be taken
+        to at most pi (`canonical`) without leaving the box."""
+        out = []
+        for b in range(self.n_bones):
+            idx = [j for j, d in enumerate(self.dofs) if d.bone == b and d.kind == "rot"]
+            if len(idx) != 3:
+                continue
+            A = np.stack([self.dofs[j].axis for j in idx], axis=1)
+            if np.allclose(A.T @ A, np.eye(3), atol=1e-9) and all(
+                self.dofs[j].lower <= -np.pi and self.dofs[j].upper >= np.pi for j in idx
+            ):
+                out.append(np.array(idx, dtype=np.int64))
+        return tuple(out)
+
+    def canonical(self, theta: np.ndarray) -> np.ndarray:
+        """theta (D,) float64 with each free rotation (`free_rotations`) re-expressed by the exp-map vector
+        of angle at most pi: the same pose (conventions: an angle a about unit axis n is also the angle
+        a - 2 pi about n). A spin that goes on turning would otherwise run its exp-map coordinates into
+        the box limits; the tracker keeps every frame's pose in this form."""
+        out = np.array(theta, dtype=np.float64)
+        for idx in self.free_rotations:
+            A = np.stack([self.dofs[j].axis for j in idx], axis=1)
+            omega = A @ out[idx]
+            angle = float(np.linalg.norm(omega))
+            if angle > np.pi:
+                wrapped = angle - 2.0 * np.pi * np.round(angle / (2.0 * np.pi))
+                out[idx] = A.T @ (omega * (wrapped / angle))
+        return out
+
+    def nearest_equivalent(self, theta: np.ndarray, reference: np.ndarray) -> np.ndarray:
+        """theta (D,) float64 with each free rotation re-expressed by the exp-map vector, among those of
+        the same rotation (angle a + 2 pi k about the same axis, k = -1, 0, 1), nearest `reference`'s (D,):
+        differences of poses (velocities) then do not jump by a turn. The same pose; it may lie outside
+        the box."""
+        out = np.array(theta, dtype=np.float64)
+        ref = np.asarray(reference, dtype=np.float64)
+        for idx in self.free_rotations:
+            A = np.stack([self.dofs[j].axis for j in idx], axis=1)
+            omega, omega_ref = A @ out[idx], A @ ref[idx]
+            angle = float(np.linalg.norm(omega))
+            if angle < 1e-12:
+                continue
+            options = [omega * ((angle + 2.0 * np.pi * k) / angle) for k in (-1, 0, 1)]
+            best = min(options, key=lambda o: float(np.linalg.norm(o - omega_ref)))
+            out[idx] = A.T @ best
+        return out
+
     def subject_height(self) -> float:
         """Extent (metres) of the rest mesh along the up axis."""
         h = self.rig.vertices_rest @ self.up_axis

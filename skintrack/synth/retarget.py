@@ -366,34 +366,6 @@ def joint_targets(motion: BvhMotion, pose: BvhPose, joint_map: JointMap, model: 
     )
 
 
-def _root_rotation_dofs(model: BodyModel) -> np.ndarray | None:
-    """Indices (3,) of the root bone's rotational DoFs when they form a full exponential map, else None."""
-    roots = [b for b in range(model.n_bones) if model.parents[b] < 0]
-    if len(roots) != 1:
-        return None
-    ids = [i for i, d in enumerate(model.dofs) if d.bone == roots[0] and d.kind == "rot"]
-    if len(ids) != 3:
-        return None
-    A = np.array([model.dofs[i].axis for i in ids])
-    if abs(abs(np.linalg.det(A)) - 1.0) > 1e-6:
-        return None
-    return np.array(ids, dtype=np.int64)
-
-
-def _wrap_root(theta: np.ndarray, model: BodyModel, ids: np.ndarray | None) -> np.ndarray:
-    """theta with the root's exp-map vector replaced by the equivalent one of angle <= pi (same rotation)."""
-    if ids is None:
-        return theta
-    A = np.array([model.dofs[i].axis for i in ids])  # rows: axes in the bone frame
-    omega = theta[ids] @ A
-    angle = np.linalg.norm(omega)
-    if angle <= np.pi:
-        return theta
-    out = theta.copy()
-    out[ids] = (omega * (1.0 - 2.0 * np.pi / angle)) @ np.linalg.inv(A)
-    return np.clip(out, model.lower, model.upper)
-
-
 @dataclass(frozen=True, eq=False)
 class IkResult:
     """Inverse kinematics over a clip.
@@ -423,7 +395,6 @@ def solve_ik(model: BodyModel, targets: Targets, theta0: np.ndarray | None = Non
     bones = targets.bones
     w_bone = np.full(3 * len(bones), W_JOINT)
     w_vert = np.repeat(targets.vertex_weights, 3)
-    ids = _root_rotation_dofs(model)
     verts = targets.vertices
     use_verts = verts.size > 0
     F, N = targets.positions.shape[:2]
@@ -461,7 +432,7 @@ def solve_ik(model: BodyModel, targets: Targets, theta0: np.ndarray | None = Non
         start = np.clip(start, lower + margin, upper - margin)
         sol = least_squares(lambda x: evaluate(x)[0], start, jac=lambda x: evaluate(x)[1], bounds=(lower, upper),
                             method="trf", xtol=1e-7, ftol=1e-7, gtol=1e-8, max_nfev=60)
-        x = _wrap_root(sol.x, model, ids)
+        x = model.clip(model.canonical(sol.x))  # the root's exp map at angle <= pi (spins)
         velocity = (x - prev) if f > 0 and np.array_equal(x, sol.x) else None
         theta[f] = x
         joints, _ = model.joints_and_jacobian(x)

@@ -137,10 +137,13 @@ def camera_indices(take, names: Sequence[str]) -> list[int]:
     return [have.index(c) for c in names]
 
 
-def _predict(ck: Checkpoint, mode: str, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+def predict_start(ck: Checkpoint, mode: str, model) -> np.ndarray:
+    """The start pose (D,) of the next frame. Velocities are taken between equivalent exp-map vectors
+    (`BodyModel.nearest_equivalent`), and the result is canonical: a spin goes on through a half turn."""
     prev = ck.theta[-1]
     if mode == "constant_velocity" and len(ck) >= 2:
-        return np.clip(prev + (prev - ck.theta[-2]), lower, upper)
+        before = model.nearest_equivalent(ck.theta[-2], prev)
+        return model.clip(model.canonical(prev + (prev - before)))
     return prev
 
 
@@ -203,7 +206,6 @@ def track(
     full_mesh = RenderMesh.of_model(model)
     solve_mesh = full_mesh if config.render_vertices is None else RenderMesh.of_model(model, config.render_vertices)
     solver_cfg = solver_for_take(take, config)
-    lower, upper = model.lower, model.upper
     t_begin = time.perf_counter()
     bar = None
     if progress and first_todo < stop:
@@ -260,7 +262,7 @@ def track(
                     if config.use_flow:
                         flow = flow_correspondences(views_prev, [_valid(c.flow) for c in cues.cameras],
                                                     config.flow_match)
-                    theta_start = _predict(ck, config.prediction, lower, upper)
+                    theta_start = predict_start(ck, config.prediction, model)
                     sol = solve_frame(model, cameras, world_from_model, theta_start, flow, borders, solver_cfg,
                                       theta_prior=theta_start, mesh=solve_mesh, floor=floor)
                 views_prev = views_at(sol.theta)
@@ -280,6 +282,8 @@ def track(
                     if np.nanmean(pde_rec) < np.nanmean(frame_pde):
                         sol = dataclasses.replace(sol, theta=rec.theta)
                         views_prev, frame_pde, recovered = views_rec, pde_rec, True
+                # The same pose with its free rotations' angles at most pi (the next frame starts there).
+                sol = dataclasses.replace(sol, theta=model.canonical(sol.theta))
                 seconds = time.perf_counter() - t0
                 ck = ck.appended(tf.index, sol.theta, frame_pde, sol.iterations, sol.cost, sol.n_flow,
                                  sol.n_silhouette, seconds, recovered)

@@ -263,3 +263,34 @@ def test_anny_other_joint_directions(anny, side, sign):
     rest = model.pose(zero).vertices
     toe_vertices = model.rig.skin_bones[:, 0] == model.bone_names.index(toe)
     assert np.mean(tip[toe_vertices, 1] - rest[toe_vertices, 1]) > 0.005
+
+
+def test_free_rotations_are_re_expressed_with_the_same_pose(synth_model):
+    m = synth_model
+    names = [[m.dof_names[j] for j in g] for g in m.free_rotations]
+    # hips, arm and leg: three rotations on orthonormal axes with +-180 degree limits; the chest's axes
+    # are not orthonormal, the forearm's one axis is limited.
+    assert sorted(n[0].split(".")[0] for n in names) == ["arm", "hips", "leg"], names
+    rng = np.random.default_rng(11)
+    theta = rng.uniform(-0.5, 0.5, m.n_dofs)
+    for g in m.free_rotations:
+        A = np.stack([m.dofs[j].axis for j in g], axis=1)
+        u = rng.normal(size=3)
+        theta[g] = A.T @ (u / np.linalg.norm(u) * rng.uniform(np.pi + 0.2, 2 * np.pi - 0.2))
+    canon = m.canonical(theta)
+    others = np.setdiff1d(np.arange(m.n_dofs), np.concatenate(m.free_rotations))
+    assert np.array_equal(canon[others], theta[others])
+    for g in m.free_rotations:
+        A = np.stack([m.dofs[j].axis for j in g], axis=1)
+        assert np.linalg.norm(A @ canon[g]) <= np.pi
+        assert np.linalg.norm(A @ (canon[g] - theta[g])) > np.pi  # re-expressed, not left as it was
+    np.testing.assert_allclose(m.pose(canon).vertices, m.pose(theta).vertices, atol=1e-9)
+    assert np.all(canon >= m.lower) and np.all(canon <= m.upper)
+    assert np.array_equal(m.canonical(canon), canon)  # idempotent; angles <= pi are left alone
+    back = m.nearest_equivalent(canon, theta)
+    np.testing.assert_allclose(back, theta, atol=1e-9)
+    near = theta + rng.normal(size=m.n_dofs) * 0.05  # a neighbouring pose picks the nearby form too
+    np.testing.assert_allclose(m.nearest_equivalent(canon, near), theta, atol=1e-9)
+    np.testing.assert_allclose(m.pose(back).vertices, m.pose(theta).vertices, atol=1e-9)
+    zero = np.zeros(m.n_dofs)
+    assert np.array_equal(m.canonical(zero), zero) and np.array_equal(m.nearest_equivalent(zero, theta), zero)

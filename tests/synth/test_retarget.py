@@ -102,10 +102,9 @@ def test_floor_shift_and_root_translation(builtin):
 
 
 def test_root_wrap_keeps_rotation(builtin):
-    ids = retarget._root_rotation_dofs(builtin)
-    assert ids is not None
+    (ids,) = builtin.free_rotations  # the root: what the IK keeps at angle <= pi
     theta = np.zeros(builtin.n_dofs)
     theta[ids] = [0.0, 3.3, 0.0]
-    wrapped = retarget._wrap_root(theta, builtin, ids)
+    wrapped = builtin.canonical(theta)
     assert np.linalg.norm(wrapped[ids]) < np.pi
     np.testing.assert_allclose(builtin.pose(wrapped).joints, builtin.pose(theta).joints, atol=1e-9)

@@ -143,3 +143,52 @@ def test_keyed_silhouettes_get_their_own_border_offset(small_take):
     assert solver_for_take(take, keyed).silhouette.border_offset_px == keyed.keyed_border_offset_px == 0.0
     same = dataclasses.replace(keyed, keyed_border_offset_px=None)
     assert solver_for_take(take, same) is same.solver
+
+
+def test_tracks_a_spin_through_a_half_turn(tmp_path, builtin_model):
+    """The subject turns about the vertical through 180 degrees and on to 348: the root's exp-map
+    coordinates must not run into their box limits (+-200 degrees a component), nor its constant-velocity
+    prediction jump by a turn where the tracked pose is re-expressed at the half turn."""
+    from skintrack.track.tracker import TrackConfig
+
+    m = builtin_model
+    (root_dofs,) = m.free_rotations
+    root = m.dofs[root_dofs[0]].bone
+    A = np.stack([m.dofs[j].axis for j in root_dofs], axis=1)  # omega (root rest frame) = A theta
+    P = m.rig.model_from_bone_rest[root][:3, :3]
+    speed = np.deg2rad(np.concatenate([np.zeros(2), [6.0, 12.0], np.full(22, 15.0)]))
+    angles = np.cumsum(speed)  # 0 .. 348 degrees
+    theta = np.zeros((len(angles), m.n_dofs))
+    for f, a in enumerate(angles):
+        theta[f, root_dofs] = A.T @ (P.T @ (m.up_axis * a))  # turn about the model's up at the root joint
+        theta[f] = m.canonical(theta[f])
+    cfg = SynthConfig(model="builtin", motion="procedural", output=str(tmp_path / "take"), image_scale=0.5,
+                      codec="png", rest_frames=2, blend_frames=0, texture_size=512)
+    take = render_take(m, theta, cfg, progress=False)
+    out = tmp_path / "out"
+    run_track(take.take, "builtin", out, config=TrackConfig(recovery=False), progress=False, exports=())
+    err = _mpjpe_mm(out, take.gt)
+    assert np.rad2deg(angles[-1]) > 340.0
+    assert err.max() < 15.0, err.round(1)
+
+
+def test_prediction_goes_on_through_the_half_turn(builtin_model):
+    """Frames at 170 and 185 degrees about the axis of the root DoF ry, the second stored re-expressed as -175:
+    the constant-velocity start is 200 degrees (stored as -160), not a jump back by a turn."""
+    from skintrack.track.checkpoint import Checkpoint
+    from skintrack.track.tracker import predict_start
+
+    m = builtin_model
+    (root_dofs,) = m.free_rotations
+    ry = root_dofs[1]
+    ck = Checkpoint.empty("fp", m.n_dofs, 1)
+    for deg in (170.0, 185.0):
+        theta = np.zeros(m.n_dofs)
+        theta[ry] = np.deg2rad(deg)
+        ck = ck.appended(len(ck), m.canonical(theta), np.zeros(1), 0, 0.0, np.zeros(1, np.int64),
+                         np.zeros(1, np.int64), 0.0)
+    assert np.isclose(np.rad2deg(ck.theta[-1][ry]), -175.0)
+    start = predict_start(ck, "constant_velocity", m)
+    assert np.isclose(np.rad2deg(start[ry]), -160.0), np.rad2deg(start[ry])
+    assert np.allclose(np.delete(start, ry), 0.0)
+    assert np.array_equal(predict_start(ck, "previous", m), ck.theta[-1])
