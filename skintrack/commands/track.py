@@ -67,6 +67,11 @@ def add_tracking_options(p: argparse.ArgumentParser) -> None:
                         "take init.json as exact)")
     g.add_argument("--rounds", type=int, default=d_solver.outer_iterations,
                    help="correspondence rounds per frame (default %(default)s)")
+    g.add_argument("--rematches", type=int, default=d_solver.rematches, metavar="N",
+                   help="after each round's LM, N more matchings of the same model contour, re-projected "
+                        "at the new pose, each followed by LM (no new render): closer to the silhouettes "
+                        "(benchmark ground motion PDE 3.24 -> 2.82 %%) but about 27 %% slower; default "
+                        "%(default)s")
     g.add_argument("--iterations", type=int, default=d_solver.inner_iterations,
                    help="LM iterations per round (default %(default)s)")
     g.add_argument("--raster-scale", type=float, default=d_solver.raster_scale,
@@ -86,6 +91,7 @@ def tracking_config(args: argparse.Namespace) -> TrackConfig:
         robust_loss=args.robust,
         robust_scale_px=args.robust_scale,
         outer_iterations=args.rounds,
+        rematches=args.rematches,
         inner_iterations=args.iterations,
         raster_scale=args.raster_scale,
         silhouette=dataclasses.replace(SilhouetteMatchConfig(), point_to_line=not args.point_to_point),

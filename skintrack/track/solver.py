@@ -9,17 +9,19 @@ stays far above the rest after the first round are pruned as outliers.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from typing import Sequence
 
 import numpy as np
 
+from skintrack.errors import InputError
 from skintrack.track.correspondence import Correspondences
 from skintrack.track.lm import LMConfig, minimize_bounded_lm
 from skintrack.track.matching import SilhouetteMatchConfig, silhouette_correspondences
 from skintrack.track.residuals import prior_residuals, projection_residuals, robust_sqrt_weights, stack
 from skintrack.track.surface_projection import CameraArrays
-from skintrack.track.views import ModelView, RenderMesh, render_views
+from skintrack.track.views import ModelView, RenderMesh, project_vertices, render_views
 
 
 @dataclass(frozen=True)
@@ -67,7 +69,21 @@ class SolverConfig:
     outer_tol: float = 1e-3
     #: Stop a round's LM when an accepted step lowers the cost by less than this fraction.
     lm_cost_rtol: float = 1e-3
+    #: After each round's LM, this many more matchings and LM runs on the same contour vertices
+    #: re-projected at the new pose (no new render: ICP steps at a third of a round's cost). Measured
+    #: from the true pose at t-1 (every 6th frame from 24; PDE % at the true pose / solved, MPJPE mm):
+    #: ground motion 2.24 / 3.11, 2.04 mm with 0, 2.24 / 2.55, 1.62 with 1 (7 rounds: 2.77, 1.85;
+    #: 10 rounds: 2.65, 1.77); hand stand 2.24 / 4.17, 3.98 with 0 and 2.24 / 2.61, 1.70 with 1; walk
+    #: 2.09 / 2.37 against 2.22. Tracked: ground 3.24 / 2.9 mm -> 2.82 / 2.4, walk 2.57 -> 2.48 %, the
+    #: hand stand worse (3.74 / 5.1 -> 4.29 / 8.3: a forearm lost in a fast throw stays lost), and the
+    #: tracker's frames/s fall by 27 % (walk, runs alternated: 4.76 and 4.40 against 3.40 and 3.33).
+    #: So `--rematches 1` is an option, and the default stays 0.
+    rematches: int = 0
     silhouette: SilhouetteMatchConfig = field(default_factory=SilhouetteMatchConfig)
+
+    def __post_init__(self) -> None:
+        if self.rematches < 0:
+            raise InputError(f"rematches must be >= 0, got {self.rematches}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -116,6 +132,21 @@ def weighted_correspondences(model, theta, world_from_model, cameras, corr, cue_
         norms = _residual_norms(model, theta, world_from_model, cameras, corr)
     w *= robust_sqrt_weights(norms, config.robust_loss, config.robust_scale_px)
     return corr.with_weights(w)
+
+
+def _reprojected(model, theta, world_from_model, cameras, views):
+    """The views with their contour vertices re-projected at theta (the raster and normals kept)."""
+    out = []
+    for cam, view in zip(cameras, views):
+        ids = view.contour.ids
+        if len(ids) == 0:
+            out.append(view)
+            continue
+        pts = model.vertices(theta, ids) @ world_from_model[:3, :3].T + world_from_model[:3, 3]
+        verts_px = view.verts_px.copy()
+        verts_px[ids] = project_vertices(pts, cam)
+        out.append(dataclasses.replace(view, verts_px=verts_px))
+    return out
 
 
 def solve_frame(
@@ -167,23 +198,28 @@ def solve_frame(
             flow, flow_norms = flow.subset(keep), norms[keep]
         flow_w = weighted_correspondences(model, theta, world_from_model, proj, flow, config.flow_weight, config,
                                           flow_norms)
-        sil_w = weighted_correspondences(model, theta, world_from_model, proj, sil, config.silhouette_weight,
-                                         config)
+        change = 0.0
+        for sub in range(1 + config.rematches):
+            if sub > 0:
+                sil = silhouette_correspondences(_reprojected(model, theta, world_from_model, cameras, views),
+                                                 borders, config.silhouette)
+            sil_w = weighted_correspondences(model, theta, world_from_model, proj, sil, config.silhouette_weight,
+                                             config)
 
-        def fun(x, with_jacobian, flow_w=flow_w, sil_w=sil_w):
-            blocks = [
-                projection_residuals(model, x, world_from_model, proj, flow_w, with_jacobian),
-                projection_residuals(model, x, world_from_model, proj, sil_w, with_jacobian),
-                prior_residuals(x, ref, sigma, with_jacobian),
-            ]
-            return stack(blocks, len(x), with_jacobian)
+            def fun(x, with_jacobian, flow_w=flow_w, sil_w=sil_w):
+                blocks = [
+                    projection_residuals(model, x, world_from_model, proj, flow_w, with_jacobian),
+                    projection_residuals(model, x, world_from_model, proj, sil_w, with_jacobian),
+                    prior_residuals(x, ref, sigma, with_jacobian),
+                ]
+                return stack(blocks, len(x), with_jacobian)
 
-        result = minimize_bounded_lm(fun, theta, lower, upper,
-                                     LMConfig(max_iterations=config.inner_iterations, cost_rtol=config.lm_cost_rtol))
-        total_iterations += result.iterations
-        change = float(np.max(np.abs(result.x - theta)))
-        theta = result.x
-        cost = result.cost
+            result = minimize_bounded_lm(fun, theta, lower, upper,
+                                         LMConfig(max_iterations=config.inner_iterations, cost_rtol=config.lm_cost_rtol))
+            total_iterations += result.iterations
+            change = max(change, float(np.max(np.abs(result.x - theta))))
+            theta = result.x
+            cost = result.cost
         if change < config.outer_tol:
             break
     return FrameSolution(
