@@ -43,8 +43,15 @@ class LossConfig:
     #: Fewer earlier frames than this: only the absolute ceiling applies.
     min_history: int = 3
     #: PDE spike: the latest mean PDE exceeds factor x median and median + margin (percent points)...
+    #: A margin of 2.5 points against 4 (`skintrack bench --variants default,mismatched_fit,cameras_2`,
+    #: MPJPE mm, one run each) catches a forearm folded into the body at the exact model's level of
+    #: about 3 %: hand stand 5.1 -> 3.3 (PDE 3.74 -> 3.14), ground 2.9 -> 2.8, with two cameras the
+    #: hand stand 40.7 -> 8.3, the hop 9.6 -> 5.2, the ground 7.6 -> 6.3; worse: the cartwheels 3.1 ->
+    #: 4.0 (PDE 3.02 -> 3.35), with two cameras 20.8 -> 25.5 (4 -> 6 lost) and the walk 5.7 -> 6.7.
+    #: The fitted mismatched model (PDE 4-8 %, where the factor decides) is unchanged. Over the 16
+    #: default and two-camera runs, 132.1 -> 98.7 mm summed.
     pde_factor: float = 1.8
-    pde_margin: float = 4.0
+    pde_margin: float = 2.5
     #: ...or exceeds this ceiling whatever the history (percent). The spike test compares with the
     #: last frames, so a slow drift that ends lost is never a spike: the benchmark cartwheels drifted
     #: from 3 % to 10 % PDE over 30 frames, then lost a leg at 20-40 %. 15 % against 40 % (one run each,

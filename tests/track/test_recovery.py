@@ -59,6 +59,16 @@ def test_small_rise_and_short_history_are_not_lost(rng):
     assert not detect_loss(np.array([[5.0, 5.0], [28.0, 32.0]]), None, LossConfig(pde_ceiling=40.0))
 
 
+def test_a_limb_lost_at_a_low_pde_level_is_lost(rng):
+    """At the exact model's level (about 3 %), a forearm folded into the body raises the PDE by 3 points:
+    above 1.8 x the median and the median + 2.5 points."""
+    pde = 2.8 + rng.normal(0.0, 0.3, (20, 4))
+    pde[-1] = 5.9
+    assert detect_loss(pde, None)
+    pde[-1] = 4.6
+    assert not detect_loss(pde, None)
+
+
 def test_correspondence_collapse_is_lost(rng):
     pde = _steady(rng)
     n = np.full(20, 1200)
