@@ -70,7 +70,7 @@ def add_tracking_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--rematches", type=int, default=d_solver.rematches, metavar="N",
                    help="after each round's LM, N more matchings of the same model contour, re-projected "
                         "at the new pose, each followed by LM (no new render): closer to the silhouettes "
-                        "(benchmark ground motion PDE 3.24 -> 2.82 %%) but about 27 %% slower; default "
+                        "(benchmark: exact-model PDE <= 3 %% on 7 of 8 clips against 5) but about 27 %% slower; default "
                         "%(default)s")
     g.add_argument("--iterations", type=int, default=d_solver.inner_iterations,
                    help="LM iterations per round (default %(default)s)")

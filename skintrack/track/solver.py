@@ -77,7 +77,10 @@ class SolverConfig:
     #: 2.09 / 2.37 against 2.22. Tracked: ground 3.24 / 2.9 mm -> 2.82 / 2.4, walk 2.57 -> 2.48 %, the
     #: hand stand worse (3.74 / 5.1 -> 4.29 / 8.3: a forearm lost in a fast throw stays lost), and the
     #: tracker's frames/s fall by 27 % (walk, runs alternated: 4.76 and 4.40 against 3.40 and 3.33).
-    #: So `--rematches 1` is an option, and the default stays 0.
+    #: With the loss margin of 2.5 points the hand stand's forearm is re-searched, and the benchmark's
+    #: default PDE is <= 3 % on 7 of 8 clips with 1 (hand stand 2.98 against 3.14, ground 2.82 against
+    #: 3.13; cartwheels 3.26 against 3.35), 5 of 8 with 0. So `--rematches 1` is the accurate option,
+    #: and the default stays 0 for speed.
     rematches: int = 0
     silhouette: SilhouetteMatchConfig = field(default_factory=SilhouetteMatchConfig)
 
