@@ -15,12 +15,35 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import cv2
+import numba
 import numpy as np
 
 from skintrack.errors import InputError
 
 _CROSS = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
 _NEIGHBOURS = tuple((du, dv) for dv in (-1, 0, 1) for du in (-1, 0, 1))
+
+
+@numba.njit(cache=True, nogil=True)
+def _nearest_kernel(q, index_map, points, origin_u, origin_v, index, distance):
+    """`BorderMap.nearest` per point: the nearest of the border pixels the lookup map gives for the
+    3 x 3 pixels around the query's pixel (in `_NEIGHBOURS` order, the first of equals kept)."""
+    mh, mw = index_map.shape
+    for i in range(q.shape[0]):
+        x, y = q[i, 0], q[i, 1]
+        if not (np.isfinite(x) and np.isfinite(y)):
+            continue
+        u = int(min(max(np.rint(x) - origin_u, 0.0), mw - 1.0))
+        v = int(min(max(np.rint(y) - origin_v, 0.0), mh - 1.0))
+        best, best_d2 = -1, np.inf
+        for dv in range(-1, 2):
+            for du in range(-1, 2):
+                c = index_map[min(max(v + dv, 0), mh - 1), min(max(u + du, 0), mw - 1)]
+                d2 = (x - points[c, 0]) ** 2 + (y - points[c, 1]) ** 2
+                if d2 < best_d2:
+                    best, best_d2 = c, d2
+        index[i] = best
+        distance[i] = np.sqrt(best_d2)
 
 
 def _sobel_at(image: np.ndarray, vs: np.ndarray, us: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -142,22 +165,9 @@ class BorderMap:
             raise InputError(f"query points must be (N, 2), got shape {q.shape}")
         index = np.full(q.shape[0], -1, dtype=np.int64)
         distance = np.full(q.shape[0], np.inf)
-        finite = np.all(np.isfinite(q), axis=1)
-        if self.n_points == 0 or not finite.any():
+        if self.n_points == 0 or q.shape[0] == 0:
             return index, distance
-        qf = q[finite]
-        mh, mw = self.index_map.shape
-        u = np.clip(np.rint(qf[:, 0]) - self.origin[0], 0, mw - 1).astype(np.intp)
-        v = np.clip(np.rint(qf[:, 1]) - self.origin[1], 0, mh - 1).astype(np.intp)
-        best = np.full(qf.shape[0], -1, dtype=np.int64)
-        best_d2 = np.full(qf.shape[0], np.inf)
-        for du, dv in _NEIGHBOURS:
-            cand = self.index_map[np.clip(v + dv, 0, mh - 1), np.clip(u + du, 0, mw - 1)].astype(np.int64)
-            d2 = np.sum((qf - self.points[cand]) ** 2, axis=1)
-            better = d2 < best_d2
-            best[better], best_d2[better] = cand[better], d2[better]
-        index[finite] = best
-        distance[finite] = np.sqrt(best_d2)
+        _nearest_kernel(q, self.index_map, self.points, float(self.origin[0]), float(self.origin[1]), index, distance)
         return index, distance
 
     def match(
