@@ -24,3 +24,9 @@ def test_fit_shape_and_wide_recovery():
     cfg = _config("--fit-shape", "--wide-recovery")
     assert cfg.fit_shape
     assert cfg.recovery_search.directions and cfg.recovery_search.passes == 2
+
+
+def test_rematches():
+    assert _config().solver.rematches == TrackConfig().solver.rematches == 0
+    assert _config("--rematches", "1", "--rounds", "4").solver.rematches == 1
+    assert _config("--rematches", "1", "--rounds", "4").solver.outer_iterations == 4
