@@ -21,13 +21,12 @@ import numpy as np
 from skintrack.errors import InputError
 
 _CROSS = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
-_NEIGHBOURS = tuple((du, dv) for dv in (-1, 0, 1) for du in (-1, 0, 1))
 
 
 @numba.njit(cache=True, nogil=True)
 def _nearest_kernel(q, index_map, points, origin_u, origin_v, index, distance):
     """`BorderMap.nearest` per point: the nearest of the border pixels the lookup map gives for the
-    3 x 3 pixels around the query's pixel (in `_NEIGHBOURS` order, the first of equals kept)."""
+    3 x 3 pixels around the query's pixel (row by row, left to right; the first of equals kept)."""
     mh, mw = index_map.shape
     for i in range(q.shape[0]):
         x, y = q[i, 0], q[i, 1]
