@@ -24,9 +24,10 @@ _CROSS = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
 
 
 @numba.njit(cache=True, nogil=True)
-def _nearest_kernel(q, index_map, points, origin_u, origin_v, index, distance):
+def nearest_kernel(q, index_map, points, origin_u, origin_v, index, distance):
     """`BorderMap.nearest` per point: the nearest of the border pixels the lookup map gives for the
-    3 x 3 pixels around the query's pixel (row by row, left to right; the first of equals kept)."""
+    3 x 3 pixels around the query's pixel (row by row, left to right; the first of equals kept).
+    Other kernels call it with a border map's arrays (`track.matching`)."""
     mh, mw = index_map.shape
     for i in range(q.shape[0]):
         x, y = q[i, 0], q[i, 1]
@@ -166,7 +167,7 @@ class BorderMap:
         distance = np.full(q.shape[0], np.inf)
         if self.n_points == 0 or q.shape[0] == 0:
             return index, distance
-        _nearest_kernel(q, self.index_map, self.points, float(self.origin[0]), float(self.origin[1]), index, distance)
+        nearest_kernel(q, self.index_map, self.points, float(self.origin[0]), float(self.origin[1]), index, distance)
         return index, distance
 
     def match(

@@ -15,9 +15,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Sequence
 
+import numba
 import numpy as np
 from scipy.spatial import cKDTree
 
+from skintrack.cues.border import nearest_kernel
 from skintrack.track.correspondence import Correspondences
 from skintrack.track.views import ModelView, to_raster_px
 
@@ -145,55 +147,142 @@ def flow_correspondences(
     )
 
 
+@dataclass(frozen=True, eq=False)
+class ContourPoints:
+    """Model contour vertices to be matched to the observed borders, one camera each.
+
+    Attributes:
+        vertex_ids: (N,) int64 model vertices; camera_ids: (N,) int64 index into the cameras.
+        normals_px: (N, 2) float64 unit outward normals of the model's outline at the vertices, image
+            axes, at the pose they were found at (they gate the matches, `max_normal_angle_deg`).
+    """
+
+    vertex_ids: np.ndarray
+    camera_ids: np.ndarray
+    normals_px: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.vertex_ids.shape[0])
+
+    def subset(self, keep: np.ndarray) -> "ContourPoints":
+        return ContourPoints(self.vertex_ids[keep], self.camera_ids[keep], self.normals_px[keep])
+
+
+def contour_points(views: Sequence[ModelView], borders: Sequence,
+                   config: SilhouetteMatchConfig = SilhouetteMatchConfig()) -> ContourPoints:
+    """The contour vertices of every view whose camera has an observed border, at most
+    `max_per_camera` each (uniformly subsampled along the contour)."""
+    ids, cams, normals = [], [], []
+    for c, (view, border) in enumerate(zip(views, borders)):
+        if border is None or len(border.points) == 0 or len(view.contour.ids) == 0:
+            continue
+        every = max(1, -(-len(view.contour.ids) // config.max_per_camera))
+        ids.append(view.contour.ids[::every])
+        cams.append(np.full(len(ids[-1]), c, np.int64))
+        normals.append(view.contour.normals_px[::every])
+    if not ids:
+        return ContourPoints(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 2)))
+    return ContourPoints(np.concatenate(ids).astype(np.int64), np.concatenate(cams), np.concatenate(normals))
+
+
+@numba.njit(cache=True, nogil=True)
+def _camera_matches_kernel(uv, model_normals, index_map, origin_u, origin_v, border_points, border_normals, sub,
+                           cos_max, max_distance, forward_index, forward_ok, reverse_row, reverse_ok):
+    """One camera's matches. Forward: each contour point (uv (N, 2), its model normal) to the border
+    pixel the border map gives as nearest, kept if within `max_distance` with agreeing normals.
+    Reverse: each border pixel of `sub` to the nearest finite contour point (brute force: a few
+    hundred points), kept on the same conditions."""
+    n = uv.shape[0]
+    distance = np.full(n, np.inf)
+    nearest_kernel(uv, index_map, border_points, origin_u, origin_v, forward_index, distance)
+    for i in range(n):
+        k = forward_index[i]
+        forward_ok[i] = (k >= 0 and distance[i] <= max_distance
+                         and model_normals[i, 0] * border_normals[k, 0] + model_normals[i, 1] * border_normals[k, 1]
+                         >= cos_max)
+    for q in range(sub.shape[0]):
+        p = sub[q]
+        best, best_d2 = -1, np.inf
+        for i in range(n):
+            d2 = (uv[i, 0] - border_points[p, 0]) ** 2 + (uv[i, 1] - border_points[p, 1]) ** 2
+            if d2 < best_d2:  # False for a non-finite uv
+                best, best_d2 = i, d2
+        reverse_row[q] = best
+        reverse_ok[q] = (best >= 0 and np.sqrt(best_d2) <= max_distance
+                         and border_normals[p, 0] * model_normals[best, 0]
+                         + border_normals[p, 1] * model_normals[best, 1] >= cos_max)
+
+
+def contour_uv(points: ContourPoints, views: Sequence[ModelView]) -> np.ndarray:
+    """(N, 2) float64 where the views project the contour points (full-resolution pixels)."""
+    uv = np.zeros((len(points), 2))
+    for c in np.unique(points.camera_ids):
+        sel = points.camera_ids == c
+        uv[sel] = views[c].verts_px[points.vertex_ids[sel], :2]
+    return uv
+
+
+def contour_matches(points: ContourPoints, uv: np.ndarray, borders: Sequence,
+                    config: SilhouetteMatchConfig = SilhouetteMatchConfig()) -> tuple[Correspondences, np.ndarray]:
+    """The silhouette correspondences of contour points projected at `uv` (N, 2) float64, camera by camera.
+
+    Each contour point is matched to the nearest observed border pixel (`BorderMap`'s O(1) lookup)
+    whose outward normal agrees within `max_normal_angle_deg`, no farther than `max_distance_px`;
+    with `symmetric`, also each of up to `max_reverse_per_camera` border pixels to the nearest contour
+    point on the same conditions (this pulls the model towards parts of the silhouette it misses).
+    Targets are the border pixels moved `border_offset_px` along their normals.
+
+    Returns:
+        The correspondences (forward ones first, then reverse ones), and rows: (M,) int64 the contour
+        point of each (index into `points`).
+    """
+    cos_max = float(np.cos(np.deg2rad(config.max_normal_angle_deg)))
+    rows_f, rows_r, tgt_f, tgt_r, nrm_f, nrm_r = [], [], [], [], [], []
+    for c in np.unique(points.camera_ids):
+        border = borders[c]
+        if border is None or len(border.points) == 0:
+            continue
+        sel = np.flatnonzero(points.camera_ids == c)
+        n_border = len(border.points)
+        step = max(1, n_border // config.max_reverse_per_camera)
+        sub = np.arange(0, n_border, step) if config.symmetric else np.zeros(0, np.int64)
+        f_index = np.full(len(sel), -1, np.int64)
+        f_ok = np.zeros(len(sel), bool)
+        r_row = np.full(len(sub), -1, np.int64)
+        r_ok = np.zeros(len(sub), bool)
+        _camera_matches_kernel(np.ascontiguousarray(uv[sel]), np.ascontiguousarray(points.normals_px[sel]),
+                               border.index_map, float(border.origin[0]), float(border.origin[1]), border.points,
+                               border.normals, sub, cos_max, float(config.max_distance_px), f_index, f_ok, r_row,
+                               r_ok)
+        k = f_index[f_ok]
+        rows_f.append(sel[f_ok])
+        nrm_f.append(border.normals[k])
+        tgt_f.append(border.points[k] + config.border_offset_px * border.normals[k])
+        p = sub[r_ok]
+        rows_r.append(sel[r_row[r_ok]])
+        nrm_r.append(border.normals[p])
+        tgt_r.append(border.points[p] + config.border_offset_px * border.normals[p])
+    if not rows_f:
+        return Correspondences.empty(config.point_to_line), np.zeros(0, np.int64)
+    rows = np.concatenate(rows_f + rows_r).astype(np.int64)
+    return Correspondences.at_vertices(
+        points.vertex_ids[rows], points.camera_ids[rows], np.concatenate(tgt_f + tgt_r),
+        normals_px=np.concatenate(nrm_f + nrm_r) if config.point_to_line else None,
+    ), rows
+
+
 def silhouette_correspondences(
     views: Sequence[ModelView],
     borders: Sequence,
     config: SilhouetteMatchConfig = SilhouetteMatchConfig(),
 ) -> Correspondences:
-    """Match model contour vertices to the observed silhouette borders, per camera.
+    """Match model contour vertices to the observed silhouette borders, per camera (and, with
+    `symmetric`, the reverse: `reverse_correspondences`).
 
     Args:
         views: one `ModelView` per camera at the current pose.
         borders: per camera a `BorderMap` (points (M, 2), normals (M, 2), nearest(points) -> (index,
             distance)) of the observed silhouette, or None for a camera without one.
     """
-    cos_max = np.cos(np.deg2rad(config.max_normal_angle_deg))
-    vids, cams, targets, normals = [], [], [], []
-    for c, (view, border) in enumerate(zip(views, borders)):
-        if border is None or len(border.points) == 0 or len(view.contour.ids) == 0:
-            continue
-        every = max(1, -(-len(view.contour.ids) // config.max_per_camera))
-        ids = view.contour.ids[::every]
-        n_model = view.contour.normals_px[::every]
-        uv = view.verts_px[ids, :2]
-        idx, dist = border.nearest(uv)
-        found = idx >= 0
-        idx_safe = np.where(found, idx, 0)
-        n_obs = border.normals[idx_safe]
-        agree = np.sum(n_model * n_obs, axis=1) >= cos_max
-        ok = found & agree & (dist <= config.max_distance_px)
-        vids.append(ids[ok])
-        cams.append(np.full(int(ok.sum()), c, np.int64))
-        targets.append(border.points[idx_safe[ok]] + config.border_offset_px * n_obs[ok])
-        normals.append(n_obs[ok])
-        if config.symmetric:
-            pts = border.points
-            step = max(1, len(pts) // config.max_reverse_per_camera)
-            sub = np.arange(0, len(pts), step)
-            tree = cKDTree(uv)
-            d2, j = tree.query(pts[sub])
-            agree2 = np.sum(border.normals[sub] * n_model[j], axis=1) >= cos_max
-            ok2 = (d2 <= config.max_distance_px) & agree2
-            vids.append(ids[j[ok2]])
-            cams.append(np.full(int(ok2.sum()), c, np.int64))
-            targets.append(pts[sub[ok2]] + config.border_offset_px * border.normals[sub[ok2]])
-            normals.append(border.normals[sub[ok2]])
-    if not cams:
-        return Correspondences.empty(config.point_to_line)
-    v = np.concatenate(vids)
-    return Correspondences.at_vertices(
-        v,
-        np.concatenate(cams),
-        np.concatenate(targets),
-        normals_px=np.concatenate(normals) if config.point_to_line else None,
-    )
+    points = contour_points(views, borders, config)
+    return contour_matches(points, contour_uv(points, views), borders, config)[0]

@@ -66,3 +66,54 @@ def test_silhouettes_pull_a_shifted_model_back(builtin_model, cameras, world_fro
     assert mean_pde(sol.theta) < 5.0
     joints = lambda t: m.pose(t).joints  # noqa: E731
     assert np.mean(np.linalg.norm(joints(sol.theta) - joints(theta_true), axis=1)) < 0.015
+
+
+def test_contour_matches_follow_their_rules(rng):
+    """Forward: the border map's nearest pixel, kept within the distance and normal-angle limits;
+    reverse: each subsampled border pixel's nearest contour point (brute force), same limits."""
+    import cv2
+
+    from skintrack.track.matching import ContourPoints, SilhouetteMatchConfig, contour_matches
+
+    mask = np.zeros((240, 320), np.uint8)
+    cv2.circle(mask, (160, 120), 70, 255, -1)
+    border = BorderMap.from_mask(mask)
+    n = 400
+    angle = rng.uniform(0, 2 * np.pi, n)
+    radius = 70 + rng.uniform(-30, 30, n)
+    uv = np.column_stack([160 + radius * np.cos(angle), 120 + radius * np.sin(angle)])
+    normals = np.column_stack([np.cos(angle), np.sin(angle)])
+    normals[: n // 4] *= -1.0  # a quarter face the wrong way
+    uv[5] = np.nan  # behind the camera: never matched
+    cams = np.where(np.arange(n) % 2 == 0, 0, 1)
+    points = ContourPoints(np.arange(n, dtype=np.int64) + 1000, cams, normals)
+    cfg = SilhouetteMatchConfig(max_distance_px=20.0, max_reverse_per_camera=50, border_offset_px=0.5)
+    borders = [border, border]
+    corr, rows = contour_matches(points, uv, borders, cfg)
+    assert np.array_equal(corr.vertex_ids[:, 0], points.vertex_ids[rows])
+    assert np.array_equal(corr.camera_ids, points.camera_ids[rows])
+
+    cos_max = np.cos(np.deg2rad(cfg.max_normal_angle_deg))
+    want_fw, want_rev = set(), set()
+    for c in (0, 1):
+        sel = np.flatnonzero(cams == c)
+        idx, dist = border.nearest(uv[sel])
+        for i, k, d in zip(sel, idx, dist):
+            if k >= 0 and d <= cfg.max_distance_px and normals[i] @ border.normals[k] >= cos_max:
+                want_fw.add((c, i, tuple(border.points[k] + 0.5 * border.normals[k])))
+        finite = sel[np.all(np.isfinite(uv[sel]), axis=1)]
+        step = max(1, len(border.points) // cfg.max_reverse_per_camera)
+        for p in range(0, len(border.points), step):
+            d = np.linalg.norm(uv[finite] - border.points[p], axis=1)
+            i = finite[np.argmin(d)]
+            if d.min() <= cfg.max_distance_px and border.normals[p] @ normals[i] >= cos_max:
+                want_rev.add((c, i, tuple(border.points[p] + 0.5 * border.normals[p])))
+    got = [(int(c), int(i), tuple(t)) for c, i, t in zip(corr.camera_ids, rows, corr.targets_px)]
+    n_fw = len(want_fw)
+    assert set(got[:n_fw]) == want_fw and len(got[:n_fw]) == n_fw
+    assert set(got[n_fw:]) == want_rev and len(got) - n_fw == len(want_rev)
+    assert 50 < n_fw < n and len(want_rev) > 20
+    assert 5 not in rows
+    # The normals are the border pixels' own.
+    k = border.nearest(corr.targets_px - 0.5 * corr.normals_px)[0]
+    assert np.allclose(border.normals[k], corr.normals_px)
