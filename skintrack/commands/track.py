@@ -67,10 +67,13 @@ def add_tracking_options(p: argparse.ArgumentParser) -> None:
                         "take init.json as exact)")
     g.add_argument("--rounds", type=int, default=d_solver.outer_iterations,
                    help="correspondence rounds per frame (default %(default)s)")
+    g.add_argument("--static-matches", action="store_true",
+                   help="hold each round's silhouette matches through its LM (as the paper) instead of matching "
+                        "the round's model contour again at every pose the LM tries (the default, which gets as "
+                        "close in fewer rounds)")
     g.add_argument("--rematches", type=int, default=d_solver.rematches, metavar="N",
-                   help="after each round's LM, N more matchings of the same model contour, re-projected "
-                        "at the new pose, each followed by LM (no new render): closer to the silhouettes "
-                        "(benchmark: exact-model PDE <= 3 %% on 7 of 8 clips against 5) but about 27 %% slower; default "
+                   help="with --static-matches: after each round's LM, N more matchings of the same model "
+                        "contour, re-projected at the new pose, each followed by LM (no new render); default "
                         "%(default)s")
     g.add_argument("--iterations", type=int, default=d_solver.inner_iterations,
                    help="LM iterations per round (default %(default)s)")
@@ -92,6 +95,7 @@ def tracking_config(args: argparse.Namespace) -> TrackConfig:
         robust_scale_px=args.robust_scale,
         outer_iterations=args.rounds,
         rematches=args.rematches,
+        dynamic_matches=not args.static_matches,
         inner_iterations=args.iterations,
         raster_scale=args.raster_scale,
         silhouette=dataclasses.replace(SilhouetteMatchConfig(), point_to_line=not args.point_to_point),

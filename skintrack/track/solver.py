@@ -18,7 +18,13 @@ import numpy as np
 from skintrack.errors import InputError
 from skintrack.track.correspondence import Correspondences
 from skintrack.track.lm import LMConfig, minimize_bounded_lm
-from skintrack.track.matching import SilhouetteMatchConfig, silhouette_correspondences
+from skintrack.track.matching import (
+    ContourPoints,
+    SilhouetteMatchConfig,
+    contour_matches,
+    contour_points,
+    silhouette_correspondences,
+)
 from skintrack.track.residuals import prior_residuals, projection_residuals, robust_sqrt_weights, stack
 from skintrack.track.surface_projection import CameraArrays
 from skintrack.track.views import ModelView, RenderMesh, project_vertices, render_views
@@ -28,16 +34,16 @@ from skintrack.track.views import ModelView, RenderMesh, project_vertices, rende
 class SolverConfig:
     """Weights, robust losses and iteration counts of the per-frame minimisation."""
 
-    #: Most ICP-style rounds (silhouette correspondences recomputed each round). `--rounds 7` against
-    #: 5 (`skintrack bench --variants default,mismatched_fit,cameras_2`, PDE % / MPJPE mm, one run each):
-    #: exact model better on the clips without recoveries (hand stand 3.02 / 2.9 against 3.74 / 5.1,
-    #: ground 2.99 / 2.6 against 3.24 / 2.9, run 2.52 / 2.8 against 2.73 / 3.4, hop 2.59 / 2.5 against
-    #: 2.68 / 2.5), cartwheels 24.0 mm (2 lost) against 20.1 (6); mixed elsewhere (two cameras: walk
-    #: 11.6 against 5.7, cartwheels 33.8 against 22.4, hand stand 13.5 against 36.0; fitted mismatched
-    #: cartwheels 30.0 against 20.6, hand stand 8.12 % against 7.98); 13 % slower on the clips without
-    #: recoveries (3.86 against 4.31 and 4.60 frames/s, runs alternated). So 5 stays the default.
-    outer_iterations: int = 5
-    #: LM iterations per round.
+    #: Most ICP-style rounds (the model rendered and its contour taken again each round). With
+    #: `dynamic_matches`, 3 rounds reach what 5 did (measurements there); 2 were measured too: on the
+    #: benchmark (`--variants default`) walk 2.72 % / 3.2 mm against 2.47 / 2.3 with 3, ground motion
+    #: 3.02 / 2.8 against 2.80 / 2.4, run 2.67 / 3.1 against 2.49 / 2.6. With held matches, `--rounds 7`
+    #: against 5 was better on the clips without recoveries (hand stand 3.02 / 2.9 against 3.74 / 5.1)
+    #: and mixed elsewhere, 13 % slower.
+    outer_iterations: int = 3
+    #: LM iterations per round. 4 with 3 dynamic rounds (benchmark, `--variants default`): the same on
+    #: the walk, hand stand 3.52 % / 4.2 mm against 3.14 / 3.4, cartwheels 2.92 / 3.1 against 2.83 / 2.7,
+    #: and no faster in alternated runs (169 against 165 s on the 5 clips above).
     inner_iterations: int = 6
     #: Weight of each cue on its squared residuals. The paper weights flow x10 against silhouettes to
     #: balance its ~100 flow against ~1000 silhouette correspondences; here a frame has ~600 flow
@@ -69,24 +75,32 @@ class SolverConfig:
     outer_tol: float = 1e-3
     #: Stop a round's LM when an accepted step lowers the cost by less than this fraction.
     lm_cost_rtol: float = 1e-3
-    #: After each round's LM, this many more matchings and LM runs on the same contour vertices
-    #: re-projected at the new pose (no new render: ICP steps at a third of a round's cost). Measured
-    #: from the true pose at t-1 (every 6th frame from 24; PDE % at the true pose / solved, MPJPE mm):
-    #: ground motion 2.24 / 3.11, 2.04 mm with 0, 2.24 / 2.55, 1.62 with 1 (7 rounds: 2.77, 1.85;
-    #: 10 rounds: 2.65, 1.77); hand stand 2.24 / 4.17, 3.98 with 0 and 2.24 / 2.61, 1.70 with 1; walk
-    #: 2.09 / 2.37 against 2.22. Tracked: ground 3.24 / 2.9 mm -> 2.82 / 2.4, walk 2.57 -> 2.48 %, the
-    #: hand stand worse (3.74 / 5.1 -> 4.29 / 8.3: a forearm lost in a fast throw stays lost), and the
-    #: tracker's frames/s fall by 27 % (walk, runs alternated: 4.76 and 4.40 against 3.40 and 3.33).
-    #: With the loss margin of 2.5 points the hand stand's forearm is re-searched, and the benchmark's
-    #: default PDE is <= 3 % on 7 of 8 clips with 1 (hand stand 2.98 against 3.14, ground 2.82 against
-    #: 3.13; cartwheels 3.26 against 3.35), 5 of 8 with 0. So `--rematches 1` is the accurate option,
-    #: and the default stays 0 for speed.
+    #: With held matches (`dynamic_matches` off): after each round's LM, this many more matchings and
+    #: LM runs on the same contour vertices re-projected at the new pose (no new render). Measured with
+    #: held matches and 5 rounds, from the true pose at t-1 (every 6th frame from 24; PDE % solved, MPJPE
+    #: mm): ground motion 3.11, 2.04 with 0, 2.55, 1.62 with 1; hand stand 4.17, 3.98 and 2.61, 1.70; walk
+    #: 2.37 against 2.22; the benchmark's default PDE <= 3 % on 7 of 8 clips against 5 of 8, for 27 %
+    #: fewer frames/s. `dynamic_matches` does as well without the extra LM runs.
     rematches: int = 0
+    #: Match the round's contour vertices to the observed borders again at every pose the LM evaluates
+    #: (forward: the nearest border pixel with an agreeing normal, O(1) a point through the border map;
+    #: reverse: each sampled border pixel's nearest contour vertex), so the silhouette term follows the
+    #: pose within a round instead of holding the round's targets (as Fitzgibbon's LM-ICP). The contour
+    #: vertices and their normals stay the round's render's. From the true pose at t-1 (as above;
+    #: PDE % / MPJPE mm), held matches with 5 rounds against these with 3: walk 2.37 / 1.55 -> 2.26 /
+    #: 1.47, ground motion 3.11 / 2.04 -> 2.74 / 1.94, hand stand 4.17 / 3.98 -> 2.69 / 1.85, cartwheels
+    #: 2.70 / 1.68 -> 2.54 / 1.55 (5 rounds of these: 2.23, 2.75, 2.63, 2.54 %, no better). Tracked,
+    #: the benchmark's default PDE is <= 3 % on 7 of 8 clips (docs/benchmark.md), and fewer frames are
+    #: re-searched; speed about the same (5 clips tracked in turn with the old and new defaults: 165
+    #: against 176 s in all).
+    dynamic_matches: bool = True
     silhouette: SilhouetteMatchConfig = field(default_factory=SilhouetteMatchConfig)
 
     def __post_init__(self) -> None:
         if self.rematches < 0:
             raise InputError(f"rematches must be >= 0, got {self.rematches}")
+        if self.rematches and self.dynamic_matches:
+            raise InputError("rematches re-match held matches: it needs dynamic_matches off (--static-matches)")
 
 
 @dataclass(frozen=True, eq=False)
@@ -152,6 +166,26 @@ def _reprojected(model, theta, world_from_model, cameras, views):
     return out
 
 
+def _dynamic_silhouette(model, theta, world_from_model, cameras, points: ContourPoints, borders,
+                        config: SilhouetteMatchConfig) -> tuple[Correspondences, np.ndarray]:
+    """The silhouette correspondences of `points` projected at theta (`contour_matches`), and (N,)
+    float64 their unweighted residual norms, pixels."""
+    uv = np.full((len(points), 2), np.nan)
+    if len(points):
+        pts = model.vertices(theta, points.vertex_ids) @ world_from_model[:3, :3].T + world_from_model[:3, 3]
+        for c in np.unique(points.camera_ids):
+            sel = points.camera_ids == c
+            uv[sel] = cameras[c].project(pts[sel])
+    corr, rows = contour_matches(points, uv, borders, config)
+    err = uv[rows] - corr.targets_px
+    if corr.normals_px is not None:
+        norms = np.abs(np.sum(corr.normals_px * err, axis=1))
+    else:
+        norms = np.linalg.norm(err, axis=1)
+    # A point at or behind its camera (NaN) has no residual in the kernel either: any finite weight.
+    return corr, np.where(np.isfinite(norms), norms, 0.0)
+
+
 def solve_frame(
     model,
     cameras: Sequence,
@@ -192,7 +226,10 @@ def solve_frame(
     for rounds in range(1, config.outer_iterations + 1):
         views = render_views(model, theta, world_from_model, cameras, scale=config.raster_scale,
                              mesh=mesh, floor=floor)
-        sil = silhouette_correspondences(views, borders, config.silhouette)
+        if config.dynamic_matches:
+            points = contour_points(views, borders, config.silhouette)
+        else:
+            sil = silhouette_correspondences(views, borders, config.silhouette)
         flow_norms = None
         if rounds == 2 and len(flow) > 0:
             norms = _residual_norms(model, theta, world_from_model, proj, flow)
@@ -201,18 +238,28 @@ def solve_frame(
             flow, flow_norms = flow.subset(keep), norms[keep]
         flow_w = weighted_correspondences(model, theta, world_from_model, proj, flow, config.flow_weight, config,
                                           flow_norms)
+
+        def silhouette_at(x, sil=None):
+            """The weighted silhouette correspondences at pose x: re-matched (dynamic), or `sil`'s."""
+            if config.dynamic_matches:
+                corr, norms = _dynamic_silhouette(model, x, world_from_model, cameras, points, borders,
+                                                  config.silhouette)
+                return weighted_correspondences(model, x, world_from_model, proj, corr, config.silhouette_weight,
+                                                config, norms)
+            return weighted_correspondences(model, x, world_from_model, proj, sil, config.silhouette_weight, config)
+
         change = 0.0
         for sub in range(1 + config.rematches):
             if sub > 0:
                 sil = silhouette_correspondences(_reprojected(model, theta, world_from_model, cameras, views),
                                                  borders, config.silhouette)
-            sil_w = weighted_correspondences(model, theta, world_from_model, proj, sil, config.silhouette_weight,
-                                             config)
+            sil_w = None if config.dynamic_matches else silhouette_at(theta, sil)
 
             def fun(x, with_jacobian, flow_w=flow_w, sil_w=sil_w):
                 blocks = [
                     projection_residuals(model, x, world_from_model, proj, flow_w, with_jacobian),
-                    projection_residuals(model, x, world_from_model, proj, sil_w, with_jacobian),
+                    projection_residuals(model, x, world_from_model, proj,
+                                         silhouette_at(x) if sil_w is None else sil_w, with_jacobian),
                     prior_residuals(x, ref, sigma, with_jacobian),
                 ]
                 return stack(blocks, len(x), with_jacobian)
@@ -225,6 +272,8 @@ def solve_frame(
             cost = result.cost
         if change < config.outer_tol:
             break
+    if config.dynamic_matches and rounds:
+        sil = _dynamic_silhouette(model, theta, world_from_model, cameras, points, borders, config.silhouette)[0]
     return FrameSolution(
         theta=theta,
         cost=cost,

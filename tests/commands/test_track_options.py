@@ -28,5 +28,10 @@ def test_fit_shape_and_wide_recovery():
 
 def test_rematches():
     assert _config().solver.rematches == TrackConfig().solver.rematches == 0
-    assert _config("--rematches", "1", "--rounds", "4").solver.rematches == 1
-    assert _config("--rematches", "1", "--rounds", "4").solver.outer_iterations == 4
+    cfg = _config("--static-matches", "--rematches", "1", "--rounds", "4")
+    assert cfg.solver.rematches == 1 and cfg.solver.outer_iterations == 4
+
+
+def test_static_matches():
+    assert _config().solver.dynamic_matches and TrackConfig().solver.dynamic_matches
+    assert not _config("--static-matches").solver.dynamic_matches
