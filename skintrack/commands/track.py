@@ -70,7 +70,7 @@ def add_tracking_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--static-matches", action="store_true",
                    help="hold each round's silhouette matches through its LM (as the paper) instead of matching "
                         "the round's model contour again at every pose the LM tries (the default, which gets as "
-                        "close in fewer rounds)")
+                        "close in fewer rounds); with --rounds 5 it is the tracker before the change")
     g.add_argument("--rematches", type=int, default=d_solver.rematches, metavar="N",
                    help="with --static-matches: after each round's LM, N more matchings of the same model "
                         "contour, re-projected at the new pose, each followed by LM (no new render); default "
