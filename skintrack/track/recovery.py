@@ -141,7 +141,10 @@ class RecoveryConfig:
     #: hand stand 5.5 / 3.87 against 4.4 / 3.52, the dance whirl 28.1 / 11.00 against 27.6 / 10.97, and
     #: each search about twice as long (all default runs 1.51 against 2.50 frames/s end to end): so not the
     #: default. Directions with one pass: cartwheels 44.2 mm (19 lost). A slow-drift detector (PDE 2.5 x
-    #: the run's lower quartile) on top made the hand stand worse (21.4 mm), so it is not kept.
+    #: the run's lower quartile) on top made the hand stand worse (21.4 mm), so it is not kept. Nor are
+    #: elbows and knees tried at 3 angles inside their limits, for the hand stand's fast kicks (ankle 370
+    #: mm in a frame): hand stand 3.24 % / 3.7 mm with 12 frames re-searched against 3.14 / 3.4 with 6,
+    #: cartwheels and ground motion unchanged (with dynamic matches, 3 rounds).
     passes: int = 1
     #: Turns of the whole body about world up tried (degrees).
     heading_offsets_deg: tuple[float, ...] = (-30.0, 30.0)
