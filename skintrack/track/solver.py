@@ -1,10 +1,12 @@
 """One frame's pose estimate: alternate correspondences and bounded LM (ICP-style outer loop).
 
-At each outer iteration the model is rendered at the current pose, silhouette correspondences are
-recomputed, cue weights, per-camera balance and robust IRLS weights are applied, and a few LM steps
-run on the stacked residuals (flow, silhouette, temporal prior) with the correspondences held fixed.
-Flow correspondences are fixed for the frame (they are attached at theta(t-1)); those whose residual
-stays far above the rest after the first round are pruned as outliers.
+At each outer iteration (round) the model is rendered at the current pose and its contour vertices
+taken; a few LM steps run on the stacked residuals (flow, silhouette, temporal prior) with cue
+weights, per-camera balance and robust IRLS weights. By default the contour vertices are matched to
+the observed borders again at every pose the LM evaluates (`SolverConfig.dynamic_matches`); with it
+off, each round's matches are held through its LM (the paper's scheme). Flow correspondences are
+fixed for the frame (they are attached at theta(t-1)); those whose residual stays far above the rest
+after the first round are pruned as outliers.
 """
 
 from __future__ import annotations
