@@ -112,7 +112,8 @@ class FrameSolution:
     Attributes:
         theta: (D,) float64 estimated pose.
         cost: final weighted cost; iterations: LM iterations over all rounds; rounds: outer rounds.
-        n_flow: (C,) int flow correspondences used per camera; n_silhouette: (C,) int in the last round.
+        n_flow: (C,) int flow correspondences used per camera; n_silhouette: (C,) int silhouette
+            correspondences per camera in the last round (with dynamic matches: at the final pose).
     """
 
     theta: np.ndarray
