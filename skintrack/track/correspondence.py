@@ -93,18 +93,3 @@ class Correspondences:
     def empty(point_to_line: bool = False) -> "Correspondences":
         return Correspondences(np.zeros((0, 3), np.int64), np.zeros((0, 3)), np.zeros(0, np.int64),
                                np.zeros((0, 2)), np.zeros(0), np.zeros((0, 2)) if point_to_line else None)
-
-    @staticmethod
-    def concatenate(parts: "list[Correspondences]") -> "Correspondences":
-        """The correspondences of `parts` in order (all point-to-line or all point-to-point)."""
-        if not parts:
-            raise ValueError("nothing to concatenate")
-        lines = {p.normals_px is not None for p in parts}
-        if len(lines) != 1:
-            raise ValueError("cannot mix point-to-line and point-to-point correspondences")
-        return Correspondences(
-            np.concatenate([p.vertex_ids for p in parts]), np.concatenate([p.bary for p in parts]),
-            np.concatenate([p.camera_ids for p in parts]), np.concatenate([p.targets_px for p in parts]),
-            np.concatenate([p.weights for p in parts]),
-            np.concatenate([p.normals_px for p in parts]) if lines == {True} else None,
-        )

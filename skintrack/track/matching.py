@@ -164,9 +164,6 @@ class ContourPoints:
     def __len__(self) -> int:
         return int(self.vertex_ids.shape[0])
 
-    def subset(self, keep: np.ndarray) -> "ContourPoints":
-        return ContourPoints(self.vertex_ids[keep], self.camera_ids[keep], self.normals_px[keep])
-
 
 def contour_points(views: Sequence[ModelView], borders: Sequence,
                    config: SilhouetteMatchConfig = SilhouetteMatchConfig()) -> ContourPoints:
@@ -276,8 +273,8 @@ def silhouette_correspondences(
     borders: Sequence,
     config: SilhouetteMatchConfig = SilhouetteMatchConfig(),
 ) -> Correspondences:
-    """Match model contour vertices to the observed silhouette borders, per camera (and, with
-    `symmetric`, the reverse: `reverse_correspondences`).
+    """Match model contour vertices to the observed silhouette borders at the views' projections
+    (`contour_points`, then `contour_matches`).
 
     Args:
         views: one `ModelView` per camera at the current pose.

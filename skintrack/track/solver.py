@@ -11,7 +11,6 @@ after the first round are pruned as outliers.
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass, field
 from typing import Sequence
 
@@ -25,11 +24,10 @@ from skintrack.track.matching import (
     SilhouetteMatchConfig,
     contour_matches,
     contour_points,
-    silhouette_correspondences,
 )
 from skintrack.track.residuals import prior_residuals, projection_residuals, robust_sqrt_weights, stack
 from skintrack.track.surface_projection import CameraArrays
-from skintrack.track.views import ModelView, RenderMesh, project_vertices, render_views
+from skintrack.track.views import RenderMesh, render_views
 
 
 @dataclass(frozen=True)
@@ -154,22 +152,7 @@ def weighted_correspondences(model, theta, world_from_model, cameras, corr, cue_
     return corr.with_weights(w)
 
 
-def _reprojected(model, theta, world_from_model, cameras, views):
-    """The views with their contour vertices re-projected at theta (the raster and normals kept)."""
-    out = []
-    for cam, view in zip(cameras, views):
-        ids = view.contour.ids
-        if len(ids) == 0:
-            out.append(view)
-            continue
-        pts = model.vertices(theta, ids) @ world_from_model[:3, :3].T + world_from_model[:3, 3]
-        verts_px = view.verts_px.copy()
-        verts_px[ids] = project_vertices(pts, cam)
-        out.append(dataclasses.replace(view, verts_px=verts_px))
-    return out
-
-
-def _dynamic_silhouette(model, theta, world_from_model, cameras, points: ContourPoints, borders,
+def _matched_at(model, theta, world_from_model, cameras, points: ContourPoints, borders,
                         config: SilhouetteMatchConfig) -> tuple[Correspondences, np.ndarray]:
     """The silhouette correspondences of `points` projected at theta (`contour_matches`), and (N,)
     float64 their unweighted residual norms, pixels."""
@@ -229,10 +212,7 @@ def solve_frame(
     for rounds in range(1, config.outer_iterations + 1):
         views = render_views(model, theta, world_from_model, cameras, scale=config.raster_scale,
                              mesh=mesh, floor=floor)
-        if config.dynamic_matches:
-            points = contour_points(views, borders, config.silhouette)
-        else:
-            sil = silhouette_correspondences(views, borders, config.silhouette)
+        points = contour_points(views, borders, config.silhouette)
         flow_norms = None
         if rounds == 2 and len(flow) > 0:
             norms = _residual_norms(model, theta, world_from_model, proj, flow)
@@ -242,27 +222,24 @@ def solve_frame(
         flow_w = weighted_correspondences(model, theta, world_from_model, proj, flow, config.flow_weight, config,
                                           flow_norms)
 
-        def silhouette_at(x, sil=None):
-            """The weighted silhouette correspondences at pose x: re-matched (dynamic), or `sil`'s."""
-            if config.dynamic_matches:
-                corr, norms = _dynamic_silhouette(model, x, world_from_model, cameras, points, borders,
-                                                  config.silhouette)
-                return weighted_correspondences(model, x, world_from_model, proj, corr, config.silhouette_weight,
-                                                config, norms)
-            return weighted_correspondences(model, x, world_from_model, proj, sil, config.silhouette_weight, config)
+        def silhouette_at(x):
+            """The silhouette correspondences of the round's contour at pose x, and them weighted."""
+            corr, norms = _matched_at(model, x, world_from_model, cameras, points, borders, config.silhouette)
+            return corr, weighted_correspondences(model, x, world_from_model, proj, corr, config.silhouette_weight,
+                                                  config, norms)
 
         change = 0.0
-        for sub in range(1 + config.rematches):
-            if sub > 0:
-                sil = silhouette_correspondences(_reprojected(model, theta, world_from_model, cameras, views),
-                                                 borders, config.silhouette)
-            sil_w = None if config.dynamic_matches else silhouette_at(theta, sil)
+        for _ in range(1 + config.rematches):
+            # Held matches are made at the round's pose, then (re-matching steps) at each LM's result.
+            held = None if config.dynamic_matches else silhouette_at(theta)
+            if held is not None:
+                sil = held[0]
 
-            def fun(x, with_jacobian, flow_w=flow_w, sil_w=sil_w):
+            def fun(x, with_jacobian, flow_w=flow_w, held=held):
                 blocks = [
                     projection_residuals(model, x, world_from_model, proj, flow_w, with_jacobian),
                     projection_residuals(model, x, world_from_model, proj,
-                                         silhouette_at(x) if sil_w is None else sil_w, with_jacobian),
+                                         (silhouette_at(x) if held is None else held)[1], with_jacobian),
                     prior_residuals(x, ref, sigma, with_jacobian),
                 ]
                 return stack(blocks, len(x), with_jacobian)
@@ -276,7 +253,7 @@ def solve_frame(
         if change < config.outer_tol:
             break
     if config.dynamic_matches and rounds:
-        sil = _dynamic_silhouette(model, theta, world_from_model, cameras, points, borders, config.silhouette)[0]
+        sil = _matched_at(model, theta, world_from_model, cameras, points, borders, config.silhouette)[0]
     return FrameSolution(
         theta=theta,
         cost=cost,
