@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from skintrack.geometry import so3
-from skintrack.model import skinning
+from skintrack.model import kinematics, skinning
 from skintrack.model.reduce import reduce_rig
 from skintrack.model.rig import Rig
 from skintrack.model.spec import DofSpec
@@ -281,16 +281,7 @@ class BodyModel:
         trans = (theta @ c.trans_map).reshape(omega.shape)
         R_local = c.parent_from_bone_rest[:, :3, :3] @ so3.exp(omega)  # (..., B, 3, 3)
         t_local = trans + c.parent_from_bone_rest[:, :3, 3]
-        out = np.zeros(theta.shape[:-1] + (self.n_bones, 4, 4))
-        out[..., 3, 3] = 1.0
-        for b, p in enumerate(self.rig.parents):
-            if p < 0:
-                out[..., b, :3, :3] = R_local[..., b, :, :]
-                out[..., b, :3, 3] = t_local[..., b, :]
-            else:
-                Rp = out[..., p, :3, :3]
-                out[..., b, :3, :3] = Rp @ R_local[..., b, :, :]
-                out[..., b, :3, 3] = np.einsum("...ij,...j->...i", Rp, t_local[..., b, :]) + out[..., p, :3, 3]
+        out = kinematics.compose_chains(R_local, np.broadcast_to(t_local, R_local.shape[:-1]), self.rig.parents)
         return out, omega
 
     def _skin_from_rest(self, model_from_bone: np.ndarray) -> np.ndarray:
