@@ -183,20 +183,35 @@ def contour_points(views: Sequence[ModelView], borders: Sequence,
 
 
 @numba.njit(cache=True, nogil=True)
-def _camera_matches_kernel(uv, model_normals, index_map, origin_u, origin_v, border_points, border_normals, sub,
-                           cos_max, max_distance, forward_index, forward_ok, reverse_row, reverse_ok):
-    """One camera's matches. Forward: each contour point (uv (N, 2), its model normal) to the border
-    pixel the border map gives as nearest, kept if within `max_distance` with agreeing normals.
-    Reverse: each border pixel of `sub` to the nearest finite contour point (brute force: a few
-    hundred points), kept on the same conditions."""
-    n = uv.shape[0]
-    distance = np.full(n, np.inf)
-    nearest_kernel(uv, index_map, border_points, origin_u, origin_v, forward_index, distance)
+def _camera_matches_kernel(uv_all, normals_all, sel, index_map, origin_u, origin_v, border_points, border_normals,
+                           sub, cos_max, max_distance, offset, rows_f, targets_f, normals_f, n_f,
+                           rows_r, targets_r, normals_r, n_r):
+    """One camera's matches, appended to the forward outputs from n_f and to the reverse ones from n_r;
+    returns the new (n_f, n_r). The camera's contour points are sel (N,) (rows of uv_all (P, 2) and
+    normals_all (P, 2)). Forward: each of them to the border pixel the border map gives as nearest,
+    kept if within `max_distance` with agreeing normals. Reverse: each border pixel of `sub` to the
+    nearest finite contour point (brute force: a few hundred points), kept on the same conditions.
+    A match's row is its contour point; its target the border pixel moved `offset` along its normal."""
+    n = sel.shape[0]
+    uv = np.empty((n, 2))
     for i in range(n):
-        k = forward_index[i]
-        forward_ok[i] = (k >= 0 and distance[i] <= max_distance
-                         and model_normals[i, 0] * border_normals[k, 0] + model_normals[i, 1] * border_normals[k, 1]
-                         >= cos_max)
+        uv[i, 0] = uv_all[sel[i], 0]
+        uv[i, 1] = uv_all[sel[i], 1]
+    index = np.full(n, -1, np.int64)
+    distance = np.full(n, np.inf)
+    nearest_kernel(uv, index_map, border_points, origin_u, origin_v, index, distance)
+    for i in range(n):
+        k = index[i]
+        if k < 0 or not distance[i] <= max_distance:
+            continue
+        mi = sel[i]
+        if normals_all[mi, 0] * border_normals[k, 0] + normals_all[mi, 1] * border_normals[k, 1] < cos_max:
+            continue
+        rows_f[n_f] = mi
+        for a in range(2):
+            normals_f[n_f, a] = border_normals[k, a]
+            targets_f[n_f, a] = border_points[k, a] + offset * border_normals[k, a]
+        n_f += 1
     for q in range(sub.shape[0]):
         p = sub[q]
         best, best_d2 = -1, np.inf
@@ -204,10 +219,17 @@ def _camera_matches_kernel(uv, model_normals, index_map, origin_u, origin_v, bor
             d2 = (uv[i, 0] - border_points[p, 0]) ** 2 + (uv[i, 1] - border_points[p, 1]) ** 2
             if d2 < best_d2:  # False for a non-finite uv
                 best, best_d2 = i, d2
-        reverse_row[q] = best
-        reverse_ok[q] = (best >= 0 and np.sqrt(best_d2) <= max_distance
-                         and border_normals[p, 0] * model_normals[best, 0]
-                         + border_normals[p, 1] * model_normals[best, 1] >= cos_max)
+        if best < 0 or not np.sqrt(best_d2) <= max_distance:
+            continue
+        mi = sel[best]
+        if border_normals[p, 0] * normals_all[mi, 0] + border_normals[p, 1] * normals_all[mi, 1] < cos_max:
+            continue
+        rows_r[n_r] = mi
+        for a in range(2):
+            normals_r[n_r, a] = border_normals[p, a]
+            targets_r[n_r, a] = border_points[p, a] + offset * border_normals[p, a]
+        n_r += 1
+    return n_f, n_r
 
 
 def contour_uv(points: ContourPoints, views: Sequence[ModelView]) -> np.ndarray:
@@ -234,37 +256,32 @@ def contour_matches(points: ContourPoints, uv: np.ndarray, borders: Sequence,
         point of each (index into `points`).
     """
     cos_max = float(np.cos(np.deg2rad(config.max_normal_angle_deg)))
-    rows_f, rows_r, tgt_f, tgt_r, nrm_f, nrm_r = [], [], [], [], [], []
-    for c in np.unique(points.camera_ids):
-        border = borders[c]
-        if border is None or len(border.points) == 0:
-            continue
-        sel = np.flatnonzero(points.camera_ids == c)
-        n_border = len(border.points)
+    n = len(points)
+    uv = np.ascontiguousarray(uv, dtype=np.float64)
+    normals = np.ascontiguousarray(points.normals_px, dtype=np.float64)
+    cams = [c for c in np.unique(points.camera_ids) if borders[c] is not None and len(borders[c].points)]
+    subs = {}
+    for c in cams:
+        n_border = len(borders[c].points)
         step = max(1, n_border // config.max_reverse_per_camera)
-        sub = np.arange(0, n_border, step) if config.symmetric else np.zeros(0, np.int64)
-        f_index = np.full(len(sel), -1, np.int64)
-        f_ok = np.zeros(len(sel), bool)
-        r_row = np.full(len(sub), -1, np.int64)
-        r_ok = np.zeros(len(sub), bool)
-        _camera_matches_kernel(np.ascontiguousarray(uv[sel]), np.ascontiguousarray(points.normals_px[sel]),
-                               border.index_map, float(border.origin[0]), float(border.origin[1]), border.points,
-                               border.normals, sub, cos_max, float(config.max_distance_px), f_index, f_ok, r_row,
-                               r_ok)
-        k = f_index[f_ok]
-        rows_f.append(sel[f_ok])
-        nrm_f.append(border.normals[k])
-        tgt_f.append(border.points[k] + config.border_offset_px * border.normals[k])
-        p = sub[r_ok]
-        rows_r.append(sel[r_row[r_ok]])
-        nrm_r.append(border.normals[p])
-        tgt_r.append(border.points[p] + config.border_offset_px * border.normals[p])
-    if not rows_f:
+        subs[c] = np.arange(0, n_border, step) if config.symmetric else np.zeros(0, np.int64)
+    n_rev = sum(len(v) for v in subs.values())
+    rows_f, targets_f, normals_f = np.empty(n, np.int64), np.empty((n, 2)), np.empty((n, 2))
+    rows_r, targets_r, normals_r = np.empty(n_rev, np.int64), np.empty((n_rev, 2)), np.empty((n_rev, 2))
+    n_f = n_r = 0
+    for c in cams:
+        border = borders[c]
+        n_f, n_r = _camera_matches_kernel(
+            uv, normals, np.flatnonzero(points.camera_ids == c), border.index_map, float(border.origin[0]),
+            float(border.origin[1]), border.points, border.normals, subs[c], cos_max,
+            float(config.max_distance_px), float(config.border_offset_px), rows_f, targets_f, normals_f, n_f,
+            rows_r, targets_r, normals_r, n_r)
+    if not cams:
         return Correspondences.empty(config.point_to_line), np.zeros(0, np.int64)
-    rows = np.concatenate(rows_f + rows_r).astype(np.int64)
+    rows = np.concatenate([rows_f[:n_f], rows_r[:n_r]])
     return Correspondences.at_vertices(
-        points.vertex_ids[rows], points.camera_ids[rows], np.concatenate(tgt_f + tgt_r),
-        normals_px=np.concatenate(nrm_f + nrm_r) if config.point_to_line else None,
+        points.vertex_ids[rows], points.camera_ids[rows], np.concatenate([targets_f[:n_f], targets_r[:n_r]]),
+        normals_px=np.concatenate([normals_f[:n_f], normals_r[:n_r]]) if config.point_to_line else None,
     ), rows
 
 

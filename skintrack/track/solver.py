@@ -26,7 +26,7 @@ from skintrack.track.matching import (
     contour_points,
 )
 from skintrack.track.residuals import prior_residuals, projection_residuals, robust_sqrt_weights, stack
-from skintrack.track.surface_projection import CameraArrays
+from skintrack.track.surface_projection import CameraArrays, combined_rows, vertex_pixels
 from skintrack.track.views import RenderMesh, render_views
 
 
@@ -138,38 +138,76 @@ def _residual_norms(model, theta, world_from_model, cameras, corr: Correspondenc
     return np.linalg.norm(r.reshape(len(corr), -1), axis=1)
 
 
+def correspondence_weights(camera_ids: np.ndarray, norms: np.ndarray, cue_weight: float, n_cameras: int,
+                           config: SolverConfig) -> np.ndarray:
+    """(N,) float64 cue, camera-balance and robust weights of correspondences in cameras camera_ids (N,)
+    int64 whose unweighted residual norms are `norms` (N,) float64, pixels."""
+    w = np.full(len(camera_ids), np.sqrt(cue_weight))
+    if config.balance_cameras:
+        w *= _camera_balance(camera_ids, n_cameras)
+    return w * robust_sqrt_weights(norms, config.robust_loss, config.robust_scale_px)
+
+
 def weighted_correspondences(model, theta, world_from_model, cameras, corr, cue_weight, config: SolverConfig,
               norms: np.ndarray | None = None):
     """`corr` with cue, camera-balance and robust weights; `norms` (N,): its residual norms if known."""
     if len(corr) == 0:
         return corr
-    w = np.full(len(corr), np.sqrt(cue_weight))
-    if config.balance_cameras:
-        w *= _camera_balance(corr.camera_ids, len(cameras))
     if norms is None:
         norms = _residual_norms(model, theta, world_from_model, cameras, corr)
-    w *= robust_sqrt_weights(norms, config.robust_loss, config.robust_scale_px)
-    return corr.with_weights(w)
+    return corr.with_weights(correspondence_weights(corr.camera_ids, norms, cue_weight, len(cameras), config))
 
 
-def _matched_at(model, theta, world_from_model, cameras, points: ContourPoints, borders,
-                        config: SilhouetteMatchConfig) -> tuple[Correspondences, np.ndarray]:
-    """The silhouette correspondences of `points` projected at theta (`contour_matches`), and (N,)
-    float64 their unweighted residual norms, pixels."""
-    uv = np.full((len(points), 2), np.nan)
-    if len(points):
-        pts = model.vertices(theta, points.vertex_ids) @ world_from_model[:3, :3].T + world_from_model[:3, 3]
-        for c in np.unique(points.camera_ids):
-            sel = points.camera_ids == c
-            uv[sel] = cameras[c].project(pts[sel])
+@dataclass(frozen=True, eq=False)
+class _Matched:
+    """A round's contour points matched at one pose (`_matched_at`).
+
+    Attributes:
+        corr: the silhouette correspondences (unit weights); rows: (M,) int64 their contour point.
+        norms: (M,) float64 unweighted residual norms, pixels (0 for a point at or behind its camera).
+        err: (M, 2) float64 projection minus target, pixels (0 where not finite).
+        jac_uv: (N, 2, D) float64 d (u, v) / d theta of every contour point, or None.
+    """
+
+    corr: Correspondences
+    rows: np.ndarray
+    norms: np.ndarray
+    err: np.ndarray
+    jac_uv: np.ndarray | None
+
+    def residuals(self, weights: np.ndarray, with_jacobian: bool) -> tuple[np.ndarray, np.ndarray | None]:
+        """Residual block (r, J) of the matches with per-match `weights` (M,): point-to-line along the
+        observed normal (1 residual each) when the correspondences have normals, else point-to-point."""
+        n = self.corr.normals_px
+        if n is not None:
+            r = weights * np.sum(n * self.err, axis=1)
+            if not with_jacobian:
+                return r, None
+            return r, combined_rows(self.jac_uv, self.rows, weights[:, None] * n)
+        r = (weights[:, None] * self.err).reshape(-1)
+        if not with_jacobian:
+            return r, None
+        return r, (weights[:, None, None] * self.jac_uv[self.rows]).reshape(len(r), -1)
+
+
+def _matched_at(model, theta, proj: CameraArrays, points: ContourPoints, borders, config: SilhouetteMatchConfig,
+                with_jacobian: bool = False) -> _Matched:
+    """The silhouette correspondences of `points` projected at theta (`contour_matches`), with what
+    their residual block needs (the contour points' pixels and Jacobian in one kernel)."""
+    d = len(theta)
+    if not len(points):
+        corr, rows = contour_matches(points, np.zeros((0, 2)), borders, config)
+        return _Matched(corr, rows, np.zeros(0), np.zeros((0, 2)), np.zeros((0, 2, d)) if with_jacobian else None)
+    uv, jac_uv = vertex_pixels(model.skin_state(theta), proj, points.vertex_ids, points.camera_ids, with_jacobian)
     corr, rows = contour_matches(points, uv, borders, config)
     err = uv[rows] - corr.targets_px
+    # A point at or behind its camera (NaN) has no residual and no gradient.
+    err = np.where(np.isfinite(err), err, 0.0)
     if corr.normals_px is not None:
         norms = np.abs(np.sum(corr.normals_px * err, axis=1))
     else:
         norms = np.linalg.norm(err, axis=1)
-    # A point at or behind its camera (NaN) has no residual in the kernel either: any finite weight.
-    return corr, np.where(np.isfinite(norms), norms, 0.0)
+    return _Matched(corr, rows, norms, err, jac_uv)
 
 
 def solve_frame(
@@ -222,24 +260,28 @@ def solve_frame(
         flow_w = weighted_correspondences(model, theta, world_from_model, proj, flow, config.flow_weight, config,
                                           flow_norms)
 
-        def silhouette_at(x):
-            """The silhouette correspondences of the round's contour at pose x, and them weighted."""
-            corr, norms = _matched_at(model, x, world_from_model, cameras, points, borders, config.silhouette)
-            return corr, weighted_correspondences(model, x, world_from_model, proj, corr, config.silhouette_weight,
-                                                  config, norms)
+        def matched_weights(m: _Matched) -> np.ndarray:
+            """(M,) cue, camera-balance and robust weights of matches `m`."""
+            return correspondence_weights(m.corr.camera_ids, m.norms, config.silhouette_weight, n_cam, config)
 
         change = 0.0
         for _ in range(1 + config.rematches):
             # Held matches are made at the round's pose, then (re-matching steps) at each LM's result.
-            held = None if config.dynamic_matches else silhouette_at(theta)
-            if held is not None:
-                sil = held[0]
+            held = None
+            if not config.dynamic_matches:
+                m = _matched_at(model, theta, proj, points, borders, config.silhouette)
+                sil = m.corr
+                held = m.corr.with_weights(matched_weights(m))
 
             def fun(x, with_jacobian, flow_w=flow_w, held=held):
+                if held is None:
+                    m = _matched_at(model, x, proj, points, borders, config.silhouette, with_jacobian)
+                    silhouette = m.residuals(matched_weights(m), with_jacobian)
+                else:
+                    silhouette = projection_residuals(model, x, world_from_model, proj, held, with_jacobian)
                 blocks = [
                     projection_residuals(model, x, world_from_model, proj, flow_w, with_jacobian),
-                    projection_residuals(model, x, world_from_model, proj,
-                                         (silhouette_at(x) if held is None else held)[1], with_jacobian),
+                    silhouette,
                     prior_residuals(x, ref, sigma, with_jacobian),
                 ]
                 return stack(blocks, len(x), with_jacobian)
@@ -253,7 +295,7 @@ def solve_frame(
         if change < config.outer_tol:
             break
     if config.dynamic_matches and rounds:
-        sil = _matched_at(model, theta, world_from_model, cameras, points, borders, config.silhouette)[0]
+        sil = _matched_at(model, theta, proj, points, borders, config.silhouette).corr
     return FrameSolution(
         theta=theta,
         cost=cost,

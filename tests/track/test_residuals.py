@@ -102,3 +102,50 @@ def test_points_behind_a_camera_give_no_residual(builtin_model, cameras, world_f
     corr = Correspondences(corr.vertex_ids, corr.bary, np.zeros(len(corr), np.int64), corr.targets_px, corr.weights)
     r, J = projection_residuals(m, theta, W, cameras, corr)
     assert np.all(r == 0.0) and np.all(J == 0.0)
+
+
+@pytest.mark.parametrize("where", ["random", "zero", "near_pi"])
+def test_vertex_pixels_are_the_cameras_projections_with_their_jacobian(builtin_model, cameras, world_from_model,
+                                                                       rng, where):
+    """vertex_pixels (numba) = Camera.project of the posed vertices, and its Jacobian matches central
+    finite differences (distorted cameras), at a random pose, the rest pose and near the pi shell."""
+    from skintrack.track.surface_projection import CameraArrays, vertex_pixels
+
+    m = builtin_model
+    cams = _distorted(cameras)
+    theta = np.zeros(m.n_dofs)
+    if where == "random":
+        theta = m.clip(rng.normal(0, 0.3, m.n_dofs) * is_rotation_dof(m))
+    elif where == "near_pi":
+        theta[m.dof_names.index("root.ry")] = np.pi - 1e-3
+    ids = rng.integers(0, m.n_vertices, 150)
+    cam_ids = rng.integers(0, len(cams), 150)
+    proj = CameraArrays.of(cams, world_from_model)
+    uv, J = vertex_pixels(m.skin_state(theta), proj, ids, cam_ids)
+    pts = m.vertices(theta, ids) @ world_from_model[:3, :3].T + world_from_model[:3, 3]
+    want = np.array([cams[c].project(p[None])[0] for p, c in zip(pts, cam_ids)])
+    assert np.allclose(uv, want, rtol=0, atol=1e-9)
+    assert J.shape == (150, 2, m.n_dofs)
+    num = _fd(lambda x: vertex_pixels(m.skin_state(x), proj, ids, cam_ids, False)[0].reshape(-1), theta)
+    assert relative_error(J.reshape(-1, m.n_dofs), num) < JACOBIAN_RTOL
+
+
+def test_vertex_pixels_behind_a_camera_are_nan(builtin_model, cameras, world_from_model):
+    from skintrack.track.surface_projection import CameraArrays, vertex_pixels
+
+    m = builtin_model
+    W = world_from_model.copy()
+    W[:3, 3] = cameras[0].center_world - 1.0 * cameras[0].R[2]
+    ids = np.arange(10)
+    uv, J = vertex_pixels(m.skin_state(np.zeros(m.n_dofs)), CameraArrays.of(cameras, W), ids, np.zeros(10, np.int64))
+    assert np.all(np.isnan(uv)) and np.all(J == 0.0)
+
+
+def test_combined_rows(rng):
+    from skintrack.track.surface_projection import combined_rows
+
+    jac = rng.normal(size=(30, 2, 7))
+    rows = rng.integers(0, 30, 50)
+    coef = rng.normal(size=(50, 2))
+    want = coef[:, :1] * jac[rows, 0] + coef[:, 1:] * jac[rows, 1]
+    assert np.allclose(combined_rows(jac, rows, coef), want, rtol=0, atol=1e-14)

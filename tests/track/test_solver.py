@@ -64,3 +64,28 @@ def test_dynamic_matches_get_closer_in_the_same_rounds(builtin_model, world_from
     pde_dyn, err_dyn = solved(dynamic_matches=True)
     assert pde_dyn < 0.8 * pde_static and err_dyn < 0.8 * err_static, (pde_static, pde_dyn, err_static, err_dyn)
     assert pde_dyn <= 1.1 * pde_rematch and err_dyn <= 1.1 * err_rematch, (pde_rematch, pde_dyn, err_rematch, err_dyn)
+
+
+@pytest.mark.parametrize("point_to_line", [True, False])
+def test_matched_block_is_the_kernel_residual_of_its_matches(builtin_model, world_from_model, cameras,
+                                                             offset_problem, point_to_line):
+    """The dynamic matches' residual block (their contour points' pixels and Jacobian from one kernel,
+    then the matches' rows) equals the reprojection kernel's on the same weighted correspondences."""
+    from skintrack.track.matching import SilhouetteMatchConfig, contour_points
+    from skintrack.track.residuals import projection_residuals
+    from skintrack.track.solver import _matched_at, correspondence_weights
+    from skintrack.track.surface_projection import CameraArrays
+
+    m = builtin_model
+    _, _, borders, start = offset_problem
+    cfg = SilhouetteMatchConfig(point_to_line=point_to_line)
+    points = contour_points(render_views(m, start, world_from_model, cameras, scale=0.5), borders, cfg)
+    proj = CameraArrays.of(cameras, world_from_model)
+    matched = _matched_at(m, start, proj, points, borders, cfg, with_jacobian=True)
+    assert len(matched.corr) > 200
+    w = correspondence_weights(matched.corr.camera_ids, matched.norms, 1.0, len(cameras), SolverConfig())
+    r, J = matched.residuals(w, True)
+    r_ref, J_ref = projection_residuals(m, start, world_from_model, proj, matched.corr.with_weights(w))
+    assert np.allclose(r, r_ref, rtol=0, atol=1e-9)
+    assert np.allclose(J, J_ref, rtol=1e-10, atol=1e-9)
+    assert np.allclose(matched.residuals(w, False)[0], r)
