@@ -89,9 +89,10 @@ def flow_correspondences(
         start = np.asarray(tr[0], dtype=np.float64)
         end = np.asarray(tr[1], dtype=np.float64)
         rpx = to_raster_px(start, view.scale)
+        # The view's raster is a window of the image; outside it the model covers nothing.
         h, w = view.raster.tri_id.shape
-        col = np.rint(rpx[:, 0]).astype(np.int64)
-        row = np.rint(rpx[:, 1]).astype(np.int64)
+        col = np.rint(rpx[:, 0]).astype(np.int64) - view.origin[0]
+        row = np.rint(rpx[:, 1]).astype(np.int64) - view.origin[1]
         inside = (col >= 0) & (col < w) & (row >= 0) & (row < h)
         interior = _interior_mask(view.raster.tri_id, config.edge_margin_px)
         ok = np.zeros(len(start), bool)

@@ -85,6 +85,12 @@ class RenderMesh:
         return len(self.vertex_ids) == self.n_model_vertices
 
 
+#: Background pixels kept around the model's box in a view's raster: more than the visibility and
+#: outline tests look around a vertex (`visible_vertices` 1 px, `contour_vertices` 1.5 px and a 3 px
+#: disc), so a windowed raster gives them the same answers as a whole-image one.
+WINDOW_MARGIN_PX = 4
+
+
 @dataclass(frozen=True, eq=False)
 class ModelView:
     """The posed model in one camera.
@@ -92,12 +98,16 @@ class ModelView:
     Attributes:
         verts_px: (V, 3) float64 [u, v, z_cam] of every model vertex, full-resolution pixels and
             metres (NaN for vertices the rendered mesh does not use).
-        raster: depth and triangle-id buffers at `scale` x the image size (no barycentrics).
+        raster: depth and triangle-id buffers (no barycentrics) of a window of the raster image at
+            `scale` x the image size: the model's box and `WINDOW_MARGIN_PX` around it, inside the image.
+            Raster pixel (x, y) of the whole image is raster pixel (x - origin[0], y - origin[1]).
         scale: raster resolution relative to the image (1.0 = full).
         visible: (V,) bool, vertex of the rendered mesh, not occluded and inside the image.
         contour: visible vertices (model ids) on the outline of the model's silhouette, with 2D
             outward normals.
         triangles: (T, 3) int64 model vertex ids of the rendered triangles (raster.tri_id's rows).
+        origin: (x0, y0) int, the window's corner in the whole raster image.
+        image_size: (w, h) int, the whole raster image (the camera's size times `scale`).
     """
 
     verts_px: np.ndarray
@@ -106,10 +116,48 @@ class ModelView:
     visible: np.ndarray
     contour: ContourVertices
     triangles: np.ndarray
+    origin: tuple[int, int] = (0, 0)
+    image_size: tuple[int, int] | None = None
+
+    @property
+    def window(self) -> tuple[slice, slice]:
+        """(rows, columns) of the whole raster image the raster covers."""
+        x0, y0 = self.origin
+        return slice(y0, y0 + self.raster.height), slice(x0, x0 + self.raster.width)
 
     def mask(self) -> np.ndarray:
-        """(h, w) bool model silhouette at the raster's resolution."""
-        return silhouette_mask(self.raster)
+        """(h, w) bool model silhouette of the whole image at the raster's resolution."""
+        w, h = self.image_size if self.image_size is not None else (self.raster.width, self.raster.height)
+        out = np.zeros((h, w), dtype=bool)
+        out[self.window] = silhouette_mask(self.raster)
+        return out
+
+    def disagreement(self, observed: np.ndarray) -> tuple[int, int]:
+        """(pixels where the model and `observed` disagree, pixels of `observed`): the PDE's counts.
+
+        observed: (h, w) bool silhouette at the raster's resolution (outside the window the model
+        covers nothing, so only the window is compared).
+        """
+        w, h = self.image_size if self.image_size is not None else (self.raster.width, self.raster.height)
+        if observed.shape != (h, w):
+            raise ValueError(f"observed silhouette is {observed.shape}, the view's raster image ({h}, {w})")
+        area = int(np.count_nonzero(observed))
+        inside = observed[self.window]
+        return area - int(np.count_nonzero(inside)) + int(np.count_nonzero(inside ^ silhouette_mask(self.raster))), area
+
+
+def _window(scaled: np.ndarray, w: int, h: int, near: float = 1e-3) -> tuple[int, int, int, int]:
+    """(x0, y0, x1, y1), x1 and y1 excluded: the raster pixels the mesh at `scaled` (V, 3) [u, v, z]
+    raster pixels can cover, widened by `WINDOW_MARGIN_PX` and kept inside the (w, h) image."""
+    ok = (scaled[:, 2] > near) & np.isfinite(scaled[:, 0]) & np.isfinite(scaled[:, 1])
+    if not np.any(ok):
+        return 0, 0, 1, 1
+    uv = scaled[ok, :2]
+    lo = np.floor(uv.min(axis=0)) - WINDOW_MARGIN_PX
+    hi = np.ceil(uv.max(axis=0)) + WINDOW_MARGIN_PX + 1
+    x0, y0 = int(np.clip(lo[0], 0, w - 1)), int(np.clip(lo[1], 0, h - 1))
+    x1, y1 = int(np.clip(hi[0], x0 + 1, w)), int(np.clip(hi[1], y0 + 1, h))
+    return x0, y0, x1, y1
 
 
 def to_raster_px(uv: np.ndarray, scale: float) -> np.ndarray:
@@ -147,19 +195,25 @@ def render_view(
     w = max(1, int(round(camera.width * scale)))
     h = max(1, int(round(camera.height * scale)))
     scaled = scale_pixels(local_px, scale)
-    raster = rasterize(scaled, mesh.local_triangles, w, h, cull_backfaces=mesh.closed, with_bary=False)
+    # Raster only the window the mesh can cover: the same coverage, depths and ids as the whole image
+    # (positions move by whole pixels, exact on the rasteriser's fixed-point grid).
+    x0, y0, x1, y1 = _window(scaled, w, h)
+    shifted = scaled.copy()
+    shifted[:, 0] -= x0
+    shifted[:, 1] -= y0
+    raster = rasterize(shifted, mesh.local_triangles, x1 - x0, y1 - y0, cull_backfaces=mesh.closed, with_bary=False)
     if floor_depth is not None:
-        hidden = raster.depth > floor_depth
+        hidden = raster.depth > floor_depth[y0:y1, x0:x1]
         if np.any(hidden):
             raster = Raster(depth=np.where(hidden, np.float32(np.inf), raster.depth),
                             tri_id=np.where(hidden, np.int32(-1), raster.tri_id), bary=None)
-    visible = visible_vertices(scaled, raster)
+    visible = visible_vertices(shifted, raster)
     if floor_depth is not None:
         col = np.clip(np.rint(scaled[:, 0]).astype(np.int64), 0, w - 1)
         row = np.clip(np.rint(scaled[:, 1]).astype(np.int64), 0, h - 1)
         visible &= scaled[:, 2] <= floor_depth[row, col] + 0.01
     if with_contour:
-        contour = contour_vertices(scaled, mesh.local_triangles, raster, visible, adjacency=mesh.adjacency)
+        contour = contour_vertices(shifted, mesh.local_triangles, raster, visible, adjacency=mesh.adjacency)
     else:
         contour = ContourVertices(ids=np.zeros(0, np.int64), normals_px=np.zeros((0, 2)))
     if mesh.is_whole:
@@ -171,7 +225,7 @@ def render_view(
         visible_all[mesh.vertex_ids] = visible
         contour = ContourVertices(ids=mesh.vertex_ids[contour.ids], normals_px=contour.normals_px)
     return ModelView(verts_px=verts_px, raster=raster, scale=scale, visible=visible_all, contour=contour,
-                     triangles=mesh.triangles)
+                     triangles=mesh.triangles, origin=(x0, y0), image_size=(w, h))
 
 
 def render_views(

@@ -1,9 +1,10 @@
 import dataclasses
 
 import numpy as np
+import pytest
 
 from skintrack.evaluate.silhouette import iou
-from skintrack.track.views import RenderMesh, render_views
+from skintrack.track.views import RenderMesh, project_vertices, render_views
 
 
 def test_decimated_mesh_renders_the_same_silhouette(builtin_model, cameras, world_from_model, tmp_path,
@@ -55,3 +56,38 @@ def test_views_without_contour_have_the_same_raster_and_visibility(builtin_model
         assert len(a.contour.ids) > 0 and len(b.contour.ids) == 0 and b.contour.normals_px.shape == (0, 2)
         assert np.array_equal(a.raster.tri_id, b.raster.tri_id) and np.array_equal(a.visible, b.visible)
         assert np.array_equal(a.verts_px, b.verts_px, equal_nan=True)
+
+
+@pytest.mark.parametrize("shift", [0.0, 1.6])
+def test_windowed_views_equal_whole_image_rasters(builtin_model, cameras, world_from_model, shift):
+    """A view rasters only the model's box (plus a margin): its silhouette, visible vertices, contour
+    and PDE counts are those of the whole image, also with the model partly out of the image."""
+    from skintrack.evaluate.silhouette import pde
+    from skintrack.render.raster import rasterize, scale_pixels
+    from skintrack.render.visibility import contour_vertices, visible_vertices
+
+    m = builtin_model
+    W = world_from_model.copy()
+    W[0, 3] += shift  # 1.6 m sideways: the body leaves some of the images
+    theta = np.zeros(m.n_dofs)
+    theta[m.dof_names.index("upperarm01.L.abd")] = 0.8
+    mesh = RenderMesh.of_model(m)
+    verts = m.pose(theta).vertices @ W[:3, :3].T + W[:3, 3]
+    clipped = 0
+    for cam, view in zip(cameras, render_views(m, theta, W, cameras, scale=0.5, mesh=mesh)):
+        scaled = scale_pixels(project_vertices(verts, cam), 0.5)
+        w, h = view.image_size
+        whole = rasterize(scaled, mesh.local_triangles, w, h, cull_backfaces=True, with_bary=False)
+        assert view.raster.width < w or view.raster.height < h
+        assert np.array_equal(view.mask(), whole.tri_id >= 0)
+        visible = visible_vertices(scaled, whole)
+        assert np.array_equal(view.visible, visible)
+        contour = contour_vertices(scaled, mesh.local_triangles, whole, visible, adjacency=mesh.adjacency)
+        assert np.array_equal(view.contour.ids, contour.ids)
+        assert np.allclose(view.contour.normals_px, contour.normals_px, rtol=0, atol=1e-12)
+        observed = np.roll(whole.tri_id >= 0, 3, axis=1)
+        xor, area = view.disagreement(observed)
+        assert np.isclose(100.0 * xor / area, pde(observed, whole.tri_id >= 0))
+        clipped += int(view.origin[0] == 0 or view.origin[0] + view.raster.width == w)
+    if shift:
+        assert clipped > 0
