@@ -18,6 +18,7 @@ import cv2
 import numba
 import numpy as np
 
+from skintrack.cues.cleanup import mask_box
 from skintrack.errors import InputError
 
 _CROSS = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
@@ -107,15 +108,14 @@ class BorderMap:
             raise InputError(f"normal_sigma_px must be > 0, got {normal_sigma_px}")
         if lookup_margin_px < 0:
             raise InputError(f"lookup_margin_px must be >= 0, got {lookup_margin_px}")
-        binary = np.where(mask != 0, 255, 0).astype(np.uint8)
-        h, w = binary.shape
-        x, y, bw, bh = cv2.boundingRect(binary)
+        h, w = mask.shape
+        x, y, bw, bh = mask_box(mask)
         if bw == 0:
             return cls.empty(w, h)
         # Work on the silhouette's box grown by a margin that holds the smoothing and the erosion.
         pad = int(np.ceil(3.0 * normal_sigma_px)) + 2
         x0, y0, x1, y1 = max(x - pad, 0), max(y - pad, 0), min(x + bw + pad, w), min(y + bh + pad, h)
-        crop = binary[y0:y1, x0:x1]
+        crop = np.where(mask[y0:y1, x0:x1] != 0, 255, 0).astype(np.uint8)
         inner = cv2.erode(crop, _CROSS, borderType=cv2.BORDER_REPLICATE)
         edge = cv2.subtract(crop, inner)
         vs, us = np.nonzero(edge)

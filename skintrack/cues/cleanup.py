@@ -40,6 +40,16 @@ class CleanupConfig:
                 raise InputError(f"cleanup {name} must be in [0, 1], got {getattr(self, name)}")
 
 
+def mask_box(mask: np.ndarray) -> tuple[int, int, int, int]:
+    """(x, y, w, h) bounding box of the nonzero pixels of an (H, W) mask (w = h = 0 when there are
+    none); bool and uint8 masks are read in place, without a converted copy of the whole image."""
+    if mask.dtype == np.bool_:
+        mask = mask.view(np.uint8)
+    elif mask.dtype != np.uint8:
+        mask = (mask != 0).view(np.uint8)
+    return cv2.boundingRect(np.ascontiguousarray(mask))
+
+
 def _ellipse(radius: int) -> np.ndarray:
     return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius + 1, 2 * radius + 1))
 

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from skintrack.cues.cleanup import mask_box
 from skintrack.errors import InputError
 
 
@@ -153,15 +154,19 @@ def seed_points(
     """
     if n_wanted <= 0:
         return np.zeros((0, 2), np.float32)
-    region = np.where(mask != 0, 255, 0).astype(np.uint8)
-    if config.mask_dilation_px > 0:
-        r = config.mask_dilation_px
-        region = cv2.dilate(region, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1)))
-    x, y, bw, bh = cv2.boundingRect(region)
+    # Seeding runs on the dilated silhouette's bounding box: the subject covers a few per cent of the view.
+    bx, by, bw, bh = mask_box(mask)
     if bw == 0:
         return np.zeros((0, 2), np.float32)
-    # Seeding runs on the silhouette's bounding box: the subject covers a few per cent of the view.
+    r = config.mask_dilation_px
+    h, w = mask.shape
+    cx0, cy0 = max(bx - r, 0), max(by - r, 0)
+    region = np.where(mask[cy0 : min(by + bh + r, h), cx0 : min(bx + bw + r, w)] != 0, 255, 0).astype(np.uint8)
+    if r > 0:
+        region = cv2.dilate(region, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1)))
+    x, y, bw, bh = cv2.boundingRect(region)
     roi_mask = region[y : y + bh, x : x + bw].copy()
+    x, y = x + cx0, y + cy0
     radius = int(np.ceil(config.min_distance_px))
     for u, v in np.rint(existing).astype(np.int32):
         cv2.circle(roi_mask, (int(u) - x, int(v) - y), radius, 0, -1)

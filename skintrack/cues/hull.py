@@ -14,6 +14,8 @@ from typing import Sequence
 import cv2
 import numpy as np
 
+from skintrack.cues.cleanup import mask_box
+
 
 @dataclass(frozen=True, eq=False)
 class DistanceMap:
@@ -37,7 +39,7 @@ class DistanceMap:
         m = np.asarray(mask, dtype=bool)
         if margin_px is None:
             return cls(cv2.distanceTransform((~m).astype(np.uint8), cv2.DIST_L2, 3))
-        x, y, w, h = cv2.boundingRect(m.astype(np.uint8))
+        x, y, w, h = mask_box(m)
         if w == 0:
             return cls(np.full((1, 1), np.inf, np.float32))
         x0, y0 = max(x - margin_px, 0), max(y - margin_px, 0)

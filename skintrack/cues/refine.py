@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from skintrack.cues.cleanup import mask_box
 from skintrack.errors import InputError
 
 
@@ -85,11 +86,13 @@ def refine_outline(image_bgr: np.ndarray, mask: np.ndarray, config: RefineConfig
     """
     if mask.shape != image_bgr.shape[:2]:
         raise InputError(f"mask shape {mask.shape} differs from image {image_bgr.shape[:2]}")
-    out = np.where(mask != 0, 255, 0).astype(np.uint8)
-    if not config.enabled:
-        return out
-    x, y, w, h = cv2.boundingRect(out)
+    # Only the mask's box is converted to {0, 255}; the rest of the image stays zeros.
+    out = np.zeros(mask.shape, np.uint8)
+    x, y, w, h = mask_box(mask)
     if w == 0:
+        return out
+    out[y : y + h, x : x + w] = np.where(mask[y : y + h, x : x + w] != 0, 255, 0)
+    if not config.enabled:
         return out
     pad = 2 * config.radius_px + config.band_px + 1
     H, W = out.shape

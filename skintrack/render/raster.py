@@ -202,6 +202,33 @@ def _raster_kernel(verts, tris, near, cull, depth, tri_id, bary, want_bary):
             row_c += step_yc
 
 
+@numba.njit(cache=True, nogil=True)
+def _extent_kernel(verts, near):
+    lo_u, lo_v, hi_u, hi_v = np.inf, np.inf, -np.inf, -np.inf
+    for i in range(verts.shape[0]):
+        u = verts[i, 0]
+        v = verts[i, 1]
+        z = verts[i, 2]
+        if not (z > near) or not np.isfinite(z) or not (abs(u) <= GUARD_PX) or not (abs(v) <= GUARD_PX):
+            continue
+        lo_u = min(lo_u, u)
+        lo_v = min(lo_v, v)
+        hi_u = max(hi_u, u)
+        hi_v = max(hi_v, v)
+    return lo_u, lo_v, hi_u, hi_v
+
+
+def vertex_extent(verts_px: np.ndarray, near: float = 1e-3) -> tuple[float, float, float, float] | None:
+    """(u_min, v_min, u_max, v_max) pixels of the vertices a triangle may be drawn from (finite, in
+    front of `near`, inside `GUARD_PX`): every pixel `rasterize` can cover lies in this box. None when
+    no vertex qualifies. verts_px: (V, 3) float64 [u, v, z_cam]."""
+    verts = np.ascontiguousarray(verts_px, dtype=np.float64)
+    lo_u, lo_v, hi_u, hi_v = _extent_kernel(verts, float(near))
+    if not lo_u <= hi_u:
+        return None
+    return lo_u, lo_v, hi_u, hi_v
+
+
 def rasterize(
     verts_px: np.ndarray,
     triangles: np.ndarray,

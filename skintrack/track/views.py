@@ -16,7 +16,7 @@ from typing import Sequence
 import numpy as np
 
 from skintrack.errors import InputError
-from skintrack.render.raster import Raster, rasterize, scale_pixels
+from skintrack.render.raster import Raster, rasterize, scale_pixels, vertex_extent
 from skintrack.render.visibility import (
     ContourVertices,
     EdgeAdjacency,
@@ -146,17 +146,17 @@ class ModelView:
         return area - int(np.count_nonzero(inside)) + int(np.count_nonzero(inside ^ silhouette_mask(self.raster))), area
 
 
-def _window(scaled: np.ndarray, w: int, h: int, near: float = 1e-3) -> tuple[int, int, int, int]:
+def _window(scaled: np.ndarray, w: int, h: int) -> tuple[int, int, int, int]:
     """(x0, y0, x1, y1), x1 and y1 excluded: the raster pixels the mesh at `scaled` (V, 3) [u, v, z]
     raster pixels can cover, widened by `WINDOW_MARGIN_PX` and kept inside the (w, h) image."""
-    ok = (scaled[:, 2] > near) & np.isfinite(scaled[:, 0]) & np.isfinite(scaled[:, 1])
-    if not np.any(ok):
+    extent = vertex_extent(scaled)
+    if extent is None:
         return 0, 0, 1, 1
-    uv = scaled[ok, :2]
-    lo = np.floor(uv.min(axis=0)) - WINDOW_MARGIN_PX
-    hi = np.ceil(uv.max(axis=0)) + WINDOW_MARGIN_PX + 1
-    x0, y0 = int(np.clip(lo[0], 0, w - 1)), int(np.clip(lo[1], 0, h - 1))
-    x1, y1 = int(np.clip(hi[0], x0 + 1, w)), int(np.clip(hi[1], y0 + 1, h))
+    lo_u, lo_v, hi_u, hi_v = extent
+    x0 = int(min(max(np.floor(lo_u) - WINDOW_MARGIN_PX, 0), w - 1))
+    y0 = int(min(max(np.floor(lo_v) - WINDOW_MARGIN_PX, 0), h - 1))
+    x1 = int(min(max(np.ceil(hi_u) + WINDOW_MARGIN_PX + 1, x0 + 1), w))
+    y1 = int(min(max(np.ceil(hi_v) + WINDOW_MARGIN_PX + 1, y0 + 1), h))
     return x0, y0, x1, y1
 
 
@@ -194,11 +194,10 @@ def render_view(
     local_px = project_vertices(vertices_world, camera)
     w = max(1, int(round(camera.width * scale)))
     h = max(1, int(round(camera.height * scale)))
-    scaled = scale_pixels(local_px, scale)
     # Raster only the window the mesh can cover: the same coverage, depths and ids as the whole image
     # (positions move by whole pixels, exact on the rasteriser's fixed-point grid).
-    x0, y0, x1, y1 = _window(scaled, w, h)
-    shifted = scaled.copy()
+    shifted = scale_pixels(local_px, scale)
+    x0, y0, x1, y1 = _window(shifted, w, h)
     shifted[:, 0] -= x0
     shifted[:, 1] -= y0
     raster = rasterize(shifted, mesh.local_triangles, x1 - x0, y1 - y0, cull_backfaces=mesh.closed, with_bary=False)
@@ -209,9 +208,9 @@ def render_view(
                             tri_id=np.where(hidden, np.int32(-1), raster.tri_id), bary=None)
     visible = visible_vertices(shifted, raster)
     if floor_depth is not None:
-        col = np.clip(np.rint(scaled[:, 0]).astype(np.int64), 0, w - 1)
-        row = np.clip(np.rint(scaled[:, 1]).astype(np.int64), 0, h - 1)
-        visible &= scaled[:, 2] <= floor_depth[row, col] + 0.01
+        col = np.clip(np.rint(shifted[:, 0] + x0).astype(np.int64), 0, w - 1)
+        row = np.clip(np.rint(shifted[:, 1] + y0).astype(np.int64), 0, h - 1)
+        visible &= shifted[:, 2] <= floor_depth[row, col] + 0.01
     if with_contour:
         contour = contour_vertices(shifted, mesh.local_triangles, raster, visible, adjacency=mesh.adjacency)
     else:
