@@ -73,8 +73,13 @@ def _pixel(px, py, pz, A, intr, dist, with_jacobian, row):
     iz = 1.0 / cz_
     xn = cx_ * iz
     yn = cy_ * iz
-    # The camera's distortion and its Jacobian: `distortion.distort_with_jacobian`, compiled.
-    xd, yd, a, bb, cc, dd = _distort_with_jacobian(xn, yn, dist)
+    # The camera's distortion and its Jacobian: `distortion.distort_with_jacobian`, compiled (skipped
+    # for a camera without distortion, where it is the identity).
+    if dist[0] == 0.0 and dist[1] == 0.0 and dist[2] == 0.0 and dist[3] == 0.0 and dist[4] == 0.0 \
+            and dist[5] == 0.0 and dist[6] == 0.0 and dist[7] == 0.0:
+        xd, yd, a, bb, cc, dd = xn, yn, 1.0, 0.0, 0.0, 1.0
+    else:
+        xd, yd, a, bb, cc, dd = _distort_with_jacobian(xn, yn, dist)
     fx = intr[0]
     sk = intr[1]
     fy = intr[3]
