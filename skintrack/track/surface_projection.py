@@ -144,6 +144,8 @@ def _surface_residuals(skin_from_rest, bones, weights, vertices_rest, parents, d
                 row[0, col] *= wgt
                 row[1, col] *= wgt
         for j in range(D):
+            if mass[dof_bone[j]] == 0.0:
+                continue  # DoF j does not move this point: J_out stays zero
             tx, ty, tz = dof_tangent(j, dof_bone, dof_is_rot, axis, heads, acc, mass)
             for p in range(P):
                 J_out[n, p, j] = row[p, 0] * tx + row[p, 1] * ty + row[p, 2] * tz
@@ -174,6 +176,8 @@ def _vertex_pixels(skin_from_rest, bones, weights, vertices_rest, parents, dof_b
         if not with_jacobian:
             continue
         for j in range(D):
+            if mass[dof_bone[j]] == 0.0:
+                continue  # DoF j does not move this point: J_out stays zero
             tx, ty, tz = dof_tangent(j, dof_bone, dof_is_rot, axis, heads, acc, mass)
             for p in range(2):
                 J_out[n, p, j] = row[p, 0] * tx + row[p, 1] * ty + row[p, 2] * tz
