@@ -10,7 +10,7 @@ from __future__ import annotations
 import logging
 import queue
 import threading
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -67,17 +67,19 @@ class _Source:
         return self.files.video if self.files.video is not None else self.files.images
 
     def frames(self, start: int, stop: int, on_problem: Problem, threads: bool,
-               with_masks: bool = True) -> Iterator[tuple]:
-        """(image, mask|None) for take frames [start, stop) (masks read only when `with_masks`)."""
+               with_masks: bool = True, only: frozenset[int] | None = None) -> Iterator[tuple]:
+        """(image, mask|None) for take frames [start, stop) (masks read only when `with_masks`); with
+        `only`, a video's frames outside it are decoded but not converted: (None, mask|None)."""
         off = self.files.frame_offset
         if self.video is not None:
-            images = decode_video(self.video, start + off, stop + off, on_problem, threads)
+            keep = None if only is None else frozenset(i + off for i in only)
+            images = decode_video(self.video, start + off, stop + off, on_problem, threads, keep)
         else:
             images = read_images(self.images, start + off, stop + off, on_problem)
         masks = (read_masks(self.masks, start + off, stop + off, on_problem)
                  if self.masks is not None and with_masks else None)
         for _, image in images:
-            if image.shape[:2] != (self.height, self.width):
+            if image is not None and image.shape[:2] != (self.height, self.width):
                 raise InputError(
                     f"frame is {image.shape[1]}x{image.shape[0]}, expected {self.width}x{self.height}", self.where
                 )
@@ -135,7 +137,7 @@ class Take:
 
     def frames(
         self, start: int = 0, stop: int | None = None, on_problem: Problem | None = None, parallel: bool = True,
-        masks: bool = True,
+        masks: bool = True, only: Iterable[int] | None = None,
     ) -> Iterator[TakeFrame]:
         """Synchronised frames [start, stop) (stop None: to the end), one `TakeFrame` at a time.
 
@@ -145,6 +147,8 @@ class Take:
                 previous good frame is repeated); default: log a warning.
             parallel: decode each camera in its own thread (else all in the calling thread).
             masks: read the take's masks (False: TakeFrame.masks is None, which saves reading them).
+            only: yield only these take frames of the range (videos still decode the frames between
+                them, in order, but skip converting them to images).
         """
         stop = self.n_frames if stop is None else stop
         if not (0 <= start <= stop <= self.n_frames):
@@ -152,12 +156,16 @@ class Take:
         if start == stop:
             return
         report = on_problem if on_problem is not None else log.warning
+        wanted = None if only is None else frozenset(int(i) for i in only)
         factories = [
-            (lambda s=s: s.frames(start, stop, report, threads=True, with_masks=masks)) for s in self._sources
+            (lambda s=s: s.frames(start, stop, report, threads=True, with_masks=masks, only=wanted))
+            for s in self._sources
         ]
         rows = _zip_threaded(factories) if parallel else zip(*(f() for f in factories))
         with_masks = masks and self.has_masks
         for offset, row in enumerate(rows):
+            if wanted is not None and start + offset not in wanted:
+                continue
             yield TakeFrame(
                 start + offset,
                 tuple(image for image, _ in row),

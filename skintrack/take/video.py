@@ -121,7 +121,8 @@ def decode_video(
     stop: int | None = None,
     on_problem: Problem = log.warning,
     threads: bool = True,
-) -> Iterator[tuple[int, np.ndarray]]:
+    keep: frozenset[int] | None = None,
+) -> Iterator[tuple[int, np.ndarray | None]]:
     """Frames [start, stop) of a video, each as (index, (H, W, 3) uint8 BGR), one at a time.
 
     Seeks to the key frame at or before `start`, then decodes forward (from the first frame instead if
@@ -134,6 +135,8 @@ def decode_video(
         start, stop: frame index range, 0 <= start < stop <= info.n_frames (stop None: to the end).
         on_problem: called with a one-line message for each problem (default: log a warning).
         threads: let FFmpeg decode with its own threads (``thread_type = "AUTO"``).
+        keep: video frame indices to convert to images; the others are decoded (a video decodes in
+            order) but produced as (index, None). None: every frame.
 
     Raises:
         InputError: the file cannot be opened, or no frame of the range can be decoded.
@@ -141,12 +144,13 @@ def decode_video(
     stop = info.n_frames if stop is None else min(stop, info.n_frames)
     if start >= stop:
         return
-    overshot = yield from _decode_range(info, start, stop, on_problem, threads, seek=start > 0)
+    overshot = yield from _decode_range(info, start, stop, on_problem, threads, keep, seek=start > 0)
     if overshot:
-        yield from _decode_range(info, start, stop, on_problem, threads, seek=False)
+        yield from _decode_range(info, start, stop, on_problem, threads, keep, seek=False)
 
 
-def _decode_range(info: VideoInfo, start: int, stop: int, on_problem: Problem, threads: bool, seek: bool):
+def _decode_range(info: VideoInfo, start: int, stop: int, on_problem: Problem, threads: bool,
+                  keep: frozenset[int] | None, seek: bool):
     """Generator behind `decode_video`; returns True, having produced nothing, if a seek overshot."""
     container = _open(info.path)
     try:
@@ -162,7 +166,11 @@ def _decode_range(info: VideoInfo, start: int, stop: int, on_problem: Problem, t
                 on_problem(f"{info.path}: seek to frame {start} failed ({_av_message(e)}); decoding from the start")
                 return True
         expected = start  # the next index to produce
-        last: np.ndarray | None = None
+        last = None  # the last good decoded frame
+
+        def image(frame, index: int) -> np.ndarray | None:
+            return frame.to_ndarray(format="bgr24") if keep is None or index in keep else None
+
         for frame in _decoded(container, stream, info.path, info.fps, on_problem):
             if frame.pts is None:
                 if seek:
@@ -176,24 +184,24 @@ def _decode_range(info: VideoInfo, start: int, stop: int, on_problem: Problem, t
                 break
             if seek and last is None and index > start:
                 return True
-            image = frame.to_ndarray(format="bgr24")
+            current = image(frame, index)
             if index > expected:
                 on_problem(
                     f"{info.path}: {_span(expected, index - 1)} missing or corrupt; repeating the "
                     f"{'previous' if last is not None else 'next'} good frame"
                 )
-                fill = last if last is not None else image
+                fill = last if last is not None else frame
                 for missing in range(expected, index):
-                    yield missing, fill
-            yield index, image
-            last = image
+                    yield missing, image(fill, missing)
+            yield index, current
+            last = frame
             expected = index + 1
         if expected < stop:
             if last is None:
                 raise InputError(f"no decodable frame in frames {start}-{stop - 1}", info.path)
             on_problem(f"{info.path}: {_span(expected, stop - 1)} missing at the end; repeating frame {expected - 1}")
             for missing in range(expected, stop):
-                yield missing, last
+                yield missing, image(last, missing)
         return False
     finally:
         container.close()

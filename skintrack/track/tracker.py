@@ -15,6 +15,7 @@ import dataclasses
 import logging
 import time
 from concurrent.futures import ThreadPoolExecutor
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Sequence
@@ -227,8 +228,12 @@ def track(
 
     if first_todo < stop:
         decode_from = max(start, first_todo - 1)
-        views_prev = views_at(ck.theta[-1]) if len(ck) else None
-        with extractor_for_take(take, config.cues, camera_indices=cam_idx) as extractor:
+        # The backgrounds are sampled (the take decoded up to its last sample) in a thread while this one
+        # renders the pose the run goes on from, loading the render kernels on the way (about 0.6 s).
+        with _in_background(extractor_for_take, take, config.cues, camera_indices=cam_idx) as preparing:
+            views_theta = ck.theta[-1] if len(ck) else theta0
+            views_prev = views_at(views_theta)
+        with preparing.result() as extractor:
 
             # The take's masks are read only where they are the silhouettes (the extractor's rule).
             use_masks = masks_are_silhouettes(take, config.cues)
@@ -270,7 +275,9 @@ def track(
                     theta_start = predict_start(ck, config.prediction, model)
                     sol = solve_frame(model, cameras, world_from_model, theta_start, flow, borders, solver_cfg,
                                       theta_prior=theta_start, mesh=solve_mesh, floor=floor)
-                views_prev = views_at(sol.theta)
+                if not np.array_equal(sol.theta, views_theta):  # (the first frame may stay at theta_init)
+                    views_prev = views_at(sol.theta)
+                views_theta = sol.theta
                 masks_t = [c.mask for c in cues.cameras]
                 frame_pde = silhouette_pde(views_prev, masks_t)
                 recovered = False
@@ -286,7 +293,7 @@ def track(
                              np.nanmean(frame_pde), rec.hypothesis, np.nanmean(pde_rec))
                     if np.nanmean(pde_rec) < np.nanmean(frame_pde):
                         sol = dataclasses.replace(sol, theta=rec.theta)
-                        views_prev, frame_pde, recovered = views_rec, pde_rec, True
+                        views_prev, views_theta, frame_pde, recovered = views_rec, rec.theta, pde_rec, True
                 # The same pose with its free rotations' angles at most pi (the next frame starts there).
                 sol = dataclasses.replace(sol, theta=model.canonical(sol.theta))
                 seconds = time.perf_counter() - t0
@@ -309,6 +316,22 @@ def track(
 
 
 _END = object()
+
+
+@contextmanager
+def _in_background(function: Callable, *args, **kwargs):
+    """Run `function(*args, **kwargs)` in a thread while the body of the `with` runs; yields its
+    Future, done when the block ends. If the body fails, a result with a close() is closed."""
+    pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="background")
+    job = pool.submit(function, *args, **kwargs)
+    try:
+        yield job
+    except BaseException:
+        pool.shutdown(wait=True)
+        if job.exception() is None and hasattr(job.result(), "close"):
+            job.result().close()
+        raise
+    pool.shutdown(wait=True)
 
 
 def _one_ahead(iterator):

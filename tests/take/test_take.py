@@ -219,9 +219,9 @@ def test_decoding_runs_at_most_a_few_frames_ahead(tmp_path, monkeypatch):
     produced = [0, 0]
     original = take_module.decode_video
 
-    def counting(info, start, stop, on_problem, threads):
+    def counting(info, start, stop, on_problem, threads, keep=None):
         cam = int(info.path.stem) - 1
-        for item in original(info, start, stop, on_problem, threads):
+        for item in original(info, start, stop, on_problem, threads, keep):
             produced[cam] += 1
             yield item
 
@@ -232,6 +232,17 @@ def test_decoding_runs_at_most_a_few_frames_ahead(tmp_path, monkeypatch):
     assert first.index == 0
     assert 1 <= max(produced) <= take_module.QUEUE_DEPTH + 2 < 20
     assert len(list(frames)) == 19 and produced == [20, 20]
+
+
+def test_only_some_frames(tmp_path):
+    """`only` yields just those frames, with the images a full decode gives them."""
+    make_take(tmp_path, n_cameras=2, n_frames=12)
+    take = open_take(tmp_path)
+    full = {f.index: f for f in take.frames()}
+    some = list(take.frames(1, 12, only=[2, 5, 11, 0]))
+    assert [f.index for f in some] == [2, 5, 11]
+    for f in some:
+        assert all(np.array_equal(a, b) for a, b in zip(f.images, full[f.index].images))
 
 
 def test_video_writer_is_atomic(tmp_path):
