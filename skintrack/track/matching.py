@@ -184,6 +184,20 @@ def contour_points(views: Sequence[ModelView], borders: Sequence,
 
 
 @numba.njit(cache=True, nogil=True)
+def _append_match(row, k, normals, border_points, border_normals, cos_max, offset, rows_out, targets_out,
+                  normals_out, count):
+    """Append the match of contour point `row` and border pixel `k` if their normals agree within
+    cos_max (target: the pixel moved `offset` along its normal); returns the new count."""
+    if normals[row, 0] * border_normals[k, 0] + normals[row, 1] * border_normals[k, 1] < cos_max:
+        return count
+    rows_out[count] = row
+    for a in range(2):
+        normals_out[count, a] = border_normals[k, a]
+        targets_out[count, a] = border_points[k, a] + offset * border_normals[k, a]
+    return count + 1
+
+
+@numba.njit(cache=True, nogil=True)
 def _camera_matches_kernel(uv_all, normals_all, sel, index_map, origin_u, origin_v, border_points, border_normals,
                            sub, cos_max, max_distance, offset, rows_f, targets_f, normals_f, n_f,
                            rows_r, targets_r, normals_r, n_r):
@@ -205,14 +219,8 @@ def _camera_matches_kernel(uv_all, normals_all, sel, index_map, origin_u, origin
         k = index[i]
         if k < 0 or not distance[i] <= max_distance:
             continue
-        mi = sel[i]
-        if normals_all[mi, 0] * border_normals[k, 0] + normals_all[mi, 1] * border_normals[k, 1] < cos_max:
-            continue
-        rows_f[n_f] = mi
-        for a in range(2):
-            normals_f[n_f, a] = border_normals[k, a]
-            targets_f[n_f, a] = border_points[k, a] + offset * border_normals[k, a]
-        n_f += 1
+        n_f = _append_match(sel[i], k, normals_all, border_points, border_normals, cos_max, offset, rows_f,
+                            targets_f, normals_f, n_f)
     for q in range(sub.shape[0]):
         p = sub[q]
         best, best_d2 = -1, np.inf
@@ -222,14 +230,8 @@ def _camera_matches_kernel(uv_all, normals_all, sel, index_map, origin_u, origin
                 best, best_d2 = i, d2
         if best < 0 or not np.sqrt(best_d2) <= max_distance:
             continue
-        mi = sel[best]
-        if border_normals[p, 0] * normals_all[mi, 0] + border_normals[p, 1] * normals_all[mi, 1] < cos_max:
-            continue
-        rows_r[n_r] = mi
-        for a in range(2):
-            normals_r[n_r, a] = border_normals[p, a]
-            targets_r[n_r, a] = border_points[p, a] + offset * border_normals[p, a]
-        n_r += 1
+        n_r = _append_match(sel[best], p, normals_all, border_points, border_normals, cos_max, offset, rows_r,
+                            targets_r, normals_r, n_r)
     return n_f, n_r
 
 

@@ -104,12 +104,23 @@ def _pixel(px, py, pz, A, intr, dist, with_jacobian, row):
 
 
 @numba.njit(cache=True, nogil=True)
+def _chain_rule(n, P, row, dof_bone, dof_is_rot, axis, heads, acc, mass, J_out):
+    """J_out[n, p, j] = row[p] . d x / d theta_j for the point whose chain sums are in acc, mass
+    (`point_chains`), p < P; entries of the DoFs that do not move it are left as they are (zero)."""
+    for j in range(dof_bone.shape[0]):
+        if mass[dof_bone[j]] == 0.0:
+            continue
+        tx, ty, tz = dof_tangent(j, dof_bone, dof_is_rot, axis, heads, acc, mass)
+        for p in range(P):
+            J_out[n, p, j] = row[p, 0] * tx + row[p, 1] * ty + row[p, 2] * tz
+
+
+@numba.njit(cache=True, nogil=True)
 def _surface_residuals(skin_from_rest, bones, weights, vertices_rest, parents, dof_bone, dof_is_rot, axis, heads,
                        vertex_ids, bary, camera_ids, targets, corr_weights, normals, point_to_line,
                        cam_from_model, intr, dist, with_jacobian, r_out, J_out):
     N = vertex_ids.shape[0]
     B = parents.shape[0]
-    D = dof_bone.shape[0]
     P = r_out.shape[1]
     acc = np.zeros((B, 3))
     mass = np.zeros(B)
@@ -143,12 +154,7 @@ def _surface_residuals(skin_from_rest, bones, weights, vertices_rest, parents, d
             for col in range(3):
                 row[0, col] *= wgt
                 row[1, col] *= wgt
-        for j in range(D):
-            if mass[dof_bone[j]] == 0.0:
-                continue  # DoF j does not move this point: J_out stays zero
-            tx, ty, tz = dof_tangent(j, dof_bone, dof_is_rot, axis, heads, acc, mass)
-            for p in range(P):
-                J_out[n, p, j] = row[p, 0] * tx + row[p, 1] * ty + row[p, 2] * tz
+        _chain_rule(n, P, row, dof_bone, dof_is_rot, axis, heads, acc, mass, J_out)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -156,7 +162,6 @@ def _vertex_pixels(skin_from_rest, bones, weights, vertices_rest, parents, dof_b
                    vertex_ids, camera_ids, cam_from_model, intr, dist, with_jacobian, uv_out, J_out):
     N = vertex_ids.shape[0]
     B = parents.shape[0]
-    D = dof_bone.shape[0]
     acc = np.zeros((B, 3))
     mass = np.zeros(B)
     row = np.zeros((2, 3))
@@ -175,12 +180,7 @@ def _vertex_pixels(skin_from_rest, bones, weights, vertices_rest, parents, dof_b
         uv_out[n, 1] = v
         if not with_jacobian:
             continue
-        for j in range(D):
-            if mass[dof_bone[j]] == 0.0:
-                continue  # DoF j does not move this point: J_out stays zero
-            tx, ty, tz = dof_tangent(j, dof_bone, dof_is_rot, axis, heads, acc, mass)
-            for p in range(2):
-                J_out[n, p, j] = row[p, 0] * tx + row[p, 1] * ty + row[p, 2] * tz
+        _chain_rule(n, 2, row, dof_bone, dof_is_rot, axis, heads, acc, mass, J_out)
 
 
 def vertex_pixels(state, cameras: CameraArrays, vertex_ids: np.ndarray, camera_ids: np.ndarray,
