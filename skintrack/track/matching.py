@@ -205,7 +205,7 @@ def _camera_matches_kernel(uv_all, normals_all, sel, index_map, origin_u, origin
     returns the new (n_f, n_r). The camera's contour points are sel (N,) (rows of uv_all (P, 2) and
     normals_all (P, 2)). Forward: each of them to the border pixel the border map gives as nearest,
     kept if within `max_distance` with agreeing normals. Reverse: each border pixel of `sub` to the
-    nearest finite contour point (brute force: a few hundred points), kept on the same conditions.
+    nearest finite contour point (looked up in a grid of the points), kept on the same conditions.
     A match's row is its contour point; its target the border pixel moved `offset` along its normal."""
     n = sel.shape[0]
     uv = np.empty((n, 2))
@@ -221,13 +221,48 @@ def _camera_matches_kernel(uv_all, normals_all, sel, index_map, origin_u, origin
             continue
         n_f = _append_match(sel[i], k, normals_all, border_points, border_normals, cos_max, offset, rows_f,
                             targets_f, normals_f, n_f)
+    # Reverse: the finite contour points in a grid of cells at least max_distance wide, so that every
+    # point within max_distance of a border pixel lies in the 3 x 3 cells around it. The nearest of
+    # those (the first of equals) is the nearest of all whenever it is within max_distance, as a brute
+    # force over all points finds it; otherwise neither is kept.
+    u0, v0, u1, v1 = np.inf, np.inf, -np.inf, -np.inf
+    for i in range(n):
+        if np.isfinite(uv[i, 0]) and np.isfinite(uv[i, 1]):
+            u0, v0 = min(u0, uv[i, 0]), min(v0, uv[i, 1])
+            u1, v1 = max(u1, uv[i, 0]), max(v1, uv[i, 1])
+    if sub.shape[0] == 0 or not u0 <= u1:
+        return n_f, n_r
+    cell = max(max_distance, (u1 - u0) / 64.0, (v1 - v0) / 64.0, 1e-6)
+    gw = int((u1 - u0) / cell) + 1
+    gh = int((v1 - v0) / cell) + 1
+    starts = np.zeros(gw * gh + 1, np.int64)
+    cell_of = np.full(n, -1, np.int64)
+    for i in range(n):
+        if np.isfinite(uv[i, 0]) and np.isfinite(uv[i, 1]):
+            cell_of[i] = min(int((uv[i, 1] - v0) / cell), gh - 1) * gw + min(int((uv[i, 0] - u0) / cell), gw - 1)
+            starts[cell_of[i] + 1] += 1
+    for c in range(gw * gh):
+        starts[c + 1] += starts[c]
+    members = np.empty(n, np.int64)
+    filled = starts[:-1].copy()
+    for i in range(n):  # in index order: each cell's members ascending
+        if cell_of[i] >= 0:
+            members[filled[cell_of[i]]] = i
+            filled[cell_of[i]] += 1
     for q in range(sub.shape[0]):
         p = sub[q]
+        bu, bv = border_points[p, 0], border_points[p, 1]
+        cu = int(np.floor((bu - u0) / cell))
+        cv = int(np.floor((bv - v0) / cell))
         best, best_d2 = -1, np.inf
-        for i in range(n):
-            d2 = (uv[i, 0] - border_points[p, 0]) ** 2 + (uv[i, 1] - border_points[p, 1]) ** 2
-            if d2 < best_d2:  # False for a non-finite uv
-                best, best_d2 = i, d2
+        for gy in range(max(cv - 1, 0), min(cv + 2, gh)):
+            for gx in range(max(cu - 1, 0), min(cu + 2, gw)):
+                c = gy * gw + gx
+                for m in range(starts[c], starts[c + 1]):
+                    i = members[m]
+                    d2 = (uv[i, 0] - bu) ** 2 + (uv[i, 1] - bv) ** 2
+                    if d2 < best_d2 or (d2 == best_d2 and i < best):
+                        best, best_d2 = i, d2
         if best < 0 or not np.sqrt(best_d2) <= max_distance:
             continue
         n_r = _append_match(sel[best], p, normals_all, border_points, border_normals, cos_max, offset, rows_r,
