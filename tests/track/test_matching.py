@@ -117,3 +117,59 @@ def test_contour_matches_follow_their_rules(rng):
     # The normals are the border pixels' own.
     k = border.nearest(corr.targets_px - 0.5 * corr.normals_px)[0]
     assert np.allclose(border.normals[k], corr.normals_px)
+
+
+@pytest.mark.parametrize("max_distance", [3.0, 1e4])
+def test_reverse_matches_are_the_brute_force_ones(rng, max_distance):
+    """The reverse matches' grid lookup gives the brute force's nearest contour point (the first of
+    equals), for a small distance limit (many cells) and a huge one (a single cell)."""
+    import cv2
+
+    from skintrack.track.matching import ContourPoints, SilhouetteMatchConfig, contour_matches
+
+    mask = np.zeros((200, 260), np.uint8)
+    cv2.ellipse(mask, (130, 100), (80, 50), 0, 0, 360, 255, -1)
+    border = BorderMap.from_mask(mask)
+    n = 300
+    uv = np.column_stack([rng.uniform(30, 230, n), rng.uniform(30, 170, n)]).round(0)  # ties in distance
+    uv[:10] = uv[10:20]  # duplicated points: the first index wins
+    uv[25] = np.nan
+    normals = rng.normal(size=(n, 2))
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    points = ContourPoints(np.arange(n, dtype=np.int64), np.zeros(n, np.int64), normals)
+    cfg = SilhouetteMatchConfig(max_distance_px=max_distance, max_normal_angle_deg=180.0, max_reverse_per_camera=80)
+    corr, rows = contour_matches(points, uv, [border], cfg)
+    idx, dist = border.nearest(uv)  # forward matches come first
+    n_fw = int(np.sum((idx >= 0) & (dist <= max_distance)))
+    step = max(1, len(border.points) // cfg.max_reverse_per_camera)
+    want = []
+    finite = np.flatnonzero(np.all(np.isfinite(uv), axis=1))
+    for p in range(0, len(border.points), step):
+        d2 = np.sum((uv[finite] - border.points[p]) ** 2, axis=1)
+        i = finite[np.argmin(d2)]  # argmin: the first of equals
+        if np.sqrt(d2.min()) <= max_distance:
+            want.append(i)
+    assert rows[n_fw:].tolist() == want and len(want) > 0
+
+
+def test_reverse_matches_break_ties_as_the_brute_force():
+    """Two contour points at the same distance from a border pixel, in different grid cells, the higher
+    index in the cell looked at first: the lower index wins, as in a brute force over all points."""
+    from skintrack.track.matching import ContourPoints, SilhouetteMatchConfig, contour_matches
+
+    mask = np.zeros((40, 40), np.uint8)
+    mask[19:22, 19:22] = 255  # a 3 x 3 square: 8 border pixels, (19, 20) among them
+    border = BorderMap.from_mask(mask, normal_sigma_px=0.8)
+    uv = np.array([[23.0, 20.0], [15.0, 20.0]])  # 4 px right and left of (19, 20): index 1 in the first cell
+    points = ContourPoints(np.arange(2, dtype=np.int64), np.zeros(2, np.int64), np.zeros((2, 2)))
+    cfg = SilhouetteMatchConfig(max_distance_px=4.5, max_normal_angle_deg=180.0)
+    _, rows = contour_matches(points, uv, [border], cfg)
+    idx, dist = border.nearest(uv)
+    n_fw = int(np.sum((idx >= 0) & (dist <= 4.5)))
+    want = []
+    for p in border.points:
+        d2 = np.sum((uv - p) ** 2, axis=1)
+        if np.sqrt(d2.min()) <= 4.5:
+            want.append(int(np.argmin(d2)))
+    assert rows[n_fw:].tolist() == want
+    assert any(np.array_equal(p, [19.0, 20.0]) for p in border.points)
