@@ -183,6 +183,17 @@ def _vertex_pixels(skin_from_rest, bones, weights, vertices_rest, parents, dof_b
         _chain_rule(n, 2, row, dof_bone, dof_is_rot, axis, heads, acc, mass, J_out)
 
 
+def _state_arrays(state) -> tuple:
+    """A `SkinState`'s arrays in the kernels' argument order and dtypes (skin_from_rest, bones, weights,
+    vertices_rest, parents, dof_bone, dof_is_rot, axis, heads)."""
+    return (state.skin_from_rest, np.ascontiguousarray(state.skin_bones, dtype=np.int64),
+            np.ascontiguousarray(state.skin_weights, dtype=np.float64),
+            np.ascontiguousarray(state.vertices_rest, dtype=np.float64),
+            np.ascontiguousarray(state.parents, dtype=np.int64), state.dof_bone, state.dof_is_rot,
+            np.ascontiguousarray(state.axis_model, dtype=np.float64),
+            np.ascontiguousarray(state.heads, dtype=np.float64))
+
+
 def vertex_pixels(state, cameras: CameraArrays, vertex_ids: np.ndarray, camera_ids: np.ndarray,
                   with_jacobian: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
     """Where skinned vertices project in their cameras, and d (u, v) / d theta (numba).
@@ -199,11 +210,7 @@ def vertex_pixels(state, cameras: CameraArrays, vertex_ids: np.ndarray, camera_i
     uv = np.zeros((n, 2))
     J = np.zeros((n, 2, d)) if with_jacobian else np.zeros((0, 2, d))
     _vertex_pixels(
-        state.skin_from_rest, np.ascontiguousarray(state.skin_bones, dtype=np.int64),
-        np.ascontiguousarray(state.skin_weights, dtype=np.float64),
-        np.ascontiguousarray(state.vertices_rest, dtype=np.float64),
-        np.ascontiguousarray(state.parents, dtype=np.int64), state.dof_bone, state.dof_is_rot,
-        np.ascontiguousarray(state.axis_model, dtype=np.float64), np.ascontiguousarray(state.heads, dtype=np.float64),
+        *_state_arrays(state),
         np.ascontiguousarray(vertex_ids, dtype=np.int64), np.ascontiguousarray(camera_ids, dtype=np.int64),
         cameras.cam_from_model, cameras.intrinsics, cameras.dist, with_jacobian, uv, J,
     )
@@ -228,11 +235,7 @@ def surface_residuals(state, cameras: CameraArrays, corr, with_jacobian: bool = 
     point_to_line = corr.normals_px is not None
     normals = corr.normals_px if point_to_line else np.zeros((0, 2))
     _surface_residuals(
-        state.skin_from_rest, np.ascontiguousarray(state.skin_bones, dtype=np.int64),
-        np.ascontiguousarray(state.skin_weights, dtype=np.float64),
-        np.ascontiguousarray(state.vertices_rest, dtype=np.float64),
-        np.ascontiguousarray(state.parents, dtype=np.int64), state.dof_bone, state.dof_is_rot,
-        np.ascontiguousarray(state.axis_model, dtype=np.float64), np.ascontiguousarray(state.heads, dtype=np.float64),
+        *_state_arrays(state),
         np.ascontiguousarray(corr.vertex_ids, dtype=np.int64), np.ascontiguousarray(corr.bary, dtype=np.float64),
         np.ascontiguousarray(corr.camera_ids, dtype=np.int64), np.ascontiguousarray(corr.targets_px, dtype=np.float64),
         np.ascontiguousarray(corr.weights, dtype=np.float64), np.ascontiguousarray(normals, dtype=np.float64),
