@@ -116,8 +116,8 @@ class ModelView:
     visible: np.ndarray
     contour: ContourVertices
     triangles: np.ndarray
-    origin: tuple[int, int] = (0, 0)
-    image_size: tuple[int, int] | None = None
+    origin: tuple[int, int]
+    image_size: tuple[int, int]
 
     @property
     def window(self) -> tuple[slice, slice]:
@@ -127,7 +127,7 @@ class ModelView:
 
     def mask(self) -> np.ndarray:
         """(h, w) bool model silhouette of the whole image at the raster's resolution."""
-        w, h = self.image_size if self.image_size is not None else (self.raster.width, self.raster.height)
+        w, h = self.image_size
         out = np.zeros((h, w), dtype=bool)
         out[self.window] = silhouette_mask(self.raster)
         return out
@@ -138,7 +138,7 @@ class ModelView:
         observed: (h, w) bool silhouette at the raster's resolution (outside the window the model
         covers nothing, so only the window is compared).
         """
-        w, h = self.image_size if self.image_size is not None else (self.raster.width, self.raster.height)
+        w, h = self.image_size
         if observed.shape != (h, w):
             raise ValueError(f"observed silhouette is {observed.shape}, the view's raster image ({h}, {w})")
         area = int(np.count_nonzero(observed))
