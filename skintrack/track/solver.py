@@ -56,8 +56,16 @@ class SolverConfig:
     #: Give each camera the same total weight per cue (instead of per correspondence).
     balance_cameras: bool = True
     #: Robust loss on each correspondence's residual: "l2", "huber" or "cauchy", and its scale (px).
+    #: Huber 2 px against 4 px: from the true pose at t-1 (every 6th frame from 24; PDE % solved, MPJPE
+    #: mm) walk 2.26 / 1.47 -> 2.22 / 1.34, cartwheels 2.54 / 1.55 -> 2.53 / 1.48, ground motion 2.74 /
+    #: 1.94 -> 2.73 / 1.82, hand stand 2.69 / 1.85 -> 2.58 / 1.59 (1.5 px: 2.47 / 1.38, 1 px: 2.64 / 1.82).
+    #: Tracked (`skintrack bench --variants default,cameras_2,mismatched_fit`, one run each), MPJPE mm
+    #: summed over the 8 clips: default 20.6 -> 19.0 (hand stand 3.14 -> 2.90 % PDE, ground motion 2.80
+    #: -> 2.90, the rest lower), 2 cameras 88.9 -> 67.1 (walk 18.7 -> 8.3, the cartwheels' 5 lost frames
+    #: -> 0, hand stand 14.7 -> 5.1), mismatched and fitted 95.7 -> 94.6 (ground motion 11.3 -> 15.9,
+    #: hand stand 16.9 -> 12.9). Tracked, the hand stand with 1.5 px was worse: 4.35 % / 10.5 mm.
     robust_loss: str = "huber"
-    robust_scale_px: float = 4.0
+    robust_scale_px: float = 2.0
     #: Flow outlier pruning after the first round: drop residuals above max(k x median, floor) px.
     flow_outlier_factor: float = 4.0
     flow_outlier_floor_px: float = 3.0
