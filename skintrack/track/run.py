@@ -21,6 +21,11 @@ from skintrack.track.tracker import (TrackConfig, TrackResult, camera_indices, s
 
 log = logging.getLogger(__name__)
 
+#: A run whose mean PDE ends above this (percent) without `fit_shape` is told that the model may not be
+#: its subject's. On the benchmark takes the exact model tracks at 2.4-2.9 %, the mismatched model at
+#: 8.4-11.7 % (4-8 % with its shape fitted).
+SHAPE_HINT_PDE = 6.0
+
 
 @dataclass(frozen=True, eq=False)
 class StartPose:
@@ -109,6 +114,9 @@ def run_track(
              take.n_frames, model_path, model.n_dofs)
     result = track(take, model, out_dir, start_pose.world_from_model, start_pose.theta, config, start, stop,
                    identity=identity, progress=progress)
+    hint = shape_hint(result.frames.pde, config)
+    if hint is not None:
+        log.warning("%s", hint)
     if save_vertices:
         with np.load(out / "motion.npz", allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}
@@ -120,6 +128,22 @@ def run_track(
         export_all(out, exports, model=model)
     log.info("wrote %s", out / "motion.npz")
     return result
+
+
+def shape_hint(pde: np.ndarray, config: TrackConfig) -> str | None:
+    """The warning for a run whose PDE says the model may not be its subject's, or None.
+
+    Args:
+        pde: (F, C) float64 per-frame, per-camera PDE (percent), NaN where a silhouette is empty.
+    """
+    pde = np.asarray(pde, dtype=np.float64)
+    if config.fit_shape or not np.any(np.isfinite(pde)):
+        return None
+    mean = float(np.nanmean(pde))
+    if mean <= SHAPE_HINT_PDE:
+        return None
+    return (f"mean PDE {mean:.1f}% is high: the model may not have the subject's shape (try --fit-shape, "
+            "with the subject in an open pose at the first frame)")
 
 
 def fit_subject_shape(take, model, start_pose: StartPose, config: TrackConfig, frame: int,

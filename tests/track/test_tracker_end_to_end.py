@@ -5,13 +5,15 @@ Also: resuming an interrupted run continues where it stopped and changes no fini
 
 from __future__ import annotations
 
+import logging
+
 import numpy as np
 import pytest
 
 from skintrack.synth.procedural import stepping_motion
 from skintrack.synth.take_writer import SynthConfig, render_take
 from skintrack.track.checkpoint import CHECKPOINT_NAME
-from skintrack.track.run import run_track
+from skintrack.track.run import SHAPE_HINT_PDE, run_track, shape_hint
 
 
 @pytest.fixture(scope="module")
@@ -85,7 +87,7 @@ def test_fit_shape_keeps_the_subjects_own_model_unless_it_helps(small_take, tmp_
     assert _mpjpe_mm(out, small_take.gt).max() < 50.0
 
 
-def test_fit_shape_tracks_another_subject_better(tmp_path, builtin_model):
+def test_fit_shape_tracks_another_subject_better(tmp_path, builtin_model, caplog):
     """A take of a taller, longer-legged subject, tracked with the built-in model, with and without the fit."""
     from skintrack.export import load_motion_model
     from skintrack.export.motion import read_motion
@@ -102,7 +104,10 @@ def test_fit_shape_tracks_another_subject_better(tmp_path, builtin_model):
                       codec="png", rest_frames=3, blend_frames=3, texture_size=512)
     take = render_take(subject, theta, cfg, progress=False)
     plain, fitted = tmp_path / "plain", tmp_path / "fitted"
-    run_track(take.take, "builtin", plain, stop=6, progress=False, exports=())
+    with caplog.at_level(logging.WARNING, logger="skintrack.track.run"):
+        plain_run = run_track(take.take, "builtin", plain, stop=6, progress=False, exports=())
+    hinted = "may not have the subject's shape" in caplog.text
+    assert hinted == (np.nanmean(plain_run.frames.pde) > SHAPE_HINT_PDE)
     run_track(take.take, "builtin", fitted, stop=6, config=TrackConfig(fit_shape=True), progress=False,
               exports=("bvh",))
     err_plain, err_fit = _mpjpe_mm(plain, take.gt), _mpjpe_mm(fitted, take.gt)
@@ -119,6 +124,18 @@ def test_fit_shape_tracks_another_subject_better(tmp_path, builtin_model):
     joints = model.pose(motion.theta).joints @ motion.world_from_model[:3, :3].T + motion.world_from_model[:3, 3]
     assert np.allclose(joints, motion.bone_heads_world, atol=1e-9)
     assert (fitted / "motion.bvh").is_file()
+
+
+def test_shape_hint_only_for_a_high_pde_without_the_fit():
+    from skintrack.track.tracker import TrackConfig
+
+    low = np.full((5, 4), SHAPE_HINT_PDE - 0.5)
+    high = np.full((5, 4), SHAPE_HINT_PDE + 0.5)
+    high[0] = np.nan  # empty silhouettes do not count
+    assert shape_hint(low, TrackConfig()) is None
+    assert "--fit-shape" in shape_hint(high, TrackConfig())
+    assert shape_hint(high, TrackConfig(fit_shape=True)) is None
+    assert shape_hint(np.full((2, 4), np.nan), TrackConfig()) is None
 
 
 def test_keyed_silhouettes_get_their_own_border_offset(small_take):
