@@ -46,12 +46,16 @@ def extractor_for_take(take: Take, config: CueConfig = CueConfig(), n_samples: i
     """A `CueExtractor` for `take` (all its cameras, or those of `camera_indices`, in that order) with
     backgrounds prepared from sample frames (unless masks are used)."""
     n = len(take.cameras) if camera_indices is None else len(camera_indices)
-    extractor = CueExtractor(config, n)
     if config.silhouette.method == "take" and not take.has_masks:
         raise InputError("silhouette method 'take' needs masks, and the take has none", take.path)
+    extractor = CueExtractor(config, n)
     if masks_are_silhouettes(take, config):
         return extractor
-    extractor.prepare(sample_take_images(take, n_samples, camera_indices))
+    try:
+        extractor.prepare(sample_take_images(take, n_samples, camera_indices))
+    except BaseException:
+        extractor.close()  # its worker threads
+        raise
     return extractor
 
 
