@@ -18,7 +18,7 @@ import cv2
 import numba
 import numpy as np
 
-from skintrack.cues.cleanup import mask_box
+from skintrack.cues.cleanup import grown_box, mask_box
 from skintrack.errors import InputError
 
 _CROSS = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
@@ -109,12 +109,12 @@ class BorderMap:
         if lookup_margin_px < 0:
             raise InputError(f"lookup_margin_px must be >= 0, got {lookup_margin_px}")
         h, w = mask.shape
-        x, y, bw, bh = mask_box(mask)
-        if bw == 0:
+        box = mask_box(mask)
+        if box[2] == 0:
             return cls.empty(w, h)
         # Work on the silhouette's box grown by a margin that holds the smoothing and the erosion.
         pad = int(np.ceil(3.0 * normal_sigma_px)) + 2
-        x0, y0, x1, y1 = max(x - pad, 0), max(y - pad, 0), min(x + bw + pad, w), min(y + bh + pad, h)
+        x0, y0, x1, y1 = grown_box(box, pad, mask.shape)
         crop = np.where(mask[y0:y1, x0:x1] != 0, 255, 0).astype(np.uint8)
         inner = cv2.erode(crop, _CROSS, borderType=cv2.BORDER_REPLICATE)
         edge = cv2.subtract(crop, inner)
@@ -129,7 +129,7 @@ class BorderMap:
         if points.shape[0] == 0:
             return cls.empty(w, h)
         m = int(lookup_margin_px)
-        lx0, ly0, lx1, ly1 = max(x - m, 0), max(y - m, 0), min(x + bw + m, w), min(y + bh + m, h)
+        lx0, ly0, lx1, ly1 = grown_box(box, m, mask.shape)
         src = np.full((ly1 - ly0, lx1 - lx0), 255, dtype=np.uint8)
         pu, pv = us + (x0 - lx0), vs + (y0 - ly0)
         src[pv, pu] = 0

@@ -50,6 +50,13 @@ def mask_box(mask: np.ndarray) -> tuple[int, int, int, int]:
     return cv2.boundingRect(np.ascontiguousarray(mask))
 
 
+def grown_box(box: tuple[int, int, int, int], pad: int, shape: tuple[int, ...]) -> tuple[int, int, int, int]:
+    """(x0, y0, x1, y1), x1 and y1 exclusive: the (x, y, w, h) `box` grown by `pad` pixels on every side
+    and clipped to an image of `shape` (H, W, ...)."""
+    x, y, w, h = box
+    return max(x - pad, 0), max(y - pad, 0), min(x + w + pad, shape[1]), min(y + h + pad, shape[0])
+
+
 def _ellipse(radius: int) -> np.ndarray:
     return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius + 1, 2 * radius + 1))
 

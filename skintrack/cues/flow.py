@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from skintrack.cues.cleanup import mask_box
+from skintrack.cues.cleanup import grown_box, mask_box
 from skintrack.errors import InputError
 
 
@@ -155,13 +155,12 @@ def seed_points(
     if n_wanted <= 0:
         return np.zeros((0, 2), np.float32)
     # Seeding runs on the dilated silhouette's bounding box: the subject covers a few per cent of the view.
-    bx, by, bw, bh = mask_box(mask)
-    if bw == 0:
+    box = mask_box(mask)
+    if box[2] == 0:
         return np.zeros((0, 2), np.float32)
     r = config.mask_dilation_px
-    h, w = mask.shape
-    cx0, cy0 = max(bx - r, 0), max(by - r, 0)
-    region = np.where(mask[cy0 : min(by + bh + r, h), cx0 : min(bx + bw + r, w)] != 0, 255, 0).astype(np.uint8)
+    cx0, cy0, cx1, cy1 = grown_box(box, r, mask.shape)
+    region = np.where(mask[cy0:cy1, cx0:cx1] != 0, 255, 0).astype(np.uint8)
     if r > 0:
         region = cv2.dilate(region, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1)))
     x, y, bw, bh = cv2.boundingRect(region)

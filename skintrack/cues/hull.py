@@ -14,7 +14,7 @@ from typing import Sequence
 import cv2
 import numpy as np
 
-from skintrack.cues.cleanup import mask_box
+from skintrack.cues.cleanup import grown_box, mask_box
 
 
 @dataclass(frozen=True, eq=False)
@@ -39,11 +39,10 @@ class DistanceMap:
         m = np.asarray(mask, dtype=bool)
         if margin_px is None:
             return cls(cv2.distanceTransform((~m).astype(np.uint8), cv2.DIST_L2, 3))
-        x, y, w, h = mask_box(m)
-        if w == 0:
+        box = mask_box(m)
+        if box[2] == 0:
             return cls(np.full((1, 1), np.inf, np.float32))
-        x0, y0 = max(x - margin_px, 0), max(y - margin_px, 0)
-        x1, y1 = min(x + w + margin_px, m.shape[1]), min(y + h + margin_px, m.shape[0])
+        x0, y0, x1, y1 = grown_box(box, margin_px, m.shape)
         return cls(cv2.distanceTransform((~m[y0:y1, x0:x1]).astype(np.uint8), cv2.DIST_L2, 3), x0, y0)
 
 

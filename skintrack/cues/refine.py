@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from skintrack.cues.cleanup import mask_box
+from skintrack.cues.cleanup import grown_box, mask_box
 from skintrack.errors import InputError
 
 
@@ -94,9 +94,7 @@ def refine_outline(image_bgr: np.ndarray, mask: np.ndarray, config: RefineConfig
     out[y : y + h, x : x + w] = np.where(mask[y : y + h, x : x + w] != 0, 255, 0)
     if not config.enabled:
         return out
-    pad = 2 * config.radius_px + config.band_px + 1
-    H, W = out.shape
-    x0, y0, x1, y1 = max(x - pad, 0), max(y - pad, 0), min(x + w + pad, W), min(y + h + pad, H)
+    x0, y0, x1, y1 = grown_box((x, y, w, h), 2 * config.radius_px + config.band_px + 1, out.shape)
     roi = (slice(y0, y1), slice(x0, x1))
     crop = out[roi]
     gray = cv2.cvtColor(image_bgr[roi], cv2.COLOR_BGR2GRAY)

@@ -160,3 +160,16 @@ def test_sample_take_mask_area_matches_ground_truth():
             rels.append(np.count_nonzero(mask) / mask.size / area[i, c] - 1.0)
     assert abs(np.median(rels)) <= AREA_REL_MEDIAN_MAX, rels
     assert np.max(np.abs(rels)) <= 2 * AREA_REL_MEDIAN_MAX, rels
+
+
+def test_mask_box_and_grown_box_clip_to_the_image():
+    from skintrack.cues.cleanup import grown_box, mask_box
+
+    mask = np.zeros((40, 60), bool)
+    mask[5:12, 50:58] = True
+    box = mask_box(mask)
+    assert box == (50, 5, 8, 7)
+    assert grown_box(box, 3, mask.shape) == (47, 2, 60, 15)  # clipped on the right only
+    assert grown_box(box, 10, mask.shape) == (40, 0, 60, 22)  # and at the top
+    assert grown_box(box, 0, (40, 60, 3)) == (50, 5, 58, 12)  # an image's (H, W, 3) shape
+    assert mask_box(np.zeros((4, 4), np.uint8))[2:] == (0, 0)
