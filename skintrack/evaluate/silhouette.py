@@ -35,8 +35,16 @@ def pde(observed: np.ndarray, model: np.ndarray) -> np.ndarray | float:
         silhouette is empty. A float for a single pair of masks.
     """
     obs, mod = _as_masks(observed, model)
-    xor = np.count_nonzero(obs ^ mod, axis=(-2, -1))
-    area = np.count_nonzero(obs, axis=(-2, -1))
+    return pde_from_counts(np.count_nonzero(obs ^ mod, axis=(-2, -1)), np.count_nonzero(obs, axis=(-2, -1)))
+
+
+def pde_from_counts(xor, area) -> np.ndarray | float:
+    """PDE in percent from pixel counts: 100 * xor / area, NaN where the observed area is 0.
+
+    Args:
+        xor: (...) int pixels where the silhouettes disagree; area: (...) int observed silhouette pixels.
+    """
+    xor, area = np.asarray(xor), np.asarray(area)
     with np.errstate(divide="ignore", invalid="ignore"):
         out = np.where(area > 0, 100.0 * xor / np.maximum(area, 1), np.nan)
     return float(out) if out.ndim == 0 else out

@@ -28,6 +28,7 @@ from skintrack.cues.consistency import ConsistencyConfig, consistent_masks
 from skintrack.cues.extract import CameraCues, CueConfig, FrameCues
 from skintrack.cues.from_take import extractor_for_take, masks_are_silhouettes
 from skintrack.errors import InputError
+from skintrack.evaluate.silhouette import pde_from_counts
 from skintrack.io_utils import save_npz_atomic, write_json_atomic
 from skintrack.track.checkpoint import Checkpoint, fingerprint, load_checkpoint
 from skintrack.track.correspondence import Correspondences
@@ -150,12 +151,8 @@ def predict_start(ck: Checkpoint, mode: str, model) -> np.ndarray:
 def silhouette_pde(views: Sequence[ModelView], masks: Sequence[np.ndarray]) -> np.ndarray:
     """(C,) float64 PDE (percent, `evaluate.silhouette.pde`) of each view's model silhouette against its
     observed mask (H, W) at the view's resolution (compared inside the view's raster window only)."""
-    out = np.full(len(views), np.nan)
-    for c, (v, m) in enumerate(zip(views, masks)):
-        xor, area = v.disagreement(m > 0)
-        if area:
-            out[c] = 100.0 * xor / area
-    return out
+    counts = np.array([v.disagreement(m > 0) for v, m in zip(views, masks)], dtype=np.int64).reshape(-1, 2)
+    return np.asarray(pde_from_counts(counts[:, 0], counts[:, 1]), dtype=np.float64)
 
 
 def track(
