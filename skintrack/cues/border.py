@@ -175,6 +175,9 @@ class BorderMap:
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Nearest border pixel with a compatible normal (the paper's "similar local characteristics").
 
+        The readable reference of the forward rule that `track.matching.contour_matches` applies in its
+        kernel (tests/track/test_matching.py checks the two against each other).
+
         Args:
             points_px: (N, 2) float64 (u, v) query points, e.g. projected model contour points.
             normals: (N, 2) float64 unit outward normals of the query points, image axes.

@@ -97,10 +97,10 @@ def test_contour_matches_follow_their_rules(rng):
     want_fw, want_rev = set(), set()
     for c in (0, 1):
         sel = np.flatnonzero(cams == c)
-        idx, dist = border.nearest(uv[sel])
-        for i, k, d in zip(sel, idx, dist):
-            if k >= 0 and d <= cfg.max_distance_px and normals[i] @ border.normals[k] >= cos_max:
-                want_fw.add((c, i, tuple(border.points[k] + 0.5 * border.normals[k])))
+        # Forward: `BorderMap.match` is the rule's reference.
+        idx, _, ok = border.match(uv[sel], normals[sel], cfg.max_distance_px, cos_max)
+        for i, k in zip(sel[ok], idx[ok]):
+            want_fw.add((c, i, tuple(border.points[k] + 0.5 * border.normals[k])))
         finite = sel[np.all(np.isfinite(uv[sel]), axis=1)]
         step = max(1, len(border.points) // cfg.max_reverse_per_camera)
         for p in range(0, len(border.points), step):
