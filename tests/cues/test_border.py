@@ -97,3 +97,20 @@ def test_sobel_at_points_equals_cv2_sobel(rng):
     ref_u = cv2.Sobel(image, cv2.CV_32F, 1, 0, ksize=3, borderType=cv2.BORDER_REPLICATE)[vs, us]
     ref_v = cv2.Sobel(image, cv2.CV_32F, 0, 1, ksize=3, borderType=cv2.BORDER_REPLICATE)[vs, us]
     assert np.allclose(gu, ref_u, atol=1e-5) and np.allclose(gv, ref_v, atol=1e-5)
+
+
+def test_excluded_border_pixels_are_neither_points_nor_found():
+    mask = disc()
+    full = BorderMap.from_mask(mask)
+    exclude = np.zeros(mask.shape, bool)
+    exclude[:, 100:] = True  # the right half of the outline is not the subject's
+    half = BorderMap.from_mask(mask, exclude=exclude)
+    assert 0 < half.n_points < full.n_points
+    assert np.all(half.points[:, 0] < 100)
+    kept = {tuple(p) for p in full.points[full.points[:, 0] < 100]}
+    assert {tuple(p) for p in half.points} == kept
+    # A query beside the excluded side finds a kept pixel (on the left half), not an excluded one.
+    index, distance = half.nearest(np.array([[141.0, 75.0]]))
+    assert half.points[index[0], 0] < 100 and distance[0] > 30.0
+    with pytest.raises(InputError, match="exclude"):
+        BorderMap.from_mask(mask, exclude=np.zeros((3, 3), bool))
