@@ -33,6 +33,14 @@
 # The limits bound each exp-map component separately. Root rotation: +-200 deg per component, so a turn
 # through 180 deg about a principal axis does not stop at the bound, while |omega| <= 200 deg * sqrt(3)
 # = 6.05 rad stays below 2 pi, where the exp map's Jacobian becomes singular. Root translation +-10 m.
+# Trunk and neck (spine05, spine03, spine01, neck01): +-80 deg per component. Each of these bones stands
+# for two or three of the rig's (spine04, spine02, neck02-03 are merged into them), and the anatomical
+# ranges first used here (flex -25..45, bend and twist +-25, neck flex -50..60) were too tight for the
+# shared sample takes of the independent generator: tracking the walk_131_01 take hunched the model
+# against them (spine01 flex at its bound in 96 % of the frames, MPJPE 22.1 mm, PDE 10.3 %); with +-80
+# it tracks at 10.4 mm, 6.9 % (spine01 flex about 67 deg, neck01 flex -80), the cartwheel_49_08 take at
+# 23.9 mm against 40.5. The benchmark's takes (rendered within the old ranges) track the same (PDE within
+# 0.2 points), with two cameras better (60.1 against 67.1 mm summed over the 8 clips).
 #
 # Merging: every untracked bone goes into its nearest tracked ancestor (pelvis.L/R -> root; spine04 ->
 # spine05; spine02 -> spine03; neck02, neck03 -> neck01; eyes -> head; shoulder01 -> clavicle; the twist
@@ -50,19 +58,19 @@ tracked:
     - {name: ry, kind: rot, axis: y, limits: [-200, 200]}
     - {name: rz, kind: rot, axis: z, limits: [-200, 200]}
   spine05:
-    - {name: flex, kind: rot, axis: x, limits: [-25, 45]}
-    - {name: lbend, kind: rot, axis: -z, limits: [-25, 25]}
-    - {name: twist, kind: rot, axis: y, limits: [-25, 25]}
+    - {name: flex, kind: rot, axis: x, limits: [-80, 80]}
+    - {name: lbend, kind: rot, axis: -z, limits: [-80, 80]}
+    - {name: twist, kind: rot, axis: y, limits: [-80, 80]}
   spine03:
-    - {name: flex, kind: rot, axis: x, limits: [-25, 45]}
-    - {name: lbend, kind: rot, axis: -z, limits: [-25, 25]}
-    - {name: twist, kind: rot, axis: y, limits: [-30, 30]}
+    - {name: flex, kind: rot, axis: x, limits: [-80, 80]}
+    - {name: lbend, kind: rot, axis: -z, limits: [-80, 80]}
+    - {name: twist, kind: rot, axis: y, limits: [-80, 80]}
   spine01:
-    - {name: flex, kind: rot, axis: x, limits: [-20, 30]}
+    - {name: flex, kind: rot, axis: x, limits: [-80, 80]}
   neck01:
-    - {name: flex, kind: rot, axis: x, limits: [-50, 60]}
-    - {name: lbend, kind: rot, axis: -z, limits: [-40, 40]}
-    - {name: twist, kind: rot, axis: y, limits: [-70, 70]}
+    - {name: flex, kind: rot, axis: x, limits: [-80, 80]}
+    - {name: lbend, kind: rot, axis: -z, limits: [-80, 80]}
+    - {name: twist, kind: rot, axis: y, limits: [-80, 80]}
   head: []
   clavicle.L:
     - {name: elev, kind: rot, axis: [-0.0233, 0.0000, 0.9997], limits: [-10, 40]}
