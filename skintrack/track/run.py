@@ -23,7 +23,7 @@ log = logging.getLogger(__name__)
 
 #: A run whose mean PDE ends above this (percent) without `fit_shape` is told that the model may not be
 #: its subject's. On the benchmark takes the exact model tracks at 2.4-2.9 %, the mismatched model at
-#: 8.4-11.7 % (4-8 % with its shape fitted).
+#: 8.2-15.4 % (3.8-6.7 % with its shape fitted).
 SHAPE_HINT_PDE = 6.0
 
 
