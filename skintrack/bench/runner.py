@@ -90,11 +90,20 @@ def synth_config(config: BenchConfig, motion: BenchMotion, kind: TakeKind, secon
                        image_scale=config.image_scale)
 
 
+def rig_digest(model: str) -> str:
+    """sha256 of the DoF spec a model is loaded with here (the packaged default for a file or the
+    built-in subject): a change of its limits or axes changes the retargeted motion and the tracking."""
+    from skintrack.model.load import builtin_spec_path
+    from skintrack.model.spec import default_spec_path
+
+    return _digest(str(builtin_spec_path() if model == "builtin" else default_spec_path()))
+
+
 def take_fingerprint(synth: SynthConfig) -> str:
     """Fingerprint of everything that decides a take's content (not where it is written)."""
     settings = {k: v for k, v in asdict(synth).items() if k not in ("output", "gt", "model", "motion")}
-    return _hash({"settings": settings, "model": _digest(synth.model), "motion": _digest(synth.motion),
-                  "skintrack_version": __version__})
+    return _hash({"settings": settings, "model": _digest(synth.model), "rig": rig_digest(synth.model),
+                  "motion": _digest(synth.motion), "skintrack_version": __version__})
 
 
 def prepare_take(synth: SynthConfig, progress: bool = True) -> PreparedTake:
@@ -231,7 +240,7 @@ def track_variant(config: BenchConfig, motion: BenchMotion, variant: Variant, ta
         take = camera_subset_take(take, variant.cameras)
     stop = tracked_stop(take, config.fps, variant_seconds(config, motion, variant))
     fp = _hash({"take": take.fingerprint, "track": config_dict(track_cfg), "model": _digest(config.model),
-                "stop": stop})
+                "rig": rig_digest(config.model), "stop": stop})
     record = _read_json(run_dir / RUN_RECORD)
     if run_dir.exists() and record.get("fingerprint") != fp:
         log.info("%s: settings or take changed; tracking again", run_dir)

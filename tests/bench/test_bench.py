@@ -260,3 +260,20 @@ def test_tiny_end_to_end_bench(tmp_path, capsys):
     with pytest.raises(InputError, match="needs --mismatched-model"):
         synth_config(cfg, motion, TAKE_KINDS["mismatched"], 0.15)
     capsys.readouterr()
+
+
+def test_the_rig_spec_is_part_of_the_take_fingerprint(tmp_path, monkeypatch):
+    """A take rendered with other DoF limits (the packaged spec edited) is not reused."""
+    import skintrack.model.load as load
+    from skintrack.bench.runner import rig_digest, take_fingerprint
+    from skintrack.synth.take_writer import SynthConfig
+
+    spec = tmp_path / "builtin_46dof.yaml"
+    spec.write_text(load.builtin_spec_path().read_text())
+    monkeypatch.setattr(load, "builtin_spec_path", lambda: spec)
+    synth = SynthConfig(model="builtin", motion=str(_tiny_bvh(tmp_path / "m.bvh")), output=str(tmp_path / "t"))
+    before, digest = take_fingerprint(synth), rig_digest("builtin")
+    spec.write_text(spec.read_text() + "\n# limits edited\n")
+    assert rig_digest("builtin") != digest
+    assert take_fingerprint(synth) != before
+    assert rig_digest("builtin") != rig_digest(str(tmp_path / "any.glb"))  # a file: the Anny spec
