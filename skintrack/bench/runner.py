@@ -93,10 +93,9 @@ def synth_config(config: BenchConfig, motion: BenchMotion, kind: TakeKind, secon
 def rig_digest(model: str) -> str:
     """sha256 of the DoF spec a model is loaded with here (the packaged default for a file or the
     built-in subject): a change of its limits or axes changes the retargeted motion and the tracking."""
-    from skintrack.model.load import builtin_spec_path
-    from skintrack.model.spec import default_spec_path
+    from skintrack.model.load import packaged_spec_path
 
-    return _digest(str(builtin_spec_path() if model == "builtin" else default_spec_path()))
+    return _digest(str(packaged_spec_path(model)))
 
 
 def take_fingerprint(synth: SynthConfig) -> str:

@@ -18,6 +18,12 @@ def builtin_spec_path() -> Path:
     return Path(__file__).resolve().parents[1] / "data" / "builtin_46dof.yaml"
 
 
+def packaged_spec_path(path_or_builtin: str | Path) -> Path:
+    """The packaged DoF spec `load_model` uses without a spec_path: the built-in subject's own, or
+    ``anny_46dof.yaml`` for a file."""
+    return builtin_spec_path() if str(path_or_builtin) == BUILTIN else default_spec_path()
+
+
 def load_model(path_or_builtin: str | Path, spec_path: str | Path | None = None) -> BodyModel:
     """Load a body model.
 
@@ -38,7 +44,8 @@ def load_model(path_or_builtin: str | Path, spec_path: str | Path | None = None)
                 raise
             raise InputError("the built-in subject is not available in this installation (no skintrack.model.builtin)") from None
         rig = builtin.build_builtin_rig()
-        spec = read_spec(spec_path if spec_path is not None else require_file(builtin_spec_path(), "built-in DoF spec"))
+        spec = read_spec(spec_path if spec_path is not None else require_file(packaged_spec_path(BUILTIN),
+                                                                              "built-in DoF spec"))
     else:
         from skintrack.model.gltf import read_gltf
 
@@ -46,5 +53,5 @@ def load_model(path_or_builtin: str | Path, spec_path: str | Path | None = None)
         if p.suffix.lower() not in (".glb", ".gltf"):
             raise InputError("unsupported model format: expected a .glb or .gltf file (or 'builtin')", p)
         rig = read_gltf(p)
-        spec = read_spec(spec_path if spec_path is not None else default_spec_path())
+        spec = read_spec(spec_path if spec_path is not None else packaged_spec_path(p))
     return BodyModel.from_rig(rig, spec)
