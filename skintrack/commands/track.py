@@ -61,7 +61,8 @@ def add_tracking_options(p: argparse.ArgumentParser) -> None:
                         "skin, left and right tied) and pose to the first frame's silhouettes: for a model that "
                         "does not match its subject exactly (a generic body, an old scan). The first frame should "
                         "show the subject in an A- or T-pose. The fitted shape is kept only where it lowers that "
-                        "frame's PDE. Writes OUT/shape.json; the exports use the fitted bone lengths")
+                        "frame's PDE by a third against the model as loaded. Writes OUT/shape.json; the exports "
+                        "use the fitted bone lengths")
     g.add_argument("--refine-start", type=int, default=d_track.first_frame_rounds, metavar="ROUNDS",
                    help="silhouette rounds refining the start placement at the first frame (default %(default)s: "
                         "take init.json as exact)")

@@ -26,6 +26,16 @@ log = logging.getLogger(__name__)
 #: 8.2-15.4 % (3.8-6.7 % with its shape fitted).
 SHAPE_HINT_PDE = 6.0
 
+#: A fitted shape is kept only where its PDE at the fitted frame is at most this fraction of the model
+#: as loaded (the lower of its PDE at the start pose and after the same fit of the pose alone). Frame 0
+#: of the benchmark takes (rest pose), fitted / as loaded: the mismatched model 0.36-0.47 on all 8
+#: clips (every camera lower, tracking 9-12 mm against 20-40 unfitted); the exact model 1.22-1.57.
+#: The independent generator's sample takes, tracked with their own subject: walk_131_01 0.76,
+#: cartwheel_49_08 0.74 (its feet sink into the rendered floor, and the fit shrinks the body 7 % to
+#: hide them); both track worse with the fitted shape (10.4 -> 13.7 mm and 23.9 -> 39.2 mm), and the
+#: rule before this one (any decrease against the start pose) kept it.
+SHAPE_FIT_GAIN = 2.0 / 3.0
+
 
 @dataclass(frozen=True, eq=False)
 class StartPose:
@@ -146,13 +156,26 @@ def shape_hint(pde: np.ndarray, config: TrackConfig) -> str | None:
             "with the subject in an open pose at the first frame)")
 
 
+def shape_fit_accepted(before, pose_only, fitted) -> bool:
+    """Whether a fitted shape is kept (`SHAPE_FIT_GAIN`).
+
+    Args:
+        before, pose_only, fitted: (C,) per-camera PDE (percent) of the fitted frame at the start pose,
+            after the fit of the pose alone, and with the fitted shape; NaN where a silhouette is empty.
+    """
+    reference = min(float(np.nanmean(before)), float(np.nanmean(pose_only)))
+    return bool(np.nanmean(fitted) <= SHAPE_FIT_GAIN * reference)
+
+
 def fit_subject_shape(take, model, start_pose: StartPose, config: TrackConfig, frame: int,
                       out_dir: Path) -> tuple:
     """Fit bone scales and the start pose to frame `frame` (`skintrack.track.shape_fit`).
 
-    Writes OUT/shape.json (scales per bone, PDE before and after) and returns the reshaped model and
-    the refined StartPose, or the model and start as they were when the fit does not lower the frame's
-    PDE. The fit is deterministic, so a resumed run fits the same shape again.
+    Writes OUT/shape.json (scales per bone; the frame's PDE at the start pose, after the same fit of
+    the pose alone, and after the fit with the scales) and returns the reshaped model and the refined
+    StartPose, or the model and start as they were when the fitted shape does not lower the frame's
+    PDE by `SHAPE_FIT_GAIN` (`shape_fit_accepted`). The fit is deterministic, so a resumed run fits the
+    same shape again.
     """
     import time
 
@@ -168,8 +191,11 @@ def fit_subject_shape(take, model, start_pose: StartPose, config: TrackConfig, f
     borders = [c.border for c in cues.cameras]
     floor = None if config.floor_height is None else FloorOccluder(cameras, config.floor_height)
     mesh = RenderMesh.of_model(model, config.render_vertices)
+    solver = solver_for_take(take, config)
     fit = fit_shape(model, cameras, start_pose.world_from_model, start_pose.theta, borders, config.shape_fit,
-                    solver_for_take(take, config), mesh=mesh, floor=floor)
+                    solver, mesh=mesh, floor=floor)
+    pose_only = fit_shape(model, cameras, start_pose.world_from_model, start_pose.theta, borders, config.shape_fit,
+                          solver, mesh=mesh, floor=floor, fit_scales=False)
     fitted = model.reshaped(fit.bone_scales)
     full = RenderMesh.of_model(model)
 
@@ -178,21 +204,22 @@ def fit_subject_shape(take, model, start_pose: StartPose, config: TrackConfig, f
                              with_contour=False)
         return [round(float(x), 3) for x in silhouette_pde(views, [c.mask for c in cues.cameras])]
 
-    before, after = frame_pde(model, start_pose.theta), frame_pde(fitted, fit.theta)
-    # The frame's PDE judges the fit independently of its own objective: where the model already was
-    # the subject's, the silhouettes leave some scales loose and the fit drifts (on the benchmark walk
-    # of the exact model, PDE 1.98 -> 2.67 %); the model is then kept as loaded.
-    accepted = bool(np.nanmean(after) < np.nanmean(before))
+    before, posed, after = (frame_pde(model, start_pose.theta), frame_pde(model, pose_only.theta),
+                            frame_pde(fitted, fit.theta))
+    accepted = shape_fit_accepted(before, posed, after)
     seconds = time.perf_counter() - t0
-    log.info("subject shape fitted at frame %d in %.1f s: PDE %.2f%% -> %.2f%%, height %.3f -> %.3f m; %s", frame,
-             seconds, np.nanmean(before), np.nanmean(after), model.subject_height(), fitted.subject_height(),
-             "tracking with the fitted shape" if accepted else "no better than the model as loaded, which is kept")
+    log.info("subject shape fitted at frame %d in %.1f s: PDE %.2f%% at the start pose, %.2f%% with the pose "
+             "fitted alone, %.2f%% with the shape; height %.3f -> %.3f m; %s", frame, seconds, np.nanmean(before),
+             np.nanmean(posed), np.nanmean(after), model.subject_height(), fitted.subject_height(),
+             "tracking with the fitted shape" if accepted else
+             f"less than {1 - SHAPE_FIT_GAIN:.0%} below the model as loaded, which is kept")
     out_dir.mkdir(parents=True, exist_ok=True)
     write_json_atomic(out_dir / "shape.json", {
         "frame": frame,
         "accepted": accepted,
         "seconds": round(seconds, 3),
         "pde_before": before,
+        "pde_pose_only": posed,
         "pde_after": after,
         "height_m": [round(model.subject_height(), 4), round(fitted.subject_height(), 4)],
         "rounds": fit.rounds,

@@ -123,6 +123,7 @@ def fit_shape(
     solver: SolverConfig = SolverConfig(),
     mesh: RenderMesh | None = None,
     floor=None,
+    fit_scales: bool = True,
 ) -> ShapeFit:
     """Fit bone scales and the pose of one frame to its observed silhouette borders.
 
@@ -132,6 +133,8 @@ def fit_shape(
         borders: per camera the observed `BorderMap` (None for a camera without one).
         solver: the tracker's solver settings (silhouette matching, robust loss, raster scale).
         mesh: the `RenderMesh` rendered for the correspondences (default the model's own).
+        fit_scales: False holds every scale at 1 and fits the pose alone, with the same objective: the
+            reference a fitted shape has to beat (`skintrack.track.run.fit_subject_shape`).
     """
     base = model.shape_base
     groups = scale_groups(base.bone_names, base.parents if config.tie_end_bones else None)
@@ -141,8 +144,8 @@ def fit_shape(
     theta0 = base.clip(np.asarray(theta_start, dtype=np.float64))
     sigma_pose = np.where(np.array([d.kind == "trans" for d in base.dofs]),
                           config.prior_sigma_translation, config.prior_sigma_rotation)
-    lower = np.concatenate([np.full(n_shape, config.lower), base.lower])
-    upper = np.concatenate([np.full(n_shape, config.upper), base.upper])
+    lower = np.concatenate([np.full(n_shape, config.lower if fit_scales else 1.0), base.lower])
+    upper = np.concatenate([np.full(n_shape, config.upper if fit_scales else 1.0), base.upper])
     x = np.concatenate([np.ones(n_shape), theta0])
     ones = np.ones(n_shape)
     sigma_shape = np.full(n_shape, config.sigma)

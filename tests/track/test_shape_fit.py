@@ -79,6 +79,12 @@ def test_recovers_a_taller_longer_legged_subject(builtin_model, cameras, world_f
     assert err < 0.25 * err0 and err < 0.008, (err0, err)
     assert fit.cost < fit.cost_start and fit.rounds == ShapeFitConfig().rounds
 
+    # The pose-only reference: the same objective with the scales held at 1 cannot reach the shape's PDE.
+    pose_only = fit_shape(m, cameras, world_from_model, theta, borders, fit_scales=False)
+    assert np.array_equal(pose_only.bone_scales, np.ones((m.n_bones, 3)))
+    posed = np.mean([pde(k, s) for k, s in zip(masks, _masks_of(m, pose_only.theta, world_from_model, cameras))])
+    assert after < 0.5 * posed and posed < before, (before, posed, after)
+
 
 def test_empty_silhouettes_and_bad_config_are_input_errors(builtin_model, cameras, world_from_model):
     m = builtin_model

@@ -13,7 +13,7 @@ import pytest
 from skintrack.synth.procedural import stepping_motion
 from skintrack.synth.take_writer import SynthConfig, render_take
 from skintrack.track.checkpoint import CHECKPOINT_NAME
-from skintrack.track.run import SHAPE_HINT_PDE, run_track, shape_hint
+from skintrack.track.run import SHAPE_FIT_GAIN, SHAPE_HINT_PDE, run_track, shape_fit_accepted, shape_hint
 
 
 @pytest.fixture(scope="module")
@@ -81,7 +81,8 @@ def test_fit_shape_keeps_the_subjects_own_model_unless_it_helps(small_take, tmp_
     run_track(small_take.take, "builtin", out, stop=4, config=TrackConfig(fit_shape=True), progress=False, exports=())
     shape = json.loads((out / "shape.json").read_text())
     assert shape["frame"] == 0 and len(shape["bone_scales"]) == 22
-    assert shape["accepted"] == (np.mean(shape["pde_after"]) < np.mean(shape["pde_before"]))
+    reference = min(np.mean(shape["pde_before"]), np.mean(shape["pde_pose_only"]))
+    assert shape["accepted"] == (np.mean(shape["pde_after"]) <= SHAPE_FIT_GAIN * reference)
     scales = np.load(out / "motion.npz")["bone_scales"]
     assert np.array_equal(scales, np.ones((22, 3))) != shape["accepted"]
     assert _mpjpe_mm(out, small_take.gt).max() < 50.0
@@ -209,3 +210,13 @@ def test_prediction_goes_on_through_the_half_turn(builtin_model):
     assert np.isclose(np.rad2deg(start[ry]), -160.0), np.rad2deg(start[ry])
     assert np.allclose(np.delete(start, ry), 0.0)
     assert np.array_equal(predict_start(ck, "previous", m), ck.theta[-1])
+
+
+def test_a_fitted_shape_must_beat_the_model_as_loaded_by_a_third():
+    # The reference is the lower of the start pose's and the pose-only fit's PDE (NaN cameras ignored).
+    assert shape_fit_accepted([40.0, 38.0], [8.0, 9.0], [3.0, 4.0])
+    assert not shape_fit_accepted([3.8, 3.8], [4.1, 4.1], [2.9, 2.9])  # 0.76 of the model as loaded
+    assert not shape_fit_accepted([40.0, 40.0], [3.0, 3.0], [2.5, 2.5])  # the pose alone explains it
+    ref = 6.0
+    assert shape_fit_accepted([ref, np.nan], [9.0, np.nan], [SHAPE_FIT_GAIN * ref, 1.0 * np.nan])
+    assert not shape_fit_accepted([ref], [9.0], [SHAPE_FIT_GAIN * ref + 1e-6])
