@@ -150,7 +150,8 @@ class RecoveryConfig:
     heading_offsets_deg: tuple[float, ...] = (-30.0, 30.0)
     #: World up (3,), or None to derive it from the cameras.
     up_world: tuple[float, float, float] | None = (0.0, 0.0, 1.0)
-    #: Raster scale of the screening of the starts, and how many are refined (the previous pose always).
+    #: Raster scale of the screening of the starts, and how many are refined (the previous pose, and the
+    #: last good frame's where `recover` is given it, always).
     screen_scale: float = 0.25
     max_refined: int = 6
     #: Refinement: outer rounds, raster scale, temporal-prior sigmas (radians, metres). Successive
@@ -378,6 +379,7 @@ def recover(
     config: RecoveryConfig = RecoveryConfig(),
     mesh=None,
     silhouette: SilhouetteMatchConfig | None = None,
+    theta_last: np.ndarray | None = None,
 ) -> RecoveryResult:
     """Re-initialise one frame's pose from a neighbouring frame's pose with a wide search.
 
@@ -388,6 +390,9 @@ def recover(
         masks: C (H, W) bool or uint8 observed silhouettes of the frame, full resolution.
         mesh: the `RenderMesh` to render (the model's own, built here, when None).
         silhouette: the tracker's silhouette matching settings (default `SilhouetteMatchConfig()`).
+        theta_last: (D,) float64 the last good frame's pose, where `theta_prev` is the lost estimate:
+            refined too in the first pass ("last frame"), whatever its screening. In a fast motion it
+            screens worst of all (it is a frame behind) while the lost estimate has gone wrong on the way.
     """
     theta_prev = np.asarray(theta_prev, dtype=np.float64)
     if theta_prev.shape != (model.n_dofs,) or not np.all(np.isfinite(theta_prev)):
@@ -410,10 +415,16 @@ def recover(
                               silhouette=silhouette if silhouette is not None else SilhouetteMatchConfig())
     best, candidates, names = None, [], []
     start_from = theta_prev
+    extra = None
+    if theta_last is not None:
+        theta_last = np.asarray(theta_last, dtype=np.float64)
+        if theta_last.shape != (model.n_dofs,) or not np.all(np.isfinite(theta_last)):
+            raise InputError(f"theta_last must be a finite ({model.n_dofs},) pose, got shape {theta_last.shape}")
+        extra = ("last frame", model.clip(theta_last))
     for _ in range(config.passes):
         prefix = "".join(f"{n} then " for n in names)
         found, tried = _search(model, cameras, world_from_model, start_from, borders, small, score_masks, up,
-                               config, solver_cfg, mesh, prefix)
+                               config, solver_cfg, mesh, prefix, extra if not names else None)
         candidates.extend(tried)
         if best is not None and found[0] >= best[0]:
             break
@@ -428,17 +439,22 @@ def recover(
 
 
 def _search(model, cameras, world_from_model, theta_from, borders, small, score_masks, up, config, solver_cfg,
-            mesh, prefix: str):
+            mesh, prefix: str, extra: tuple[str, np.ndarray] | None = None):
     """One pass: screen the start hypotheses from theta_from, refine the best; ((score, theta, pde, name),
-    candidates), the names prefixed with `prefix` (the earlier passes' winners)."""
+    candidates), the names prefixed with `prefix` (the earlier passes' winners). `extra` (name, theta) is
+    one more start, always refined beside the first ("previous"), in place of the worst-screened one."""
     starts = [(prefix + n, th) for n, th in start_hypotheses(model, world_from_model, theta_from, up, config)]
+    forced = [0]
+    if extra is not None and not any(np.allclose(extra[1], th, rtol=0.0, atol=1e-9) for _, th in starts):
+        starts.append(extra)
+        forced.append(len(starts) - 1)
     screen = np.array([
         pooled_pde(render_views(model, th, world_from_model, cameras, scale=config.screen_scale,
                                 mesh=mesh, with_contour=False), small)
         for _, th in starts
     ])
-    order = [0] + [int(i) for i in np.argsort(screen, kind="stable") if i != 0]
-    refine = order[: config.max_refined]
+    order = forced + [int(i) for i in np.argsort(screen, kind="stable") if i not in forced]
+    refine = order[: max(config.max_refined, len(forced))]
 
     def refined(i: int):
         th = starts[i][1]

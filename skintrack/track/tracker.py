@@ -286,7 +286,8 @@ def track(
                     config.loss,
                 ):
                     rec = recover(model, cameras, world_from_model, sol.theta, borders, masks_t,
-                                  config.recovery_search, mesh=solve_mesh, silhouette=solver_cfg.silhouette)
+                                  config.recovery_search, mesh=solve_mesh, silhouette=solver_cfg.silhouette,
+                                  theta_last=ck.theta[-1] if len(ck) else None)
                     views_rec = views_at(rec.theta)
                     pde_rec = silhouette_pde(views_rec, masks_t)
                     log.info("frame %d looked lost (PDE %.1f%%); recovery (%s): PDE %.1f%%", tf.index,

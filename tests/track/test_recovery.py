@@ -217,3 +217,41 @@ def test_recover_bad_input(builtin_model, world_from_model, cameras, stuck_knee)
         RecoveryConfig(max_refined=0)
     with pytest.raises(InputError, match="workers"):
         RecoveryConfig(workers=0)
+
+
+@pytest.mark.slow
+def test_the_last_good_frame_is_refined_whatever_it_screens(builtin_model, world_from_model, cameras):
+    """A fast motion: the lost estimate has three limbs wrong, out of reach of any one chain's reset or
+    mirror, while the last good frame's pose, a step behind the truth, refines onto it."""
+    m = builtin_model
+    ix = m.dof_names.index
+    truth = np.zeros(m.n_dofs)
+    for name, value in (("upperarm01.R.flex", 1.2), ("lowerarm01.R.flex", 1.4), ("upperleg01.L.flex", 0.5),
+                        ("lowerleg01.L.flex", 0.6)):
+        truth[ix(name)] = value
+    masks = [v.mask() for v in render_views(m, truth, world_from_model, cameras)]
+    borders = [BorderMap.from_mask(x) for x in masks]
+    last = truth.copy()
+    for name, value in (("upperarm01.R.flex", 0.9), ("upperleg01.L.flex", 0.3), ("lowerleg01.L.flex", 0.4)):
+        last[ix(name)] = value
+    lost = truth.copy()
+    for name, value in (("upperarm01.R.twist", m.upper[ix("upperarm01.R.twist")]), ("upperarm01.R.abd", 0.9),
+                        ("lowerarm01.R.flex", m.lower[ix("lowerarm01.R.flex")]), ("upperleg01.L.flex", -0.3),
+                        ("lowerleg01.L.flex", m.upper[ix("lowerleg01.L.flex")]),
+                        ("upperleg01.L.twist", m.lower[ix("upperleg01.L.twist")]), ("upperarm01.L.flex", -0.8),
+                        ("lowerarm01.L.flex", m.upper[ix("lowerarm01.L.flex")])):
+        lost[ix(name)] = value
+
+    def err(theta):
+        return np.linalg.norm(m.pose(theta).joints - m.pose(truth).joints, axis=1).mean()
+
+    without = recover(m, cameras, world_from_model, lost, borders, masks)
+    result = recover(m, cameras, world_from_model, lost, borders, masks, theta_last=last)
+    assert err(result.theta) < RECOVERED_MPJPE_M < err(without.theta), (err(result.theta), err(without.theta))
+    assert result.hypothesis == "last frame"
+    refined = [c.name for c in result.candidates if c.theta is not None]
+    assert "previous" in refined and "last frame" in refined
+    # Refined in place of another start: the search costs what it did.
+    assert len(refined) == RecoveryConfig().max_refined == len([c for c in without.candidates if c.theta is not None])
+    with pytest.raises(InputError, match="theta_last"):
+        recover(m, cameras, world_from_model, lost, borders, masks, theta_last=last[:-1])
