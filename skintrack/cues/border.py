@@ -92,15 +92,15 @@ class BorderMap:
 
     @classmethod
     def from_mask(cls, mask: np.ndarray, normal_sigma_px: float = 1.5, lookup_margin_px: int = 128,
-                  exclude: np.ndarray | None = None) -> "BorderMap":
+                  removed: np.ndarray | None = None) -> "BorderMap":
         """Border of a silhouette mask.
 
         Args:
             mask: (H, W) bool or uint8 (nonzero = silhouette).
             normal_sigma_px: standard deviation of the Gaussian smoothing before the gradient, pixels.
             lookup_margin_px: the nearest-border map covers the silhouette's box grown by this margin.
-            exclude: (H, W) bool, or None: border pixels where it is True are left out (an outline
-                that is not the subject's, e.g. where a mask was cut).
+            removed: (H, W) bool, or None: pixels cut away from a larger silhouette. Border pixels
+                4-adjacent to them are left out: the outline there is the cut's, not the subject's.
 
         Border pixels where the smoothed gradient vanishes (a one-pixel-wide line, symmetric about its
         centre) have no outward direction and are left out.
@@ -126,10 +126,13 @@ class BorderMap:
         gu, gv = _sobel_at(smooth, vs, us)
         norm = np.hypot(gu, gv)
         good = norm > 1e-6
-        if exclude is not None:
-            if np.shape(exclude) != mask.shape:
-                raise InputError(f"exclude must have the mask's shape {mask.shape}, got {np.shape(exclude)}")
-            good &= ~np.asarray(exclude, dtype=bool)[vs + y0, us + x0]
+        if removed is not None:
+            if np.shape(removed) != mask.shape:
+                raise InputError(f"removed must have the mask's shape {mask.shape}, got {np.shape(removed)}")
+            # A border pixel's 4-neighbours inside the box: the crop's margin holds them.
+            cut = cv2.dilate(np.asarray(removed[y0:y1, x0:x1], dtype=np.uint8), _CROSS,
+                             borderType=cv2.BORDER_CONSTANT, borderValue=0)
+            good &= cut[vs, us] == 0
         vs, us, gu, gv, norm = vs[good], us[good], gu[good], gv[good], norm[good]
         points = np.stack([us + x0, vs + y0], axis=1).astype(np.float64)
         normals = np.stack([-gu / norm, -gv / norm], axis=1)

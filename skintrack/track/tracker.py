@@ -20,7 +20,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Sequence
 
-import cv2
 import numpy as np
 
 from skintrack import __version__
@@ -41,8 +40,6 @@ from skintrack.track.solver import FrameSolution, SolverConfig, solve_frame
 from skintrack.track.views import ModelView, RenderMesh, render_views
 
 log = logging.getLogger(__name__)
-
-_CROSS = np.array([[0, 1, 0], [1, 1, 1], [0, 1, 0]], np.uint8)
 
 
 @dataclass(frozen=True)
@@ -368,8 +365,8 @@ def _consistent(cues: FrameCues, cameras, box, config: TrackConfig) -> FrameCues
         else:
             # Where the check cut the silhouette, the new outline is the hull's, not the subject's.
             removed = (np.asarray(c.mask) != 0) & (m == 0)
-            cut = cv2.dilate(removed.view(np.uint8), _CROSS).view(bool) & (m != 0)
-            border = BorderMap.from_mask(m, config.cues.normal_sigma_px, config.cues.lookup_margin_px, exclude=cut)
+            border = BorderMap.from_mask(m, config.cues.normal_sigma_px, config.cues.lookup_margin_px,
+                                         removed=removed)
             out.append(CameraCues(mask=m, border=border, flow=c.flow))
     return FrameCues(index=cues.index, cameras=tuple(out))
 

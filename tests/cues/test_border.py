@@ -99,18 +99,22 @@ def test_sobel_at_points_equals_cv2_sobel(rng):
     assert np.allclose(gu, ref_u, atol=1e-5) and np.allclose(gv, ref_v, atol=1e-5)
 
 
-def test_excluded_border_pixels_are_neither_points_nor_found():
-    mask = disc()
-    full = BorderMap.from_mask(mask)
-    exclude = np.zeros(mask.shape, bool)
-    exclude[:, 100:] = True  # the right half of the outline is not the subject's
-    half = BorderMap.from_mask(mask, exclude=exclude)
-    assert 0 < half.n_points < full.n_points
-    assert np.all(half.points[:, 0] < 100)
-    kept = {tuple(p) for p in full.points[full.points[:, 0] < 100]}
-    assert {tuple(p) for p in half.points} == kept
-    # A query beside the excluded side finds a kept pixel (on the left half), not an excluded one.
+def test_the_outline_of_a_cut_is_neither_points_nor_found():
+    whole = disc()
+    removed = np.zeros(whole.shape, bool)
+    removed[:, 100:] = whole[:, 100:] != 0  # the right half was cut away: the line u = 99 is the cut's
+    mask = np.where(removed, 0, whole).astype(whole.dtype)
+    plain = BorderMap.from_mask(mask)
+    half = BorderMap.from_mask(mask, removed=removed)
+    on_cut = plain.points[:, 0] == 99
+    assert on_cut.sum() > 20 and half.n_points == plain.n_points - on_cut.sum()
+    # The rest of the outline, the arc, is kept as it was.
+    assert {tuple(p) for p in half.points} == {tuple(p) for p in plain.points[~on_cut]}
+    # A query beside the cut finds a pixel of the arc, not one of the cut.
     index, distance = half.nearest(np.array([[141.0, 75.0]]))
-    assert half.points[index[0], 0] < 100 and distance[0] > 30.0
-    with pytest.raises(InputError, match="exclude"):
-        BorderMap.from_mask(mask, exclude=np.zeros((3, 3), bool))
+    assert half.points[index[0], 0] < 99 and distance[0] > 30.0
+    # Nothing removed, nothing left out.
+    same = BorderMap.from_mask(mask, removed=np.zeros(mask.shape, bool))
+    assert np.array_equal(same.points, plain.points) and np.array_equal(same.index_map, plain.index_map)
+    with pytest.raises(InputError, match="removed"):
+        BorderMap.from_mask(mask, removed=np.zeros((3, 3), bool))
