@@ -91,11 +91,14 @@ def synth_config(config: BenchConfig, motion: BenchMotion, kind: TakeKind, secon
 
 
 def rig_digest(model: str) -> str:
-    """sha256 of the DoF spec a model is loaded with here (the packaged default for a file or the
-    built-in subject): a change of its limits or axes changes the retargeted motion and the tracking."""
+    """sha256 of the content of the DoF spec a model is loaded with here (the packaged default for a
+    file or the built-in subject): a change of its limits or axes changes the retargeted motion and the
+    tracking. Its comments are not part of it."""
+    import yaml
+
     from skintrack.model.load import packaged_spec_path
 
-    return _digest(str(packaged_spec_path(model)))
+    return _hash(yaml.safe_load(packaged_spec_path(model).read_text(encoding="utf-8")))
 
 
 def take_fingerprint(synth: SynthConfig) -> str:

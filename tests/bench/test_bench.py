@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -273,7 +274,12 @@ def test_the_rig_spec_is_part_of_the_take_fingerprint(tmp_path, monkeypatch):
     monkeypatch.setattr(load, "builtin_spec_path", lambda: spec)
     synth = SynthConfig(model="builtin", motion=str(_tiny_bvh(tmp_path / "m.bvh")), output=str(tmp_path / "t"))
     before, digest = take_fingerprint(synth), rig_digest("builtin")
-    spec.write_text(spec.read_text() + "\n# limits edited\n")
+    spec.write_text("# a comment\n" + spec.read_text() + "\n# another\n")
+    assert rig_digest("builtin") == digest and take_fingerprint(synth) == before  # comments do not count
+    text = spec.read_text()
+    edited = re.sub(r"limits: \[(-?[0-9.]+),", lambda m: f"limits: [{float(m.group(1)) - 5.0:g},", text, count=1)
+    assert edited != text
+    spec.write_text(edited)  # one lower limit 5 degrees wider
     assert rig_digest("builtin") != digest
     assert take_fingerprint(synth) != before
     assert rig_digest("builtin") != rig_digest(str(tmp_path / "any.glb"))  # a file: the Anny spec
