@@ -41,7 +41,8 @@
 # it tracks at 10.4 mm, 6.9 % (spine01 flex about 67 deg, neck01 flex -80), the cartwheel_49_08 take at
 # 23.9 mm against 40.5. The benchmark's takes (rendered within the old ranges) track the same (PDE within
 # 0.2 points), with two cameras better (60.1 against 67.1 mm summed over the 8 clips); worse: a model of
-# another subject tracked without --fit-shape (docs/benchmark.md).
+# another subject tracked without --fit-shape (230.5 against 186.0 mm; on takes rendered within these
+# limits, with the recovery's last-frame start, 184.7: docs/benchmark.md).
 #
 # Merging: every untracked bone goes into its nearest tracked ancestor (pelvis.L/R -> root; spine04 ->
 # spine05; spine02 -> spine03; neck02, neck03 -> neck01; eyes -> head; shoulder01 -> clavicle; the twist

@@ -22,8 +22,9 @@ from skintrack.track.tracker import (TrackConfig, TrackResult, camera_indices, s
 log = logging.getLogger(__name__)
 
 #: A run whose mean PDE ends above this (percent) without `fit_shape` is told that the model may not be
-#: its subject's. On the benchmark takes the exact model tracks at 2.4-2.9 %, the mismatched model at
-#: 8.2-15.4 % (3.8-6.7 % with its shape fitted).
+#: its subject's. On the benchmark takes the exact model tracks at 2.4-2.8 %, the mismatched model at
+#: 7.1-11.6 % (3.7-5.8 % with its shape fitted). The shared sample takes track with their own subjects
+#: at 6.8 and 11.5 % and are told too; the fit then keeps their model (`SHAPE_FIT_GAIN`).
 SHAPE_HINT_PDE = 6.0
 
 #: A fitted shape is kept only where its PDE at the fitted frame is at most this fraction of the model
