@@ -106,7 +106,7 @@ class Variant:
         cameras: camera names to use (empty: all); the runner tracks a take holding only these.
         use_flow, use_silhouettes: the cues (None: as the base tracking configuration says).
         prediction, recovery: the start pose and lost-frame recovery (None: as the base says).
-        fit_shape: fit the subject's shape at the first frame (None: as the base says).
+        fit_shape: the shape step, "auto", "on" or "off" (`TrackConfig.fit_shape`; None: as the base says).
     """
 
     name: str
@@ -118,7 +118,7 @@ class Variant:
     use_silhouettes: bool | None = None
     prediction: str | None = None
     recovery: bool | None = None
-    fit_shape: bool | None = None
+    fit_shape: str | None = None
 
     def track_config(self, base: TrackConfig) -> TrackConfig:
         """The TrackConfig of this variant on top of `base` (the command line's tracking options).
@@ -148,9 +148,10 @@ VARIANTS: tuple[Variant, ...] = (
     Variant("flow_only", "ablation", "exact", "flow only", use_flow=True, use_silhouettes=False),
     Variant("cameras_3", "ablation", "exact", "3 cameras (01, 02, 03)", cameras=("01", "02", "03")),
     Variant("cameras_2", "ablation", "exact", "2 cameras (01, 02)", cameras=("01", "02")),
-    Variant("mismatched", "ablation", "mismatched", "mismatched model (take from another subject)"),
-    Variant("mismatched_fit", "ablation", "mismatched", "mismatched model, shape fitted at the first frame "
-            "(--fit-shape)", fit_shape=True),
+    Variant("mismatched", "ablation", "mismatched", "mismatched model (take from another subject), shape as loaded "
+            "(--fit-shape off)", fit_shape="off"),
+    Variant("mismatched_fit", "ablation", "mismatched", "mismatched model, the default shape check and fit at the "
+            "first frame (--fit-shape auto)", fit_shape="auto"),
     Variant("blur", "robustness", "blur", "motion blur (4 sub-frames)"),
     Variant("noise", "robustness", "noise", "strong sensor noise (sigma 8)"),
     Variant("previous_pose", "beyond", "exact", "start from theta(t-1) (the paper), no constant-velocity prediction",

@@ -66,7 +66,8 @@ def check_targets(result: BenchResult) -> tuple[TargetCheck, ...]:
     else:
         out.append(TargetCheck(text, "not measured", "no default run"))
 
-    for name, label in (("mismatched", "mismatched model"), ("mismatched_fit", "mismatched model, shape fitted")):
+    for name, label in (("mismatched", "mismatched model, shape not fitted"),
+                        ("mismatched_fit", "mismatched model, shape check and fit (the default)")):
         mism = result.rows(name)
         text = f"{label}: PDE <= {MISMATCHED_PDE_MAX:g}%, MPJPE <= {MISMATCHED_MPJPE_MAX_MM:g} mm"
         if mism:

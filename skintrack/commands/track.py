@@ -12,7 +12,8 @@ from skintrack.cues.silhouette import SilhouetteConfig
 from skintrack.track.matching import FlowMatchConfig, SilhouetteMatchConfig
 from skintrack.track.recovery import RecoveryConfig
 from skintrack.track.solver import SolverConfig
-from skintrack.track.tracker import TrackConfig
+from skintrack.track.run import SHAPE_CHECK_PDE
+from skintrack.track.tracker import FIT_SHAPE_MODES, TrackConfig
 
 
 def add_tracking_options(p: argparse.ArgumentParser) -> None:
@@ -56,13 +57,16 @@ def add_tracking_options(p: argparse.ArgumentParser) -> None:
                    help="a wider, slower re-search of lost frames: each upper arm and thigh also pointed along 14 "
                         "directions, and a second search from the first one's winner (for acrobatics: cartwheels, "
                         "hand stands; about twice the time per lost frame)")
-    g.add_argument("--fit-shape", action="store_true",
-                   help="before tracking, fit the subject's shape (per-bone scales of the model's skeleton and "
-                        "skin, left and right tied) and pose to the first frame's silhouettes: for a model that "
-                        "does not match its subject exactly (a generic body, an old scan). The first frame should "
-                        "show the subject in an A- or T-pose. The fitted shape is kept only where it lowers that "
-                        "frame's PDE by a third against the model as loaded. Writes OUT/shape.json; the exports "
-                        "use the fitted bone lengths")
+    g.add_argument("--fit-shape", nargs="?", choices=FIT_SHAPE_MODES, const="on", default=d_track.fit_shape,
+                   metavar="auto|on|off",
+                   help="fit the subject's shape (per-bone scales of the model's skeleton and skin, left and right "
+                        "tied) and pose to the first frame's silhouettes before tracking, for a model that does "
+                        "not match its subject exactly (a generic body, an old scan). auto (the default): only "
+                        "where the model at the start pose disagrees with that frame's silhouettes by more than "
+                        f"{SHAPE_CHECK_PDE:g} %% PDE; on (or --fit-shape alone): always; off: never. The first frame should show the "
+                        "subject in an A- or T-pose. The fitted shape is kept only where it lowers that frame's "
+                        "PDE by a third against the model as loaded. Writes OUT/shape.json; the exports use the "
+                        "fitted bone lengths")
     g.add_argument("--refine-start", type=int, default=d_track.first_frame_rounds, metavar="ROUNDS",
                    help="silhouette rounds refining the start placement at the first frame (default %(default)s: "
                         "take init.json as exact)")

@@ -27,6 +27,13 @@ log = logging.getLogger(__name__)
 #: at 6.8 and 11.5 % and are told too; the fit then keeps their model (`SHAPE_FIT_GAIN`).
 SHAPE_HINT_PDE = 6.0
 
+#: With `TrackConfig.fit_shape` "auto", the shape is fitted where the model at the start pose disagrees
+#: with the first frame's silhouettes by more than this (PDE, percent). At the rest frames of the
+#: benchmark takes: the exact model 1.8-2.1 %, the mismatched one 33.7-44.2 %; the shared sample takes
+#: with their own subjects 3.78 % (walk, not fitted) and 8.37 % (cartwheel, its feet under the rendered
+#: floor: fitted, then not kept).
+SHAPE_CHECK_PDE = SHAPE_HINT_PDE
+
 #: A fitted shape is kept only where its PDE at the fitted frame is at most this fraction of the model
 #: as loaded (the lower of its PDE at the start pose and after the same fit of the pose alone). Frame 0
 #: of the benchmark takes (rest pose), fitted / as loaded: the mismatched model 0.36-0.47 on all 8
@@ -119,12 +126,17 @@ def run_track(
         "init": start_pose.source,
     }
     out = Path(out_dir)
-    if config.fit_shape:
-        model, start_pose = fit_subject_shape(take, model, start_pose, config, start, out)
-    log.info("tracking %s (%d cameras, %d frames) with %s (%d DoF)", take.path, len(take.cameras),
-             take.n_frames, model_path, model.n_dofs)
-    result = track(take, model, out_dir, start_pose.world_from_model, start_pose.theta, config, start, stop,
-                   identity=identity, progress=progress)
+    extractor = None
+    try:
+        if config.fit_shape != "off":
+            model, start_pose, extractor = check_subject_shape(take, model, start_pose, config, start, out)
+        log.info("tracking %s (%d cameras, %d frames) with %s (%d DoF)", take.path, len(take.cameras),
+                 take.n_frames, model_path, model.n_dofs)
+        result = track(take, model, out_dir, start_pose.world_from_model, start_pose.theta, config, start, stop,
+                       identity=identity, progress=progress, extractor=extractor)
+    finally:
+        if extractor is not None:
+            extractor.close()
     hint = shape_hint(result.frames.pde, config)
     if hint is not None:
         log.warning("%s", hint)
@@ -144,16 +156,19 @@ def run_track(
 def shape_hint(pde: np.ndarray, config: TrackConfig) -> str | None:
     """The warning for a run whose PDE says the model may not be its subject's, or None.
 
+    Only a run with the shape check off (`TrackConfig.fit_shape` "off") is warned: otherwise the first
+    frame was checked, and where the model then disagreed the fit was tried.
+
     Args:
         pde: (F, C) float64 per-frame, per-camera PDE (percent), NaN where a silhouette is empty.
     """
     pde = np.asarray(pde, dtype=np.float64)
-    if config.fit_shape or not np.any(np.isfinite(pde)):
+    if config.fit_shape != "off" or not np.any(np.isfinite(pde)):
         return None
     mean = float(np.nanmean(pde))
     if mean <= SHAPE_HINT_PDE:
         return None
-    return (f"mean PDE {mean:.1f}% is high: the model may not have the subject's shape (try --fit-shape, "
+    return (f"mean PDE {mean:.1f}% is high: the model may not have the subject's shape (try --fit-shape auto, "
             "with the subject in an open pose at the first frame)")
 
 
@@ -168,9 +183,59 @@ def shape_fit_accepted(before, pose_only, fitted) -> bool:
     return bool(np.nanmean(fitted) <= SHAPE_FIT_GAIN * reference)
 
 
+def check_subject_shape(take, model, start_pose: StartPose, config: TrackConfig, frame: int,
+                        out_dir: Path) -> tuple:
+    """The shape step before tracking (`TrackConfig.fit_shape` "auto" or "on") at frame `frame`.
+
+    Prepares the take's cue extractor (in a thread, while the start pose is rendered), takes the
+    frame's cues, and fits the shape ("on"; "auto" where the start pose's PDE exceeds
+    `SHAPE_CHECK_PDE`). Returns (model, start pose, the prepared extractor, which the caller closes
+    and the tracker reuses). Writes OUT/shape.json.
+    """
+    from skintrack.cues.from_take import extractor_for_take, masks_are_silhouettes
+    from skintrack.track.floor import FloorOccluder
+    from skintrack.track.tracker import in_background
+    from skintrack.track.views import RenderMesh, render_views
+
+    idx = camera_indices(take, config.cameras)
+    cameras = [take.cameras[i] for i in idx]
+    floor = None if config.floor_height is None else FloorOccluder(cameras, config.floor_height)
+    with in_background(extractor_for_take, take, config.cues, camera_indices=idx) as preparing:
+        views = render_views(model, start_pose.theta, start_pose.world_from_model, cameras,
+                             mesh=RenderMesh.of_model(model), floor=floor, with_contour=False)
+    extractor = preparing.result()
+    try:
+        cues = None
+        for tf in take.frames(frame, frame + 1, masks=masks_are_silhouettes(take, config.cues)):
+            masks = None if tf.masks is None else [tf.masks[i] for i in idx]
+            cues = extractor.process(tf.index, [tf.images[i] for i in idx], masks)
+        if cues is None:
+            raise InputError(f"frame {frame} could not be read", take.path)
+        before = [round(float(x), 3) for x in silhouette_pde(views, [c.mask for c in cues.cameras])]
+        if config.fit_shape == "auto" and not np.nanmean(before) > SHAPE_CHECK_PDE:
+            log.info("shape check at frame %d: PDE %.2f%% at the start pose (at most %g%%): the model as loaded",
+                     frame, np.nanmean(before), SHAPE_CHECK_PDE)
+            out_dir.mkdir(parents=True, exist_ok=True)
+            write_json_atomic(out_dir / "shape.json", {"frame": frame, "fitted": False, "accepted": False,
+                                                       "pde_before": before})
+            return model, start_pose, extractor
+        if config.fit_shape == "auto":
+            log.info("shape check at frame %d: PDE %.2f%% at the start pose (above %g%%): fitting the shape",
+                     frame, np.nanmean(before), SHAPE_CHECK_PDE)
+        model, start_pose = fit_subject_shape(take, model, start_pose, config, frame, out_dir, cues, before)
+        return model, start_pose, extractor
+    except BaseException:
+        extractor.close()
+        raise
+
+
 def fit_subject_shape(take, model, start_pose: StartPose, config: TrackConfig, frame: int,
-                      out_dir: Path) -> tuple:
+                      out_dir: Path, cues, before) -> tuple:
     """Fit bone scales and the start pose to frame `frame` (`skintrack.track.shape_fit`).
+
+    Args:
+        cues: the frame's `FrameCues` (cameras of `config.cameras`); before: their (C,) PDE at the
+            start pose.
 
     Writes OUT/shape.json (scales per bone; the frame's PDE at the start pose, after the same fit of
     the pose alone, and after the fit with the scales) and returns the reshaped model and the refined
@@ -180,7 +245,6 @@ def fit_subject_shape(take, model, start_pose: StartPose, config: TrackConfig, f
     """
     import time
 
-    from skintrack.cues.from_take import cues_at_frame
     from skintrack.track.floor import FloorOccluder
     from skintrack.track.shape_fit import fit_shape
     from skintrack.track.views import RenderMesh, render_views
@@ -188,7 +252,6 @@ def fit_subject_shape(take, model, start_pose: StartPose, config: TrackConfig, f
     t0 = time.perf_counter()
     idx = camera_indices(take, config.cameras)
     cameras = [take.cameras[i] for i in idx]
-    _, cues = cues_at_frame(take, frame, config.cues, camera_indices=idx)
     borders = [c.border for c in cues.cameras]
     floor = None if config.floor_height is None else FloorOccluder(cameras, config.floor_height)
     mesh = RenderMesh.of_model(model, config.render_vertices)
@@ -205,8 +268,7 @@ def fit_subject_shape(take, model, start_pose: StartPose, config: TrackConfig, f
                              with_contour=False)
         return [round(float(x), 3) for x in silhouette_pde(views, [c.mask for c in cues.cameras])]
 
-    before, posed, after = (frame_pde(model, start_pose.theta), frame_pde(model, pose_only.theta),
-                            frame_pde(fitted, fit.theta))
+    posed, after = frame_pde(model, pose_only.theta), frame_pde(fitted, fit.theta)
     accepted = shape_fit_accepted(before, posed, after)
     seconds = time.perf_counter() - t0
     log.info("subject shape fitted at frame %d in %.1f s: PDE %.2f%% at the start pose, %.2f%% with the pose "
@@ -217,6 +279,7 @@ def fit_subject_shape(take, model, start_pose: StartPose, config: TrackConfig, f
     out_dir.mkdir(parents=True, exist_ok=True)
     write_json_atomic(out_dir / "shape.json", {
         "frame": frame,
+        "fitted": True,
         "accepted": accepted,
         "seconds": round(seconds, 3),
         "pde_before": before,

@@ -15,7 +15,7 @@ import dataclasses
 import logging
 import time
 from concurrent.futures import ThreadPoolExecutor
-from contextlib import contextmanager
+from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Sequence
@@ -40,6 +40,9 @@ from skintrack.track.solver import FrameSolution, SolverConfig, solve_frame
 from skintrack.track.views import ModelView, RenderMesh, render_views
 
 log = logging.getLogger(__name__)
+
+#: `TrackConfig.fit_shape` values.
+FIT_SHAPE_MODES = ("auto", "on", "off")
 
 
 @dataclass(frozen=True)
@@ -73,8 +76,11 @@ class TrackConfig:
     keyed_border_offset_px: float | None = 0.0
     #: Fit the subject's shape (per-bone scales, `shape_fit.py`) and pose to the first frame's
     #: silhouettes before tracking, for a model that does not match its subject exactly; the first
-    #: frame should show the subject in an open (A- or T-) pose.
-    fit_shape: bool = False
+    #: frame should show the subject in an open (A- or T-) pose. "on": always; "auto": where the
+    #: model at the start pose disagrees with the first frame's silhouettes by more than
+    #: `run.SHAPE_CHECK_PDE`; "off": never. The fitted shape is kept only where it lowers that frame's
+    #: PDE by `run.SHAPE_FIT_GAIN` (`run.fit_subject_shape`).
+    fit_shape: str = "auto"
     shape_fit: ShapeFitConfig = field(default_factory=ShapeFitConfig)
     #: Vertices of the decimated mesh the solver renders in its rounds for the silhouette
     #: correspondences (`skintrack.model.decimate`); None renders the model's own mesh. The PDE and
@@ -96,6 +102,8 @@ class TrackConfig:
     recovery_search: RecoveryConfig = field(default_factory=RecoveryConfig)
 
     def __post_init__(self) -> None:
+        if self.fit_shape not in FIT_SHAPE_MODES:
+            raise InputError(f"fit_shape must be one of {', '.join(FIT_SHAPE_MODES)}, got {self.fit_shape!r}")
         if self.prediction not in ("previous", "constant_velocity"):
             raise InputError(f"prediction must be 'previous' or 'constant_velocity', got {self.prediction!r}")
         if not (self.use_flow or self.use_silhouettes):
@@ -167,6 +175,7 @@ def track(
     identity: dict | None = None,
     progress: bool = True,
     on_frame: Callable[[int, float, float], None] | None = None,
+    extractor=None,
 ) -> TrackResult:
     """Track frames [start, stop) of `take` with `model`; resumable in `out_dir`.
 
@@ -177,6 +186,8 @@ def track(
         theta_init: (D,) float64 pose at frame `start` (default the rest pose, zeros).
         identity: what else identifies the run (paths of take, model, spec, init) for the fingerprint.
         on_frame: called after each frame with (frame index, mean PDE, frames per second).
+        extractor: a `CueExtractor` for the cameras of `config.cameras`, prepared
+            (`extractor_for_take`); the caller closes it. None: prepared here, while the start is rendered.
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -227,10 +238,15 @@ def track(
         decode_from = max(start, first_todo - 1)
         # The backgrounds are sampled (the take decoded up to its last sample) in a thread while this one
         # renders the pose the run goes on from, loading the render kernels on the way (about 0.6 s).
-        with _in_background(extractor_for_take, take, config.cues, camera_indices=cam_idx) as preparing:
-            views_theta = ck.theta[-1] if len(ck) else theta0
+        views_theta = ck.theta[-1] if len(ck) else theta0
+        if extractor is None:
+            with in_background(extractor_for_take, take, config.cues, camera_indices=cam_idx) as preparing:
+                views_prev = views_at(views_theta)
+            cue_source = preparing.result()  # closed when the loop ends
+        else:
             views_prev = views_at(views_theta)
-        with preparing.result() as extractor:
+            cue_source = nullcontext(extractor)  # the caller's
+        with cue_source as extractor:
 
             # The take's masks are read only where they are the silhouettes (the extractor's rule).
             use_masks = masks_are_silhouettes(take, config.cues)
@@ -317,7 +333,7 @@ _END = object()
 
 
 @contextmanager
-def _in_background(function: Callable, *args, **kwargs):
+def in_background(function: Callable, *args, **kwargs):
     """Run `function(*args, **kwargs)` in a thread while the body of the `with` runs; yields its
     Future, done when the block ends. If the body fails, a result with a close() is closed."""
     pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="background")

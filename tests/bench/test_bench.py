@@ -147,8 +147,8 @@ def test_unknown_clip_is_other_and_only_filters(tmp_path):
     full = BenchConfig(motions=tmp_path, model="builtin", out=tmp_path, ablations=True, robustness=True,
                        mismatched_model="other.glb")
     assert len(select_variants(full)) == 9
-    assert VARIANTS_BY_NAME["mismatched_fit"].track_config(full.track).fit_shape
-    assert not VARIANTS_BY_NAME["mismatched"].track_config(full.track).fit_shape
+    assert VARIANTS_BY_NAME["mismatched_fit"].track_config(full.track).fit_shape == "auto" == full.track.fit_shape
+    assert VARIANTS_BY_NAME["mismatched"].track_config(full.track).fit_shape == "off"
     beyond = dataclasses.replace(full, beyond=True)
     assert [v.name for v in select_variants(beyond)][-2:] == ["previous_pose", "no_recovery"]
     paper_start = VARIANTS_BY_NAME["previous_pose"].track_config(full.track)
@@ -176,8 +176,8 @@ def test_targets_and_writers_on_fabricated_results(tmp_path):
     checks = {t.target.split(":")[0]: t for t in check_targets(_fabricated(rows))}
     assert checks["exact model, 4 cameras"].status == "met"
     assert "worst PDE 2.90% (cmu_49_08_cartwheels)" in checks["exact model, 4 cameras"].figure
-    assert checks["mismatched model"].status == "not met"  # 9% > 8%, and a NaN PDE is never met
-    assert checks["mismatched model, shape fitted"].status == "met"
+    assert checks["mismatched model, shape not fitted"].status == "not met"  # 9% > 8%, a NaN PDE is never met
+    assert checks["mismatched model, shape check and fit (the default)"].status == "met"
     assert checks["two cameras"].status == "met" and "38.0 mm" in checks["two cameras"].figure
     assert checks["speed"].status == "not met" and "slowest 4.00" in checks["speed"].figure
 

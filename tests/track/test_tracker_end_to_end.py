@@ -5,6 +5,7 @@ Also: resuming an interrupted run continues where it stopped and changes no fini
 
 from __future__ import annotations
 
+import json
 import logging
 
 import numpy as np
@@ -13,7 +14,8 @@ import pytest
 from skintrack.synth.procedural import stepping_motion
 from skintrack.synth.take_writer import SynthConfig, render_take
 from skintrack.track.checkpoint import CHECKPOINT_NAME
-from skintrack.track.run import SHAPE_FIT_GAIN, SHAPE_HINT_PDE, run_track, shape_fit_accepted, shape_hint
+from skintrack.track.run import (SHAPE_CHECK_PDE, SHAPE_FIT_GAIN, SHAPE_HINT_PDE, run_track, shape_fit_accepted,
+                                 shape_hint)
 
 
 @pytest.fixture(scope="module")
@@ -73,12 +75,10 @@ def test_camera_subset(small_take, tmp_path):
 
 
 def test_fit_shape_keeps_the_subjects_own_model_unless_it_helps(small_take, tmp_path):
-    import json
-
     from skintrack.track.tracker import TrackConfig
 
     out = tmp_path / "out"
-    run_track(small_take.take, "builtin", out, stop=4, config=TrackConfig(fit_shape=True), progress=False, exports=())
+    run_track(small_take.take, "builtin", out, stop=4, config=TrackConfig(fit_shape="on"), progress=False, exports=())
     shape = json.loads((out / "shape.json").read_text())
     assert shape["frame"] == 0 and len(shape["bone_scales"]) == 22
     reference = min(np.mean(shape["pde_before"]), np.mean(shape["pde_pose_only"]))
@@ -86,6 +86,12 @@ def test_fit_shape_keeps_the_subjects_own_model_unless_it_helps(small_take, tmp_
     scales = np.load(out / "motion.npz")["bone_scales"]
     assert np.array_equal(scales, np.ones((22, 3))) != shape["accepted"]
     assert _mpjpe_mm(out, small_take.gt).max() < 50.0
+    # The default shape check: the subject's own model agrees with the first frame, nothing is fitted.
+    default = tmp_path / "default"
+    run_track(small_take.take, "builtin", default, stop=2, progress=False, exports=())
+    check = json.loads((default / "shape.json").read_text())
+    assert not check["fitted"] and np.mean(check["pde_before"]) <= SHAPE_CHECK_PDE
+    assert np.array_equal(np.load(default / "motion.npz")["bone_scales"], np.ones((22, 3)))
 
 
 def test_fit_shape_tracks_another_subject_better(tmp_path, builtin_model, caplog):
@@ -106,11 +112,15 @@ def test_fit_shape_tracks_another_subject_better(tmp_path, builtin_model, caplog
     take = render_take(subject, theta, cfg, progress=False)
     plain, fitted = tmp_path / "plain", tmp_path / "fitted"
     with caplog.at_level(logging.WARNING, logger="skintrack.track.run"):
-        plain_run = run_track(take.take, "builtin", plain, stop=6, progress=False, exports=())
+        plain_run = run_track(take.take, "builtin", plain, stop=6, config=TrackConfig(fit_shape="off"),
+                              progress=False, exports=())
     hinted = "may not have the subject's shape" in caplog.text
     assert hinted == (np.nanmean(plain_run.frames.pde) > SHAPE_HINT_PDE)
-    run_track(take.take, "builtin", fitted, stop=6, config=TrackConfig(fit_shape=True), progress=False,
-              exports=("bvh",))
+    assert not (plain / "shape.json").exists()
+    # The default shape check finds the model off at the first frame and fits it.
+    run_track(take.take, "builtin", fitted, stop=6, progress=False, exports=("bvh",))
+    shape = json.loads((fitted / "shape.json").read_text())
+    assert shape["fitted"] and shape["accepted"] and np.mean(shape["pde_before"]) > SHAPE_CHECK_PDE
     err_plain, err_fit = _mpjpe_mm(plain, take.gt), _mpjpe_mm(fitted, take.gt)
     assert err_fit.mean() < 0.5 * err_plain.mean() and err_fit.mean() < 15.0, (err_plain, err_fit)
     motion = read_motion(fitted)
@@ -133,10 +143,12 @@ def test_shape_hint_only_for_a_high_pde_without_the_fit():
     low = np.full((5, 4), SHAPE_HINT_PDE - 0.5)
     high = np.full((5, 4), SHAPE_HINT_PDE + 0.5)
     high[0] = np.nan  # empty silhouettes do not count
-    assert shape_hint(low, TrackConfig()) is None
-    assert "--fit-shape" in shape_hint(high, TrackConfig())
-    assert shape_hint(high, TrackConfig(fit_shape=True)) is None
-    assert shape_hint(np.full((2, 4), np.nan), TrackConfig()) is None
+    off = TrackConfig(fit_shape="off")
+    assert shape_hint(low, off) is None
+    assert "--fit-shape auto" in shape_hint(high, off)
+    # With the shape check on, the first frame was judged (and the fit tried where the model disagreed).
+    assert shape_hint(high, TrackConfig()) is None and shape_hint(high, TrackConfig(fit_shape="on")) is None
+    assert shape_hint(np.full((2, 4), np.nan), off) is None
 
 
 def test_keyed_silhouettes_get_their_own_border_offset(small_take):
