@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from skintrack.errors import InputError, require_file
+from skintrack.evaluate.silhouette import pde_from_counts
 from skintrack.io_utils import save_npz_atomic, write_json_atomic
 from skintrack.take.init import read_init
 from skintrack.track.tracker import (TrackConfig, TrackResult, camera_indices, silhouette_pde, solver_for_take,
@@ -33,6 +34,13 @@ SHAPE_HINT_PDE = 6.0
 #: with their own subjects 3.78 % (walk, not fitted) and 8.37 % (cartwheel, its feet under the rendered
 #: floor: fitted, then not kept).
 SHAPE_CHECK_PDE = SHAPE_HINT_PDE
+#: ...and where the disagreement is, on average along the observed outline, wider than this (pixels:
+#: disagreeing pixels over border pixels, all cameras). PDE grows as images shrink (the outline is a
+#: larger share of the silhouette): at image scale 0.25 (`skintrack demo --image-scale 0.25`) the
+#: exact model's rest frame is at 9.44 % but 0.51 px, at full size 2.13 % and 0.30 px. The benchmark's
+#: exact takes 0.33-0.35 px, mismatched 5.70-6.85 px; the sample takes 0.65 px (walk) and 1.32 px
+#: (cartwheel).
+SHAPE_CHECK_BAND_PX = 1.0
 
 #: A fitted shape is kept only where its PDE at the fitted frame is at most this fraction of the model
 #: as loaded (the lower of its PDE at the start pose and after the same fit of the pose alone). Frame 0
@@ -189,7 +197,7 @@ def check_subject_shape(take, model, start_pose: StartPose, config: TrackConfig,
 
     Prepares the take's cue extractor (in a thread, while the start pose is rendered), takes the
     frame's cues, and fits the shape ("on"; "auto" where the start pose's PDE exceeds
-    `SHAPE_CHECK_PDE`). Returns (model, start pose, the prepared extractor, which the caller closes
+    `SHAPE_CHECK_PDE` and its disagreement is wider than `SHAPE_CHECK_BAND_PX`). Returns (model, start pose, the prepared extractor, which the caller closes
     and the tracker reuses). Writes OUT/shape.json.
     """
     from skintrack.cues.from_take import extractor_for_take, masks_are_silhouettes
@@ -211,18 +219,22 @@ def check_subject_shape(take, model, start_pose: StartPose, config: TrackConfig,
             cues = extractor.process(tf.index, [tf.images[i] for i in idx], masks)
         if cues is None:
             raise InputError(f"frame {frame} could not be read", take.path)
-        before = [round(float(x), 3) for x in silhouette_pde(views, [c.mask for c in cues.cameras])]
-        if config.fit_shape == "auto" and not np.nanmean(before) > SHAPE_CHECK_PDE:
-            log.info("shape check at frame %d: PDE %.2f%% at the start pose (at most %g%%): the model as loaded",
-                     frame, np.nanmean(before), SHAPE_CHECK_PDE)
+        counts = np.array([v.disagreement(c.mask != 0) for v, c in zip(views, cues.cameras)], dtype=np.int64)
+        before = [round(float(x), 3) for x in pde_from_counts(counts[:, 0], counts[:, 1])]
+        border_px = sum(c.border.n_points for c in cues.cameras if c.border is not None)
+        band = float(counts[:, 0].sum()) / max(border_px, 1)
+        agrees = not (np.nanmean(before) > SHAPE_CHECK_PDE and band > SHAPE_CHECK_BAND_PX)
+        what = (f"PDE {np.nanmean(before):.2f}% at the start pose, {band:.2f} px wide along the outline (fit "
+                f"above {SHAPE_CHECK_PDE:g}% and {SHAPE_CHECK_BAND_PX:g} px)")
+        if config.fit_shape == "auto" and agrees:
+            log.info("shape check at frame %d: %s: the model as loaded", frame, what)
             out_dir.mkdir(parents=True, exist_ok=True)
             write_json_atomic(out_dir / "shape.json", {"frame": frame, "fitted": False, "accepted": False,
-                                                       "pde_before": before})
+                                                       "pde_before": before, "band_px": round(band, 3)})
             return model, start_pose, extractor
         if config.fit_shape == "auto":
-            log.info("shape check at frame %d: PDE %.2f%% at the start pose (above %g%%): fitting the shape",
-                     frame, np.nanmean(before), SHAPE_CHECK_PDE)
-        model, start_pose = fit_subject_shape(take, model, start_pose, config, frame, out_dir, cues, before)
+            log.info("shape check at frame %d: %s: fitting the shape", frame, what)
+        model, start_pose = fit_subject_shape(take, model, start_pose, config, frame, out_dir, cues, before, band)
         return model, start_pose, extractor
     except BaseException:
         extractor.close()
@@ -230,12 +242,12 @@ def check_subject_shape(take, model, start_pose: StartPose, config: TrackConfig,
 
 
 def fit_subject_shape(take, model, start_pose: StartPose, config: TrackConfig, frame: int,
-                      out_dir: Path, cues, before) -> tuple:
+                      out_dir: Path, cues, before, band_px: float | None = None) -> tuple:
     """Fit bone scales and the start pose to frame `frame` (`skintrack.track.shape_fit`).
 
     Args:
         cues: the frame's `FrameCues` (cameras of `config.cameras`); before: their (C,) PDE at the
-            start pose.
+            start pose; band_px: the shape check's band width there (recorded in shape.json).
 
     Writes OUT/shape.json (scales per bone; the frame's PDE at the start pose, after the same fit of
     the pose alone, and after the fit with the scales) and returns the reshaped model and the refined
@@ -283,6 +295,7 @@ def fit_subject_shape(take, model, start_pose: StartPose, config: TrackConfig, f
         "accepted": accepted,
         "seconds": round(seconds, 3),
         "pde_before": before,
+        "band_px": None if band_px is None else round(float(band_px), 3),
         "pde_pose_only": posed,
         "pde_after": after,
         "height_m": [round(model.subject_height(), 4), round(fitted.subject_height(), 4)],

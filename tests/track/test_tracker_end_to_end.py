@@ -14,8 +14,8 @@ import pytest
 from skintrack.synth.procedural import stepping_motion
 from skintrack.synth.take_writer import SynthConfig, render_take
 from skintrack.track.checkpoint import CHECKPOINT_NAME
-from skintrack.track.run import (SHAPE_CHECK_PDE, SHAPE_FIT_GAIN, SHAPE_HINT_PDE, run_track, shape_fit_accepted,
-                                 shape_hint)
+from skintrack.track.run import (SHAPE_CHECK_BAND_PX, SHAPE_CHECK_PDE, SHAPE_FIT_GAIN, SHAPE_HINT_PDE, run_track,
+                                 shape_fit_accepted, shape_hint)
 
 
 @pytest.fixture(scope="module")
@@ -121,6 +121,7 @@ def test_fit_shape_tracks_another_subject_better(tmp_path, builtin_model, caplog
     run_track(take.take, "builtin", fitted, stop=6, progress=False, exports=("bvh",))
     shape = json.loads((fitted / "shape.json").read_text())
     assert shape["fitted"] and shape["accepted"] and np.mean(shape["pde_before"]) > SHAPE_CHECK_PDE
+    assert shape["band_px"] > SHAPE_CHECK_BAND_PX
     err_plain, err_fit = _mpjpe_mm(plain, take.gt), _mpjpe_mm(fitted, take.gt)
     assert err_fit.mean() < 0.5 * err_plain.mean() and err_fit.mean() < 15.0, (err_plain, err_fit)
     motion = read_motion(fitted)
