@@ -63,8 +63,9 @@ def add_tracking_options(p: argparse.ArgumentParser) -> None:
                         "tied) and pose to the first frame's silhouettes before tracking, for a model that does "
                         "not match its subject exactly (a generic body, an old scan). auto (the default): only "
                         "where the model at the start pose disagrees with that frame's silhouettes by more than "
-                        f"{SHAPE_CHECK_PDE:g} %% PDE and {SHAPE_CHECK_BAND_PX:g} px along its outline; on (or --fit-shape alone): always; off: never. The first frame should show the "
-                        "subject in an A- or T-pose. The fitted shape is kept only where it lowers that frame's "
+                        f"{SHAPE_CHECK_PDE:g} %% PDE and {SHAPE_CHECK_BAND_PX:g} px along its outline; on (or "
+                        "--fit-shape alone): always; off: never. The first frame should show the subject in an "
+                        "A- or T-pose. The fitted shape is kept only where it lowers that frame's "
                         "PDE by a third against the model as loaded. Writes OUT/shape.json; the exports use the "
                         "fitted bone lengths")
     g.add_argument("--refine-start", type=int, default=d_track.first_frame_rounds, metavar="ROUNDS",

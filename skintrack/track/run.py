@@ -17,8 +17,8 @@ from skintrack.errors import InputError, require_file
 from skintrack.evaluate.silhouette import pde_from_counts
 from skintrack.io_utils import save_npz_atomic, write_json_atomic
 from skintrack.take.init import read_init
-from skintrack.track.tracker import (TrackConfig, TrackResult, camera_indices, silhouette_pde, solver_for_take,
-                                     track)
+from skintrack.track.tracker import (TrackConfig, TrackResult, camera_indices, silhouette_counts, silhouette_pde,
+                                     solver_for_take, track)
 
 log = logging.getLogger(__name__)
 
@@ -197,8 +197,8 @@ def check_subject_shape(take, model, start_pose: StartPose, config: TrackConfig,
 
     Prepares the take's cue extractor (in a thread, while the start pose is rendered), takes the
     frame's cues, and fits the shape ("on"; "auto" where the start pose's PDE exceeds
-    `SHAPE_CHECK_PDE` and its disagreement is wider than `SHAPE_CHECK_BAND_PX`). Returns (model, start pose, the prepared extractor, which the caller closes
-    and the tracker reuses). Writes OUT/shape.json.
+    `SHAPE_CHECK_PDE` and its disagreement is wider than `SHAPE_CHECK_BAND_PX`). Returns (model, start
+    pose, the prepared extractor, which the caller closes and the tracker reuses). Writes OUT/shape.json.
     """
     from skintrack.cues.from_take import extractor_for_take, masks_are_silhouettes
     from skintrack.track.floor import FloorOccluder
@@ -219,7 +219,7 @@ def check_subject_shape(take, model, start_pose: StartPose, config: TrackConfig,
             cues = extractor.process(tf.index, [tf.images[i] for i in idx], masks)
         if cues is None:
             raise InputError(f"frame {frame} could not be read", take.path)
-        counts = np.array([v.disagreement(c.mask != 0) for v, c in zip(views, cues.cameras)], dtype=np.int64)
+        counts = silhouette_counts(views, [c.mask for c in cues.cameras])
         before = [round(float(x), 3) for x in pde_from_counts(counts[:, 0], counts[:, 1])]
         border_px = sum(c.border.n_points for c in cues.cameras if c.border is not None)
         band = float(counts[:, 0].sum()) / max(border_px, 1)

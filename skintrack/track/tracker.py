@@ -78,8 +78,8 @@ class TrackConfig:
     #: silhouettes before tracking, for a model that does not match its subject exactly; the first
     #: frame should show the subject in an open (A- or T-) pose. "on": always; "auto": where the
     #: model at the start pose disagrees with the first frame's silhouettes by more than
-    #: `run.SHAPE_CHECK_PDE`; "off": never. The fitted shape is kept only where it lowers that frame's
-    #: PDE by `run.SHAPE_FIT_GAIN` (`run.fit_subject_shape`).
+    #: `run.SHAPE_CHECK_PDE` and `run.SHAPE_CHECK_BAND_PX`; "off": never. The fitted shape is kept
+    #: only where it lowers that frame's PDE by `run.SHAPE_FIT_GAIN` (`run.fit_subject_shape`).
     fit_shape: str = "auto"
     shape_fit: ShapeFitConfig = field(default_factory=ShapeFitConfig)
     #: Vertices of the decimated mesh the solver renders in its rounds for the silhouette
@@ -156,10 +156,16 @@ def predict_start(ck: Checkpoint, mode: str, model) -> np.ndarray:
     return prev
 
 
+def silhouette_counts(views: Sequence[ModelView], masks: Sequence[np.ndarray]) -> np.ndarray:
+    """(C, 2) int64 per view: pixels where its model silhouette and the observed mask (H, W) at the
+    view's resolution disagree, and the mask's pixels (`ModelView.disagreement`)."""
+    return np.array([v.disagreement(m != 0) for v, m in zip(views, masks)], dtype=np.int64).reshape(-1, 2)
+
+
 def silhouette_pde(views: Sequence[ModelView], masks: Sequence[np.ndarray]) -> np.ndarray:
     """(C,) float64 PDE (percent, `evaluate.silhouette.pde`) of each view's model silhouette against its
     observed mask (H, W) at the view's resolution (compared inside the view's raster window only)."""
-    counts = np.array([v.disagreement(m > 0) for v, m in zip(views, masks)], dtype=np.int64).reshape(-1, 2)
+    counts = silhouette_counts(views, masks)
     return np.asarray(pde_from_counts(counts[:, 0], counts[:, 1]), dtype=np.float64)
 
 
