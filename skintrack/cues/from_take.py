@@ -18,20 +18,15 @@ def sample_take_images(take: Take, n_samples: int = 12,
     """Per camera (all, or those of `camera_indices`), up to `n_samples` (H, W, 3) uint8 BGR frames
     spread evenly over the take.
 
-    The take is decoded once from the start to the last sample (bounded memory: only samples kept;
-    the frames between them are decoded but not converted to images).
+    A video is decoded from its start to the last sample without its non-reference frames, and a
+    sample the decoder skipped is the decoded frame nearest to it (`Take.sample_images`).
     """
     if n_samples < 1:
         raise InputError(f"n_samples must be >= 1, got {n_samples}")
     if take.n_frames == 0:
         raise InputError("the take has no frames", take.path)
     wanted = set(np.unique(np.linspace(0, take.n_frames - 1, min(n_samples, take.n_frames)).round().astype(int)).tolist())
-    cams = list(range(len(take.cameras))) if camera_indices is None else list(camera_indices)
-    samples: list[list[np.ndarray]] = [[] for _ in cams]
-    for frame in take.frames(0, max(wanted) + 1, masks=False, only=wanted):
-        for k, c in enumerate(cams):
-            samples[k].append(frame.images[c])
-    return samples
+    return take.sample_images(sorted(wanted), camera_indices)
 
 
 def masks_are_silhouettes(take: Take, config: CueConfig) -> bool:

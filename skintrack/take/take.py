@@ -1,8 +1,9 @@
 """`open_take`: a multi-view take as calibrated cameras plus synchronised, streamed frames.
 
 `Take.frames(start, stop)` yields one `TakeFrame` per frame index with every camera's image (and mask),
-decoding the cameras in parallel (one thread per camera, plus FFmpeg's own threads) through bounded
-queues, so memory stays at a few frames per camera whatever the take's length.
+decoding the cameras in parallel (one thread per camera; FFmpeg's own threads only when the cameras are
+decoded in the calling thread) through bounded queues, so memory stays at a few frames per camera
+whatever the take's length. `Take.sample_images` reads frames spread over the take (backgrounds).
 """
 
 from __future__ import annotations
@@ -10,7 +11,8 @@ from __future__ import annotations
 import logging
 import queue
 import threading
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -22,7 +24,7 @@ from skintrack.errors import InputError
 from skintrack.take.images import image_size, list_images, read_images, read_masks
 from skintrack.take.init import Placement, read_init
 from skintrack.take.layout import CameraFiles, TakeLayout, read_layout
-from skintrack.take.video import VideoInfo, decode_video, probe_video
+from skintrack.take.video import VideoInfo, decode_nearest, decode_video, probe_video
 
 log = logging.getLogger(__name__)
 
@@ -135,6 +137,38 @@ class Take:
     def has_masks(self) -> bool:
         return any(s.masks is not None for s in self._sources)
 
+    def sample_images(self, frames: Iterable[int], camera_indices: Sequence[int] | None = None,
+                      on_problem: Problem | None = None) -> list[list[np.ndarray]]:
+        """Per camera (all, or those of `camera_indices`), one (H, W, 3) uint8 BGR image near each
+        take frame of `frames`, for samples spread over the take (backgrounds).
+
+        A video gives the decoded frame nearest to each (its non-reference frames are not decoded:
+        `video.decode_nearest`), an image sequence the frame itself. The cameras are read in threads.
+        """
+        wanted = [int(f) for f in frames]
+        if any(not 0 <= f < self.n_frames for f in wanted):
+            raise InputError(f"sample frames must be in 0-{self.n_frames - 1}", self.path)
+        report = on_problem if on_problem is not None else log.warning
+        cams = list(range(len(self._sources))) if camera_indices is None else [int(c) for c in camera_indices]
+
+        def read(c: int) -> list[np.ndarray]:
+            src = self._sources[c]
+            off = src.files.frame_offset
+            if src.video is not None:
+                images = decode_nearest(src.video, [f + off for f in wanted], report)
+            else:
+                images = [next(read_images(src.images, f + off, f + off + 1, report))[1] for f in wanted]
+            for image in images:
+                if image.shape[:2] != (src.height, src.width):
+                    raise InputError(f"frame is {image.shape[1]}x{image.shape[0]}, expected "
+                                     f"{src.width}x{src.height}", src.where)
+            return images
+
+        if not wanted:
+            return [[] for _ in cams]
+        with ThreadPoolExecutor(max_workers=len(cams) or 1, thread_name_prefix="samples") as pool:
+            return list(pool.map(read, cams))
+
     def frames(
         self, start: int = 0, stop: int | None = None, on_problem: Problem | None = None, parallel: bool = True,
         masks: bool = True, only: Iterable[int] | None = None,
@@ -145,7 +179,8 @@ class Take:
             start, stop: take frame indices, 0 <= start <= stop <= n_frames.
             on_problem: called with a one-line message per problem (corrupt or missing frame: the
                 previous good frame is repeated); default: log a warning.
-            parallel: decode each camera in its own thread (else all in the calling thread).
+            parallel: decode each camera in its own thread (else all in the calling thread, each video
+                with FFmpeg's decoder threads).
             masks: read the take's masks (False: TakeFrame.masks is None, which saves reading them).
             only: yield only these take frames of the range (videos still decode the frames between
                 them, in order, but skip converting them to images).
@@ -157,8 +192,10 @@ class Take:
             return
         report = on_problem if on_problem is not None else log.warning
         wanted = None if only is None else frozenset(int(i) for i in only)
+        # FFmpeg's own decoder threads only where the cameras are not decoded in threads of their own:
+        # beside those they add CPU time and compete with the tracker's thread for the cores.
         factories = [
-            (lambda s=s: s.frames(start, stop, report, threads=True, with_masks=masks, only=wanted))
+            (lambda s=s: s.frames(start, stop, report, threads=not parallel, with_masks=masks, only=wanted))
             for s in self._sources
         ]
         rows = _zip_threaded(factories) if parallel else zip(*(f() for f in factories))

@@ -149,6 +149,72 @@ def decode_video(
         yield from _decode_range(info, start, stop, on_problem, threads, keep, seek=False)
 
 
+def decode_nearest(info: VideoInfo, targets, on_problem: Problem = log.warning) -> list[np.ndarray]:
+    """One (H, W, 3) uint8 BGR image per frame index of `targets`: the decoded frame nearest to it.
+
+    The video is decoded from its start to the last target with its non-reference frames skipped
+    (FFmpeg's skip_frame "NONREF"): no other frame is predicted from those, so every frame that is
+    decoded is exact, and a stream with B-frames (most H.264) decodes in about half the time. A target
+    the decoder skipped gets the nearest decoded frame (the earlier of two as near). Meant for samples
+    spread over a video (backgrounds), where a frame or two either way makes no difference.
+
+    Args:
+        info: from `probe_video`.
+        targets: video frame indices, 0 <= index < info.n_frames.
+        on_problem: called with a one-line message per corrupt packet (the frame is not decoded).
+
+    Raises:
+        InputError: the file cannot be opened, or no frame up to the last target can be decoded.
+    """
+    wanted = sorted({int(t) for t in targets})
+    if not wanted:
+        return []
+    if wanted[0] < 0 or wanted[-1] >= info.n_frames:
+        raise InputError(f"frames {wanted[0]}-{wanted[-1]} are outside the video's 0-{info.n_frames - 1}", info.path)
+    chosen: dict[int, tuple[int, av.VideoFrame]] | None = {}
+    container = _open(info.path)
+    try:
+        stream = container.streams.video[0]
+        time_base, start_pts = stream.time_base, stream.start_time or 0
+        skip = True
+        try:
+            stream.codec_context.skip_frame = "NONREF"
+        except (AttributeError, ValueError, av.error.FFmpegError):
+            skip = False
+        prev: tuple[int, av.VideoFrame] | None = None  # the last decoded frame before the pending target
+        k = 0  # the first target not yet given a frame
+        counted = 0
+        for frame in _decoded(container, stream, info.path, info.fps, on_problem):
+            if frame.pts is None:
+                if skip:  # indices cannot be counted past skipped frames: decode every frame instead
+                    chosen = None
+                    break
+                index = counted
+            else:
+                index = int(round(float((frame.pts - start_pts) * time_base) * info.fps))
+            counted += 1
+            while k < len(wanted) and index >= wanted[k]:
+                t = wanted[k]
+                chosen[t] = prev if prev is not None and t - prev[0] <= index - t else (index, frame)
+                k += 1
+            if k == len(wanted):
+                break
+            prev = (index, frame)
+        if chosen is not None:
+            while k < len(wanted) and prev is not None:
+                chosen[wanted[k]] = prev
+                k += 1
+            if not chosen:
+                raise InputError(f"no decodable frame in frames 0-{wanted[-1]}", info.path)
+            images = {index: frame.to_ndarray(format="bgr24") for index, frame in dict(chosen.values()).items()}
+            return [images[chosen[int(t)][0]] for t in targets]
+    finally:
+        container.close()
+    # A stream without timestamps: every frame decoded, indices counted.
+    frames = dict(decode_video(info, 0, wanted[-1] + 1, on_problem, threads=False, keep=frozenset(wanted)))
+    return [frames[int(t)] for t in targets]
+
+
 def _decode_range(info: VideoInfo, start: int, stop: int, on_problem: Problem, threads: bool,
                   keep: frozenset[int] | None, seek: bool):
     """Generator behind `decode_video`; returns True, having produced nothing, if a seek overshot."""

@@ -56,14 +56,16 @@ def make_take(
     images: bool = False,
     keyframe_interval: int = 3,
     masks: bool = False,
+    preset: str = "ultrafast",
 ) -> tuple[Camera, ...]:
-    """Write an EasyMocap-layout take in `root`: calibration, videos (or image folders), optional masks."""
+    """Write an EasyMocap-layout take in `root`: calibration, videos (or image folders), optional masks.
+    The x264 `preset` "ultrafast" writes no B-frames, "medium" does."""
     counts = [n_frames] * n_cameras if isinstance(n_frames, int) else list(n_frames)
     cams = cameras(n_cameras)
     write_easymocap_calibration(root, cams)
     for c, (cam, count) in enumerate(zip(cams, counts)):
         target = root / "images" / cam.name if images else root / "videos" / f"{cam.name}.mp4"
-        with VideoWriter(target, FPS, codec="png" if images else "h264", crf=10, preset="ultrafast",
+        with VideoWriter(target, FPS, codec="png" if images else "h264", crf=10, preset=preset,
                          keyframe_interval=keyframe_interval) as w:
             for f in range(count):
                 w.write(frame_image(c, f))

@@ -245,6 +245,36 @@ def test_only_some_frames(tmp_path):
         assert all(np.array_equal(a, b) for a, b in zip(f.images, full[f.index].images))
 
 
+def test_sample_images_are_decoded_frames_near_the_targets(tmp_path):
+    """Samples skip the non-reference frames: each is a frame a full decode gives, at most one frame
+    from its target (x264's "medium" preset writes B-frames); order and repeats of the targets kept."""
+    make_take(tmp_path, n_cameras=2, n_frames=19, keyframe_interval=19, preset="medium")
+    take = open_take(tmp_path)
+    full = {f.index: f.images for f in take.frames()}
+    targets = [11, 0, 5, 18, 5]
+    samples = take.sample_images(targets)
+    assert [len(s) for s in samples] == [5, 5]
+    moved = 0
+    for cam, images in enumerate(samples):
+        for target, image in zip(targets, images):
+            index = decoded_frame(image, cam)
+            assert abs(index - target) <= 1
+            assert np.array_equal(image, full[index][cam])
+            moved += index != target
+        assert np.array_equal(images[2], images[4])
+    assert moved > 0  # the stream has non-reference frames, and some target was one of them
+    assert take.sample_images([3], camera_indices=[1])[0][0].shape == (48, 64, 3)
+    with pytest.raises(InputError, match="sample frames"):
+        take.sample_images([19])
+
+
+def test_sample_images_of_an_image_sequence_are_the_frames(tmp_path):
+    make_take(tmp_path, n_cameras=2, n_frames=6, images=True)
+    take = open_take(tmp_path)
+    samples = take.sample_images([4, 1])
+    assert [[decoded_frame(im, cam) for im in s] for cam, s in enumerate(samples)] == [[4, 1], [4, 1]]
+
+
 def test_video_writer_is_atomic(tmp_path):
     target = tmp_path / "videos" / "01.mp4"
     with pytest.raises(RuntimeError):
