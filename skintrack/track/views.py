@@ -10,6 +10,7 @@ a decimated triangle list over a subset of its vertices (the solver's rounds use
 from __future__ import annotations
 
 import logging
+import weakref
 from dataclasses import dataclass
 from typing import Sequence
 
@@ -27,6 +28,9 @@ from skintrack.render.visibility import (
 )
 
 log = logging.getLogger(__name__)
+
+#: The `RenderMesh`es built for each rig, by target vertex count (None: the whole mesh).
+_MESHES: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
 
 
 @dataclass(frozen=True, eq=False)
@@ -58,10 +62,15 @@ class RenderMesh:
         skin weights, so the coarse mesh is posed by the same model. A mesh decimation cannot take
         (not closed and manifold after welding) is rendered as it is. A reshaped model (same topology,
         `BodyModel.reshaped`) gets the mesh of the model as loaded, so a new shape is not decimated again.
+        Meshes are kept per rig while it lives: asking again is free.
         """
         rig = model.shape_base.rig
+        key = None if target_vertices is None or target_vertices >= model.n_vertices else int(target_vertices)
+        built = _MESHES.setdefault(rig, {})
+        if key in built:
+            return built[key]
         tris = np.asarray(rig.triangles, dtype=np.int64)
-        if target_vertices is not None and target_vertices < model.n_vertices:
+        if key is not None:
             from skintrack.model.decimate import decimate_cached, weld_triangles
 
             dense = np.zeros((model.n_vertices, rig.n_bones))
@@ -76,8 +85,10 @@ class RenderMesh:
         local = local.reshape(-1, 3).astype(np.int64)
         adjacency = edge_adjacency(local, rig.vertices_rest[ids])
         sides = np.bincount(adjacency.halfedge_edge, minlength=len(adjacency.edges))
-        return cls(triangles=tris, vertex_ids=ids.astype(np.int64), local_triangles=local, adjacency=adjacency,
+        mesh = cls(triangles=tris, vertex_ids=ids.astype(np.int64), local_triangles=local, adjacency=adjacency,
                    n_model_vertices=model.n_vertices, closed=bool(len(sides) and np.all(sides == 2)))
+        built[key] = mesh
+        return mesh
 
     @property
     def is_whole(self) -> bool:

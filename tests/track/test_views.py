@@ -29,6 +29,16 @@ def test_decimated_mesh_renders_the_same_silhouette(builtin_model, cameras, worl
         assert tid.max() < len(vc.triangles) and np.all(np.isin(vc.triangles[tid], coarse.vertex_ids))
 
 
+def test_meshes_are_built_once_per_rig(builtin_model, tmp_path, monkeypatch):
+    monkeypatch.setenv("SKINTRACK_CACHE_DIR", str(tmp_path))
+    m = builtin_model
+    full, coarse = RenderMesh.of_model(m), RenderMesh.of_model(m, 3000)
+    assert RenderMesh.of_model(m) is full and RenderMesh.of_model(m, m.n_vertices) is full
+    assert RenderMesh.of_model(m, 3000) is coarse and RenderMesh.of_model(m, 2500) is not coarse
+    reshaped = m.reshaped(np.full((m.n_bones, 3), 1.1))
+    assert RenderMesh.of_model(reshaped, 3000) is coarse
+
+
 def test_an_open_mesh_is_rendered_undecimated(builtin_model, tmp_path, monkeypatch):
     monkeypatch.setenv("SKINTRACK_CACHE_DIR", str(tmp_path))
     rig = builtin_model.rig
