@@ -17,6 +17,7 @@ from skintrack.errors import InputError, require_file
 from skintrack.evaluate.silhouette import pde_from_counts
 from skintrack.io_utils import save_npz_atomic, write_json_atomic
 from skintrack.take.init import read_init
+from skintrack.threads import opencv_threads
 from skintrack.track.tracker import (TrackConfig, TrackResult, camera_indices, silhouette_counts, silhouette_pde,
                                      solver_for_take, track)
 
@@ -137,7 +138,8 @@ def run_track(
     extractor = None
     try:
         if config.fit_shape != "off":
-            model, start_pose, extractor = check_subject_shape(take, model, start_pose, config, start, out)
+            with opencv_threads(1):  # as in the tracker: the extractor runs the cameras in threads
+                model, start_pose, extractor = check_subject_shape(take, model, start_pose, config, start, out)
         log.info("tracking %s (%d cameras, %d frames) with %s (%d DoF)", take.path, len(take.cameras),
                  take.n_frames, model_path, model.n_dofs)
         result = track(take, model, out_dir, start_pose.world_from_model, start_pose.theta, config, start, stop,

@@ -30,6 +30,7 @@ from skintrack.cues.from_take import extractor_for_take, masks_are_silhouettes
 from skintrack.errors import InputError
 from skintrack.evaluate.silhouette import pde_from_counts
 from skintrack.io_utils import save_npz_atomic, write_json_atomic
+from skintrack.threads import lower_priority, opencv_threads
 from skintrack.track.checkpoint import Checkpoint, fingerprint, load_checkpoint
 from skintrack.track.correspondence import Correspondences
 from skintrack.track.floor import FloorOccluder
@@ -252,7 +253,8 @@ def track(
         else:
             views_prev = views_at(views_theta)
             cue_source = nullcontext(extractor)  # the caller's
-        with cue_source as extractor:
+        # The extractor runs the cameras in threads: OpenCV's own would only add CPU time beside them.
+        with cue_source as extractor, opencv_threads(1):
 
             # The take's masks are read only where they are the silhouettes (the extractor's rule).
             use_masks = masks_are_silhouettes(take, config.cues)
@@ -342,7 +344,7 @@ _END = object()
 def in_background(function: Callable, *args, **kwargs):
     """Run `function(*args, **kwargs)` in a thread while the body of the `with` runs; yields its
     Future, done when the block ends. If the body fails, a result with a close() is closed."""
-    pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="background")
+    pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="background", initializer=lower_priority)
     job = pool.submit(function, *args, **kwargs)
     try:
         yield job
@@ -360,7 +362,7 @@ def _one_ahead(iterator):
     The tracker solves frame t while frame t+1 is decoded and its cues extracted (OpenCV and PyAV
     release the GIL), so the two share the cores instead of taking turns.
     """
-    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="prefetch") as pool:
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="prefetch", initializer=lower_priority) as pool:
         pending = pool.submit(next, iterator, _END)
         while True:
             item = pending.result()
