@@ -8,6 +8,7 @@ repeated (or, before the first good frame, the next good one), keeping every cam
 
 from __future__ import annotations
 
+import bisect
 import contextlib
 import fractions
 import logging
@@ -149,14 +150,32 @@ def decode_video(
         yield from _decode_range(info, start, stop, on_problem, threads, keep, seek=False)
 
 
-def decode_nearest(info: VideoInfo, targets, on_problem: Problem = log.warning) -> list[np.ndarray]:
-    """One (H, W, 3) uint8 BGR image per frame index of `targets`: the decoded frame nearest to it.
+def _key_frames(info: VideoInfo) -> list[int]:
+    """Sorted frame indices of the video's key frames, from its packets (nothing is decoded)."""
+    container = _open(info.path)
+    try:
+        stream = container.streams.video[0]
+        time_base, start_pts = stream.time_base, stream.start_time or 0
+        keys = {int(round(float((p.pts - start_pts) * time_base) * info.fps))
+                for p in container.demux(stream) if p.is_keyframe and p.pts is not None}
+    except av.error.FFmpegError:
+        return []
+    finally:
+        container.close()
+    return sorted(keys)
 
-    The video is decoded from its start to the last target with its non-reference frames skipped
-    (FFmpeg's skip_frame "NONREF"): no other frame is predicted from those, so every frame that is
-    decoded is exact, and a stream with B-frames (most H.264) decodes in about half the time. A target
-    the decoder skipped gets the nearest decoded frame (the earlier of two as near). Meant for samples
-    spread over a video (backgrounds), where a frame or two either way makes no difference.
+
+def decode_nearest(info: VideoInfo, targets, on_problem: Problem = log.warning) -> list[np.ndarray]:
+    """One (H, W, 3) uint8 BGR image per frame index of `targets`: a decoded frame near it, as cheap
+    to decode as can be. Meant for samples spread over a video (backgrounds), where a frame or two
+    either way makes no difference.
+
+    A target with a key frame within half the spacing of the targets gets that key frame (a seek and
+    one frame decoded: cameras usually write one every second or two). The others are decoded forward,
+    from the key frame before them or where the decoder stands, with the non-reference frames skipped
+    (FFmpeg's skip_frame "NONREF"): no other frame is predicted from those, so every frame decoded is
+    exact, in about half the time for a stream with B-frames; such a target gets the nearest decoded
+    frame (the earlier of two as near).
 
     Args:
         info: from `probe_video`.
@@ -164,55 +183,75 @@ def decode_nearest(info: VideoInfo, targets, on_problem: Problem = log.warning) 
         on_problem: called with a one-line message per corrupt packet (the frame is not decoded).
 
     Raises:
-        InputError: the file cannot be opened, or no frame up to the last target can be decoded.
+        InputError: the file cannot be opened, or no frame near a target can be decoded.
     """
     wanted = sorted({int(t) for t in targets})
     if not wanted:
         return []
     if wanted[0] < 0 or wanted[-1] >= info.n_frames:
         raise InputError(f"frames {wanted[0]}-{wanted[-1]} are outside the video's 0-{info.n_frames - 1}", info.path)
-    chosen: dict[int, tuple[int, av.VideoFrame]] | None = {}
+    keys = _key_frames(info)
+    tol = min((b - a for a, b in zip(wanted, wanted[1:])), default=info.n_frames) / 2.0
+    chosen: dict[int, tuple[int, av.VideoFrame]] = {}
     container = _open(info.path)
     try:
         stream = container.streams.video[0]
         time_base, start_pts = stream.time_base, stream.start_time or 0
-        skip = True
         try:
             stream.codec_context.skip_frame = "NONREF"
         except (AttributeError, ValueError, av.error.FFmpegError):
-            skip = False
-        prev: tuple[int, av.VideoFrame] | None = None  # the last decoded frame before the pending target
-        k = 0  # the first target not yet given a frame
-        counted = 0
-        for frame in _decoded(container, stream, info.path, info.fps, on_problem):
-            if frame.pts is None:
-                if skip:  # indices cannot be counted past skipped frames: decode every frame instead
-                    chosen = None
-                    break
-                index = counted
-            else:
+            pass
+        frames = None  # the decoder's frames from where it stands: (index, frame)
+        floor = 0  # frames before this index are leading frames of a seek (not exact): dropped
+        current = prev = None  # the last two frames decoded
+
+        def decoded_from(key: int):
+            nonlocal floor
+            if key > 0:
+                container.seek(start_pts + int(key / info.fps / time_base), stream=stream, backward=True)
+            floor = key
+            for frame in _decoded(container, stream, info.path, info.fps, on_problem):
+                if frame.pts is None:
+                    raise _NoTimestamps
                 index = int(round(float((frame.pts - start_pts) * time_base) * info.fps))
-            counted += 1
-            while k < len(wanted) and index >= wanted[k]:
-                t = wanted[k]
-                chosen[t] = prev if prev is not None and t - prev[0] <= index - t else (index, frame)
-                k += 1
-            if k == len(wanted):
-                break
-            prev = (index, frame)
-        if chosen is not None:
-            while k < len(wanted) and prev is not None:
-                chosen[wanted[k]] = prev
-                k += 1
-            if not chosen:
-                raise InputError(f"no decodable frame in frames 0-{wanted[-1]}", info.path)
-            images = {index: frame.to_ndarray(format="bgr24") for index, frame in dict(chosen.values()).items()}
-            return [images[chosen[int(t)][0]] for t in targets]
+                if index >= floor:
+                    yield index, frame
+
+        for t in wanted:
+            i = bisect.bisect_right(keys, t)
+            before = keys[i - 1] if i else None
+            near = min((k for k in keys[max(i - 1, 0):i + 1]), key=lambda k: (abs(k - t), k), default=None)
+            at = -1 if current is None else current[0]
+            if near is not None and abs(near - t) <= tol and near > at:
+                frames, prev, current = decoded_from(near), None, None
+            elif frames is None or (before is not None and before > at + 1):
+                frames, prev, current = decoded_from(before or 0), None, None
+            while current is None or current[0] < t:
+                got = next(frames, None)
+                if got is None:
+                    break
+                prev, current = current, got
+                if near is not None and abs(near - t) <= tol and got[0] == near:
+                    break
+            if current is None:
+                raise InputError(f"no decodable frame near frame {t}", info.path)
+            pick = current
+            if prev is not None and current[0] > t and t - prev[0] <= current[0] - t:
+                pick = prev
+            chosen[t] = pick
+        images = {index: frame.to_ndarray(format="bgr24") for index, frame in dict(chosen.values()).items()}
+        return [images[chosen[int(t)][0]] for t in targets]
+    except _NoTimestamps:
+        pass
     finally:
         container.close()
-    # A stream without timestamps: every frame decoded, indices counted.
-    frames = dict(decode_video(info, 0, wanted[-1] + 1, on_problem, threads=False, keep=frozenset(wanted)))
-    return [frames[int(t)] for t in targets]
+    # Without timestamps the frames are counted, which needs every one decoded.
+    every = dict(decode_video(info, 0, wanted[-1] + 1, on_problem, threads=False, keep=frozenset(wanted)))
+    return [every[int(t)] for t in targets]
+
+
+class _NoTimestamps(Exception):
+    """A decoded frame has no timestamp (`decode_nearest` then decodes every frame)."""
 
 
 def _decode_range(info: VideoInfo, start: int, stop: int, on_problem: Problem, threads: bool,

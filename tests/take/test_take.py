@@ -268,6 +268,36 @@ def test_sample_images_are_decoded_frames_near_the_targets(tmp_path):
         take.sample_images([19])
 
 
+def test_sample_images_take_key_frames_near_the_targets(tmp_path, monkeypatch):
+    """With a key frame every 4 frames, samples 6 frames apart are key frames (one decoded frame each
+    after a seek), exact; the same targets on a video with one key frame are decoded forward."""
+    import skintrack.take.video as video
+
+    decoded = []
+    real = video._decoded
+
+    def counting(*args):
+        for frame in real(*args):
+            decoded.append(frame)
+            yield frame
+
+    monkeypatch.setattr(video, "_decoded", counting)
+    targets = [1, 7, 13, 18]
+    for interval, most in ((4, 6), (19, 19)):
+        root = tmp_path / f"key{interval}"
+        make_take(root, n_cameras=1, n_frames=19, keyframe_interval=interval, preset="medium")
+        take = open_take(root)
+        full = {f.index: f.images[0] for f in take.frames()}
+        decoded.clear()
+        images = take.sample_images(targets)[0]
+        got = [decoded_frame(im) for im in images]
+        assert len(decoded) <= most
+        assert all(abs(g - t) <= 3 for g, t in zip(got, targets))
+        assert all(np.array_equal(im, full[g]) for im, g in zip(images, got))
+        if interval == 4:
+            assert all(g % 4 == 0 for g in got), got
+
+
 def test_sample_images_of_an_image_sequence_are_the_frames(tmp_path):
     make_take(tmp_path, n_cameras=2, n_frames=6, images=True)
     take = open_take(tmp_path)
