@@ -18,8 +18,8 @@ def sample_take_images(take: Take, n_samples: int = 12,
     """Per camera (all, or those of `camera_indices`), up to `n_samples` (H, W, 3) uint8 BGR frames
     spread evenly over the take.
 
-    A video is decoded from its start to the last sample without its non-reference frames, and a
-    sample the decoder skipped is the decoded frame nearest to it (`Take.sample_images`).
+    A sample of a video is a frame near its target that is cheap to decode: a key frame, or the frame
+    nearest to it among those decoded without the non-reference frames (`Take.sample_images`).
     """
     if n_samples < 1:
         raise InputError(f"n_samples must be >= 1, got {n_samples}")

@@ -142,8 +142,9 @@ class Take:
         """Per camera (all, or those of `camera_indices`), one (H, W, 3) uint8 BGR image near each
         take frame of `frames`, for samples spread over the take (backgrounds).
 
-        A video gives the decoded frame nearest to each (its non-reference frames are not decoded:
-        `video.decode_nearest`), an image sequence the frame itself. The cameras are read in threads.
+        A video gives a frame near each that is cheap to decode (`video.decode_nearest`: a key frame
+        near it, else the nearest of the frames decoded without the non-reference ones), an image
+        sequence the frame itself. The cameras are read in threads.
         """
         wanted = [int(f) for f in frames]
         if any(not 0 <= f < self.n_frames for f in wanted):
