@@ -165,7 +165,8 @@ def _key_frames(info: VideoInfo) -> list[int]:
     return sorted(keys)
 
 
-def decode_nearest(info: VideoInfo, targets, on_problem: Problem = log.warning) -> list[np.ndarray]:
+def decode_nearest(info: VideoInfo, targets, on_problem: Problem = log.warning,
+                   seek: bool = True) -> list[np.ndarray]:
     """One (H, W, 3) uint8 BGR image per frame index of `targets`: a decoded frame near it, as cheap
     to decode as can be. Meant for samples spread over a video (backgrounds), where a frame or two
     either way makes no difference.
@@ -180,7 +181,9 @@ def decode_nearest(info: VideoInfo, targets, on_problem: Problem = log.warning) 
     Args:
         info: from `probe_video`.
         targets: video frame indices, 0 <= index < info.n_frames.
-        on_problem: called with a one-line message per corrupt packet (the frame is not decoded).
+        on_problem: called with a one-line message per corrupt packet (the frame is not decoded) and
+            for a seek that fails (the video is then decoded forward from its start).
+        seek: use the key frames (False: decode forward from the start).
 
     Raises:
         InputError: the file cannot be opened, or no frame near a target can be decoded.
@@ -190,9 +193,10 @@ def decode_nearest(info: VideoInfo, targets, on_problem: Problem = log.warning) 
         return []
     if wanted[0] < 0 or wanted[-1] >= info.n_frames:
         raise InputError(f"frames {wanted[0]}-{wanted[-1]} are outside the video's 0-{info.n_frames - 1}", info.path)
-    keys = _key_frames(info)
+    keys = _key_frames(info) if seek else []
     tol = min((b - a for a, b in zip(wanted, wanted[1:])), default=info.n_frames) / 2.0
     chosen: dict[int, tuple[int, av.VideoFrame]] = {}
+    seek_failed = False
     container = _open(info.path)
     try:
         stream = container.streams.video[0]
@@ -208,7 +212,11 @@ def decode_nearest(info: VideoInfo, targets, on_problem: Problem = log.warning) 
         def decoded_from(key: int):
             nonlocal floor
             if key > 0:
-                container.seek(start_pts + int(key / info.fps / time_base), stream=stream, backward=True)
+                try:
+                    container.seek(start_pts + int(key / info.fps / time_base), stream=stream, backward=True)
+                except av.error.FFmpegError as e:
+                    raise _SeekFailed(f"{info.path}: seek to frame {key} failed ({_av_message(e)}); "
+                                      "decoding the samples from the start") from None
             floor = key
             for frame in _decoded(container, stream, info.path, info.fps, on_problem):
                 if frame.pts is None:
@@ -243,8 +251,13 @@ def decode_nearest(info: VideoInfo, targets, on_problem: Problem = log.warning) 
         return [images[chosen[int(t)][0]] for t in targets]
     except _NoTimestamps:
         pass
+    except _SeekFailed as e:
+        on_problem(str(e))
+        seek_failed = True
     finally:
         container.close()
+    if seek_failed:
+        return decode_nearest(info, targets, on_problem, seek=False)
     # Without timestamps the frames are counted, which needs every one decoded.
     every = dict(decode_video(info, 0, wanted[-1] + 1, on_problem, threads=False, keep=frozenset(wanted)))
     return [every[int(t)] for t in targets]
@@ -252,6 +265,10 @@ def decode_nearest(info: VideoInfo, targets, on_problem: Problem = log.warning) 
 
 class _NoTimestamps(Exception):
     """A decoded frame has no timestamp (`decode_nearest` then decodes every frame)."""
+
+
+class _SeekFailed(Exception):
+    """A seek to a key frame failed (`decode_nearest` then decodes forward from the start)."""
 
 
 def _decode_range(info: VideoInfo, start: int, stop: int, on_problem: Problem, threads: bool,

@@ -298,6 +298,22 @@ def test_sample_images_take_key_frames_near_the_targets(tmp_path, monkeypatch):
             assert all(g % 4 == 0 for g in got), got
 
 
+def test_sample_images_after_a_failed_seek_decode_from_the_start(tmp_path, monkeypatch):
+    import av
+
+    make_take(tmp_path, n_cameras=1, n_frames=19, keyframe_interval=4)
+    take = open_take(tmp_path)
+
+    def fails(self, *args, **kwargs):
+        raise av.error.FFmpegError(-1, "no seeking here")
+
+    monkeypatch.setattr(av.container.InputContainer, "seek", fails)
+    problems = []
+    images = take.sample_images([1, 7, 13, 18], on_problem=problems.append)[0]
+    assert [decoded_frame(im) for im in images] == [1, 7, 13, 18]  # no B-frames: every frame decoded
+    assert len(problems) == 1 and "seek to frame 8 failed" in problems[0] and "from the start" in problems[0]
+
+
 def test_sample_images_of_an_image_sequence_are_the_frames(tmp_path):
     make_take(tmp_path, n_cameras=2, n_frames=6, images=True)
     take = open_take(tmp_path)
