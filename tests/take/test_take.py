@@ -167,6 +167,8 @@ def test_image_sequence_take_with_manifest_offsets_and_masks(tmp_path, caplog):
         assert decoded_frame(f.images[1], 1) == f.index + 2  # synchronised by the offset
         assert f.masks[0].dtype == bool and f.masks[0].sum() == (f.index + 1) * WIDTH
         assert f.masks[1].sum() == (f.index + 3) * WIDTH
+    samples = take.sample_images([0, 7])  # background samples follow the offsets too
+    assert [[decoded_frame(im, c) for im in s] for c, s in enumerate(samples)] == [[0, 7], [2, 9]]
     # Masks can be left unread (silhouettes from the chroma key).
     (tmp_path / "mask" / "01" / "000002.png").write_bytes(b"not a png")
     plain = list(take.frames(1, 8, masks=False))
