@@ -99,9 +99,18 @@ def _span(first: int, last: int) -> str:
     return f"frame {first}" if first == last else f"frames {first}-{last}"
 
 
+def _frame_index(pts: int, stream, fps: float) -> int:
+    """Frame index of presentation timestamp `pts` in `stream` (the module's convention, above)."""
+    return int(round(float((pts - (stream.start_time or 0)) * stream.time_base) * fps))
+
+
+def _seek_pts(index: int, stream, fps: float) -> int:
+    """The timestamp in `stream` of frame `index` (the inverse of `_frame_index`), for seeking."""
+    return (stream.start_time or 0) + int(index / fps / stream.time_base)
+
+
 def _decoded(container, stream, path: Path, fps: float, on_problem: Problem) -> Iterator[av.VideoFrame]:
     """Decoded frames of `stream`, skipping (and reporting) packets the decoder rejects."""
-    start_pts = stream.start_time or 0
     try:
         for packet in container.demux(stream):
             try:
@@ -109,7 +118,7 @@ def _decoded(container, stream, path: Path, fps: float, on_problem: Problem) -> 
             except av.error.InvalidDataError as e:
                 # With frame threading the decoder reports an error a few packets late: "near".
                 where = "" if packet.pts is None else (
-                    f" near frame {int(round(float((packet.pts - start_pts) * stream.time_base) * fps))}"
+                    f" near frame {_frame_index(packet.pts, stream, fps)}"
                 )
                 on_problem(f"{path}: corrupt data{where} skipped: {_av_message(e)}")
     except av.error.FFmpegError as e:
@@ -155,9 +164,8 @@ def _key_frames(info: VideoInfo) -> list[int]:
     container = _open(info.path)
     try:
         stream = container.streams.video[0]
-        time_base, start_pts = stream.time_base, stream.start_time or 0
-        keys = {int(round(float((p.pts - start_pts) * time_base) * info.fps))
-                for p in container.demux(stream) if p.is_keyframe and p.pts is not None}
+        keys = {_frame_index(p.pts, stream, info.fps) for p in container.demux(stream)
+                if p.is_keyframe and p.pts is not None}
     except av.error.FFmpegError:
         return []
     finally:
@@ -200,7 +208,6 @@ def decode_nearest(info: VideoInfo, targets, on_problem: Problem = log.warning,
     container = _open(info.path)
     try:
         stream = container.streams.video[0]
-        time_base, start_pts = stream.time_base, stream.start_time or 0
         try:
             stream.codec_context.skip_frame = "NONREF"
         except (AttributeError, ValueError, av.error.FFmpegError):
@@ -213,7 +220,7 @@ def decode_nearest(info: VideoInfo, targets, on_problem: Problem = log.warning,
             nonlocal floor
             if key > 0:
                 try:
-                    container.seek(start_pts + int(key / info.fps / time_base), stream=stream, backward=True)
+                    container.seek(_seek_pts(key, stream, info.fps), stream=stream, backward=True)
                 except av.error.FFmpegError as e:
                     raise _SeekFailed(f"{info.path}: seek to frame {key} failed ({_av_message(e)}); "
                                       "decoding the samples from the start") from None
@@ -221,7 +228,7 @@ def decode_nearest(info: VideoInfo, targets, on_problem: Problem = log.warning,
             for frame in _decoded(container, stream, info.path, info.fps, on_problem):
                 if frame.pts is None:
                     raise _NoTimestamps
-                index = int(round(float((frame.pts - start_pts) * time_base) * info.fps))
+                index = _frame_index(frame.pts, stream, info.fps)
                 if index >= floor:
                     yield index, frame
 
@@ -229,9 +236,10 @@ def decode_nearest(info: VideoInfo, targets, on_problem: Problem = log.warning,
             i = bisect.bisect_right(keys, t)
             before = keys[i - 1] if i else None
             near = min((k for k in keys[max(i - 1, 0):i + 1]), key=lambda k: (abs(k - t), k), default=None)
+            key = near if near is not None and abs(near - t) <= tol else None  # this target's key frame
             at = -1 if current is None else current[0]
-            if near is not None and abs(near - t) <= tol and near > at:
-                frames, prev, current = decoded_from(near), None, None
+            if key is not None and key > at:
+                frames, prev, current = decoded_from(key), None, None
             elif frames is None or (before is not None and before > at + 1):
                 frames, prev, current = decoded_from(before or 0), None, None
             while current is None or current[0] < t:
@@ -239,7 +247,7 @@ def decode_nearest(info: VideoInfo, targets, on_problem: Problem = log.warning,
                 if got is None:
                     break
                 prev, current = current, got
-                if near is not None and abs(near - t) <= tol and got[0] == near:
+                if got[0] == key:
                     break
             if current is None:
                 raise InputError(f"no decodable frame near frame {t}", info.path)
@@ -279,11 +287,9 @@ def _decode_range(info: VideoInfo, start: int, stop: int, on_problem: Problem, t
         stream = container.streams.video[0]
         if threads:
             stream.thread_type = "AUTO"
-        time_base = stream.time_base
-        start_pts = stream.start_time or 0
         if seek:
             try:
-                container.seek(start_pts + int(start / info.fps / time_base), stream=stream, backward=True)
+                container.seek(_seek_pts(start, stream, info.fps), stream=stream, backward=True)
             except av.error.FFmpegError as e:
                 on_problem(f"{info.path}: seek to frame {start} failed ({_av_message(e)}); decoding from the start")
                 return True
@@ -299,7 +305,7 @@ def _decode_range(info: VideoInfo, start: int, stop: int, on_problem: Problem, t
                     return True
                 index = expected
             else:
-                index = int(round(float((frame.pts - start_pts) * time_base) * info.fps))
+                index = _frame_index(frame.pts, stream, info.fps)
             if index < expected:
                 continue
             if index >= stop:

@@ -243,8 +243,8 @@ def track(
 
     if first_todo < stop:
         decode_from = max(start, first_todo - 1)
-        # The backgrounds are sampled (the take decoded up to its last sample) in a thread while this one
-        # renders the pose the run goes on from, loading the render kernels on the way (about 0.6 s).
+        # The backgrounds are sampled (`Take.sample_images`) in a thread while this one renders the pose
+        # the run goes on from, loading the render kernels on the way (about 0.6 s).
         views_theta = ck.theta[-1] if len(ck) else theta0
         if extractor is None:
             with in_background(extractor_for_take, take, config.cues, camera_indices=cam_idx) as preparing:
