@@ -29,6 +29,10 @@ class VariantResult:
         iterations_per_frame: mean LM iterations per tracked frame (diagnostics.json).
         track_seconds: wall time of the track step (seconds).
         run_dir: where the run's outputs are.
+        cpu_seconds_per_frame: CPU time of the track step (all threads) per tracked frame (seconds).
+        host_steal_percent: share of the machine's CPU time the hypervisor stole during the track step
+            (percent, `bench.host`; NaN where unknown). With the CPU time, it tells a slow hour of a
+            shared machine from slower code.
     """
 
     motion: str
@@ -48,6 +52,8 @@ class VariantResult:
     iterations_per_frame: float
     track_seconds: float
     run_dir: str
+    cpu_seconds_per_frame: float = float("nan")
+    host_steal_percent: float = float("nan")
 
 
 @dataclass(frozen=True)

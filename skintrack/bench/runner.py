@@ -35,6 +35,7 @@ from skintrack.bench.config import (
     select_variants,
     variant_seconds,
 )
+from skintrack.bench.host import HostUsage, host_times, usage_between
 from skintrack.bench.results import BenchResult, Machine, RunFailure, VariantResult, percentile
 from skintrack.bench.table import write_outputs
 from skintrack.errors import InputError
@@ -201,7 +202,8 @@ def _ground_truth_for(take: PreparedTake, stop: int, run_dir: Path) -> Path:
 
 
 def score(ev: Evaluation, first_scored: int, diagnostics: dict, wall_seconds: float, timed_frames: int,
-          motion: str, motion_type: str, variant: str, run_dir: str) -> VariantResult:
+          motion: str, motion_type: str, variant: str, run_dir: str,
+          usage: HostUsage | None = None) -> VariantResult:
     """The row of one run from its evaluation and the tracker's diagnostics.
 
     Args:
@@ -209,6 +211,7 @@ def score(ev: Evaluation, first_scored: int, diagnostics: dict, wall_seconds: fl
         first_scored: first frame scored (frames before it are rest and blend frames).
         diagnostics: the content of the run's diagnostics.json.
         wall_seconds, timed_frames: wall time of the track step(s) and the frames they tracked.
+        usage: CPU time and host steal over the same track step(s), or None where not measured.
     """
     if ev.joints is None:
         raise InputError("the run was evaluated without ground truth", run_dir)
@@ -228,6 +231,9 @@ def score(ev: Evaluation, first_scored: int, diagnostics: dict, wall_seconds: fl
         fps_tracker=float(diagnostics.get("fps_tracking", float("nan"))),
         iterations_per_frame=float(np.mean(per_frame_iters)) if per_frame_iters else float("nan"),
         track_seconds=float(wall_seconds), run_dir=run_dir,
+        cpu_seconds_per_frame=(usage.cpu_seconds / timed_frames if usage is not None and timed_frames
+                               else float("nan")),
+        host_steal_percent=usage.steal_percent if usage is not None else float("nan"),
     )
 
 
@@ -249,22 +255,38 @@ def track_variant(config: BenchConfig, motion: BenchMotion, variant: Variant, ta
         shutil.rmtree(run_dir)
         record = {}
     wall, timed = float(record.get("wall_seconds", 0.0)), int(record.get("timed_frames", 0))
+    # A record written before the CPU time was measured has none: the run's figure is then unknown.
+    usage = _usage_of(record) if timed == 0 or "cpu_seconds" in record else None
+
+    def write_record():
+        fields = {"fingerprint": fp, "wall_seconds": wall, "timed_frames": timed, "take": str(take.path),
+                  "stop": stop}
+        if usage is not None:
+            fields.update(cpu_seconds=usage.cpu_seconds, steal_ticks=usage.steal_ticks,
+                          total_ticks=usage.total_ticks)
+        write_json_atomic(run_dir / RUN_RECORD, fields)
+
     run_dir.mkdir(parents=True, exist_ok=True)
-    write_json_atomic(run_dir / RUN_RECORD, {"fingerprint": fp, "wall_seconds": wall, "timed_frames": timed,
-                                             "take": str(take.path), "stop": stop})
+    write_record()
     before = _checkpoint_frames(run_dir)
-    t0 = time.perf_counter()
+    t0, h0 = time.perf_counter(), host_times()
     run_track(take.path, config.model, run_dir, config=track_cfg, stop=stop, exports=(), progress=config.progress)
-    seconds = time.perf_counter() - t0
+    seconds, used = time.perf_counter() - t0, usage_between(h0, host_times())
     done = _checkpoint_frames(run_dir) - before
     if done > 0:
         wall, timed = wall + seconds, timed + done
-        write_json_atomic(run_dir / RUN_RECORD, {"fingerprint": fp, "wall_seconds": wall, "timed_frames": timed,
-                                                 "take": str(take.path), "stop": stop})
+        usage = usage + used if usage is not None else None
+        write_record()
     ev = run_eval(run_dir, gt=_ground_truth_for(take, stop, run_dir), measure=False, model=model)
     diagnostics = _read_json(run_dir / "diagnostics.json")
     return score(ev, take.first_scored, diagnostics, wall, timed, motion.name, motion.motion_type, variant.name,
-                 str(run_dir))
+                 str(run_dir), usage)
+
+
+def _usage_of(record: dict) -> HostUsage:
+    """The CPU time and ticks a run record holds (none yet: zero)."""
+    return HostUsage(float(record.get("cpu_seconds", 0.0)), int(record.get("steal_ticks", 0)),
+                     int(record.get("total_ticks", 0)))
 
 
 def _kind_seconds(config: BenchConfig, motion: BenchMotion, variants: tuple[Variant, ...]) -> dict[str, float | None]:

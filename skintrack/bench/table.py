@@ -96,9 +96,11 @@ def check_targets(result: BenchResult) -> tuple[TargetCheck, ...]:
         seconds = sum(r.track_seconds for r in exact)
         overall = frames / seconds if seconds > 0 else math.nan
         met = all(math.isfinite(r.fps_end_to_end) and r.fps_end_to_end >= SPEED_MIN_FPS for r in exact)
+        steal = _f(slow.host_steal_percent, 1)
         out.append(TargetCheck(text, "met" if met else "not met",
-                               f"slowest {_f(slow.fps_end_to_end)} frames/s ({slow.motion}), "
-                               f"all default runs {_f(overall)} frames/s"))
+                               f"slowest {_f(slow.fps_end_to_end)} frames/s ({slow.motion}"
+                               + (f", host steal {steal} %" if math.isfinite(slow.host_steal_percent) else "")
+                               + f"), all default runs {_f(overall)} frames/s"))
     else:
         out.append(TargetCheck(text, "not measured", "no default run"))
     return tuple(out)
@@ -130,11 +132,12 @@ def bench_dict(result: BenchResult) -> dict:
 def _row_cells(r: VariantResult) -> list[str]:
     return [str(r.frames), _f(r.pde_mean), _f(r.pde_std), _f(r.mpjpe_mean_mm, 1), _f(r.mpjpe_p95_mm, 1),
             _f(r.pa_mpjpe_mm, 1), str(r.lost_frames), _f(r.fps_end_to_end), _f(r.fps_tracker),
-            _f(r.iterations_per_frame, 1)]
+            _f(r.iterations_per_frame, 1), _f(1000.0 * r.cpu_seconds_per_frame, 0), _f(r.host_steal_percent, 1)]
 
 
 _METRIC_HEAD = ["frames", "PDE mean %", "PDE st. dev. %", "MPJPE mean mm", "MPJPE p95 mm", "PA-MPJPE mm",
-                "lost frames", "fps end to end", "fps tracker", "iterations / frame"]
+                "lost frames", "fps end to end", "fps tracker", "iterations / frame", "CPU ms / frame",
+                "host steal %"]
 
 
 def _table(head: list[str], rows: list[list[str]]) -> list[str]:
@@ -157,7 +160,9 @@ def bench_markdown(result: BenchResult) -> str:
         f"scored frames are the clip's (the first {s.get('rest_frames')} rest and {s.get('blend_frames')} blend "
         f"frames are tracked, not scored). A frame is lost when its MPJPE exceeds {lost_mm:g} mm. "
         "PDE: the tracker's per-frame figure against the observed silhouettes, mean over cameras. "
-        "Figures come from one run each.",
+        "CPU ms / frame: the track step's CPU time (all threads) per tracked frame; host steal: the share of "
+        "the machine's CPU time its hypervisor took for others meanwhile (a shared machine's speed varies "
+        "by the hour; these two tell that from slower code). Figures come from one run each.",
         "",
         "## Table 1: exact model, 4 cameras, flow + silhouettes",
         "",

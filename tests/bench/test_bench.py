@@ -22,6 +22,7 @@ from skintrack.bench.config import (
     select_variants,
     variant_seconds,
 )
+from skintrack.bench.host import PROC_STAT
 from skintrack.bench.results import BenchResult, Machine, VariantResult
 from skintrack.bench.runner import camera_subset_take, prepare_take, synth_config
 from skintrack.bench.table import bench_dict, bench_markdown, check_targets, write_outputs
@@ -232,8 +233,12 @@ def test_tiny_end_to_end_bench(tmp_path, capsys):
     assert row["motion"] == "tiny_steps" and row["variant"] == "default" and row["motion_type"] == "other"
     assert row["frames"] == 4 and row["tracked_frames"] == 8  # 0.15 s at 21 fps: 4 clip frames after 2 + 2
     for key in ("pde_mean", "pde_std", "mpjpe_mean_mm", "mpjpe_p95_mm", "fps_end_to_end", "fps_tracker",
-                "iterations_per_frame"):
+                "iterations_per_frame", "cpu_seconds_per_frame"):
         assert row[key] is not None and math.isfinite(row[key]), key
+    # The track step's CPU time: at least the tracker's own frame time's share, at most 64 cores' worth.
+    assert 0.0 < row["cpu_seconds_per_frame"] < 64.0 / row["fps_end_to_end"]
+    if PROC_STAT.exists():
+        assert 0.0 <= row["host_steal_percent"] <= 100.0
     assert 0 <= row["pde_mean"] < 100 and 0 <= row["mpjpe_mean_mm"] < 500
     assert (out / "bench.md").read_text().count("| other | tiny_steps |") == 1
     assert (out / "takes" / "tiny_steps" / "exact" / "gt.npz").exists()
@@ -245,6 +250,8 @@ def test_tiny_end_to_end_bench(tmp_path, capsys):
     again = json.loads((out / "bench.json").read_text())["results"][0]
     assert (out / "takes" / "tiny_steps" / "exact" / "gt.npz").stat().st_mtime_ns == take_mtime
     assert again["mpjpe_mean_mm"] == row["mpjpe_mean_mm"] and again["fps_end_to_end"] == row["fps_end_to_end"]
+    assert again["cpu_seconds_per_frame"] == row["cpu_seconds_per_frame"]
+    assert again["host_steal_percent"] == row["host_steal_percent"]
     # The camera variants track a take of only their cameras, with the same frames.
 
     cfg = BenchConfig(motions=motions, model="builtin", out=out, seconds=0.15, image_scale=0.25, rest_frames=2,
