@@ -201,10 +201,11 @@ def test_recovery_straightens_a_stuck_knee(builtin_model, world_from_model, came
     previous = next(c for c in result.candidates if c.name == "previous")
     assert previous.theta is not None and previous.pde > result.mean_pde + 3.0
     assert np.all(result.theta >= m.lower) and np.all(result.theta <= m.upper)
-    # The hypotheses are refined independently: one thread gives exactly what two give.
+    # The hypotheses are screened and refined independently: one thread gives exactly what two give.
     serial = recover(m, cameras, world_from_model, stuck, borders, masks, RecoveryConfig(workers=1))
     assert serial.hypothesis == result.hypothesis and np.array_equal(serial.theta, result.theta)
     assert [c.name for c in serial.candidates] == [c.name for c in result.candidates]
+    assert [c.screen_pde for c in serial.candidates] == [c.screen_pde for c in result.candidates]
 
 
 def test_recover_bad_input(builtin_model, world_from_model, cameras, stuck_knee):
