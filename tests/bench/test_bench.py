@@ -252,6 +252,16 @@ def test_tiny_end_to_end_bench(tmp_path, capsys):
     assert again["mpjpe_mean_mm"] == row["mpjpe_mean_mm"] and again["fps_end_to_end"] == row["fps_end_to_end"]
     assert again["cpu_seconds_per_frame"] == row["cpu_seconds_per_frame"]
     assert again["host_steal_percent"] == row["host_steal_percent"]
+    # A run recorded before the CPU time was measured keeps its frames/s and shows no CPU figures.
+    record_path = out / "runs" / "tiny_steps" / "default" / "bench_run.json"
+    record = json.loads(record_path.read_text())
+    for key in ("cpu_seconds", "steal_ticks", "total_ticks"):
+        del record[key]
+    record_path.write_text(json.dumps(record))
+    assert main(argv) == 0
+    old = json.loads((out / "bench.json").read_text())["results"][0]
+    assert old["fps_end_to_end"] == row["fps_end_to_end"]
+    assert old["cpu_seconds_per_frame"] is None and old["host_steal_percent"] is None
     # The camera variants track a take of only their cameras, with the same frames.
 
     cfg = BenchConfig(motions=motions, model="builtin", out=out, seconds=0.15, image_scale=0.25, rest_frames=2,
