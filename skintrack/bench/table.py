@@ -96,11 +96,11 @@ def check_targets(result: BenchResult) -> tuple[TargetCheck, ...]:
         seconds = sum(r.track_seconds for r in exact)
         overall = frames / seconds if seconds > 0 else math.nan
         met = all(math.isfinite(r.fps_end_to_end) and r.fps_end_to_end >= SPEED_MIN_FPS for r in exact)
-        steal = _f(slow.host_steal_percent, 1)
+        steal = (f", host steal {_f(slow.host_steal_percent, 1)} %" if math.isfinite(slow.host_steal_percent)
+                 else "")
         out.append(TargetCheck(text, "met" if met else "not met",
-                               f"slowest {_f(slow.fps_end_to_end)} frames/s ({slow.motion}"
-                               + (f", host steal {steal} %" if math.isfinite(slow.host_steal_percent) else "")
-                               + f"), all default runs {_f(overall)} frames/s"))
+                               f"slowest {_f(slow.fps_end_to_end)} frames/s ({slow.motion}{steal}), "
+                               f"all default runs {_f(overall)} frames/s"))
     else:
         out.append(TargetCheck(text, "not measured", "no default run"))
     return tuple(out)
