@@ -99,6 +99,8 @@ class BenchResult:
         variant_descriptions: variant name -> one-line description, for the variants run.
         seconds_total: wall time of the whole run (seconds).
         failures: runs that stopped with an error.
+        warmup_seconds: wall time of the untimed warm-up before the first timed run (`warm_up`), NaN
+            when the run timed nothing (every run reused).
     """
 
     results: tuple[VariantResult, ...]
@@ -107,6 +109,7 @@ class BenchResult:
     variant_descriptions: dict
     seconds_total: float
     failures: tuple[RunFailure, ...] = ()
+    warmup_seconds: float = float("nan")
 
     def rows(self, variant: str) -> tuple[VariantResult, ...]:
         """The rows of one variant, in run order."""

@@ -4,6 +4,7 @@ Layout of OUT:
     takes/<motion>/<kind>/     synthetic take + gt.npz + bench_take.json (fingerprint of its settings;
                                a take whose fingerprint matches is reused, otherwise rendered again)
     runs/<motion>/<variant>/   tracker output (resumable), metrics.json, report.html, bench_run.json
+    warmup/                    scratch of the untimed warm-up (`WarmUp`), removed once it is done
     bench.json, bench.md
 
 Scoring: only the clip frames count (the rest and blend frames at the start of every synthetic take
@@ -17,6 +18,7 @@ import dataclasses
 import hashlib
 import json
 import logging
+import math
 import shutil
 import time
 from dataclasses import asdict, dataclass
@@ -27,6 +29,7 @@ import numpy as np
 from skintrack import __version__
 from skintrack.bench.config import (
     TAKE_KINDS,
+    WARMUP_FRAMES,
     BenchConfig,
     BenchMotion,
     TakeKind,
@@ -237,9 +240,37 @@ def score(ev: Evaluation, first_scored: int, diagnostics: dict, wall_seconds: fl
     )
 
 
+class WarmUp:
+    """Tracks a few frames untimed once per benchmark process, before its first timed run.
+
+    The first run of a fresh install compiles the numba kernels and decimates the model (both then
+    cached on disk); timed, that would count against the first clip's frames/s only.
+    """
+
+    def __init__(self, out: Path):
+        self.scratch = Path(out) / "warmup"
+        self.seconds = float("nan")
+
+    def __call__(self, take: PreparedTake, model_path: Path, track_cfg: TrackConfig) -> None:
+        from skintrack.track.run import run_track
+
+        if math.isfinite(self.seconds):
+            return
+        shutil.rmtree(self.scratch, ignore_errors=True)
+        t0 = time.perf_counter()
+        run_track(take.path, model_path, self.scratch, config=track_cfg, stop=min(WARMUP_FRAMES, take.n_frames),
+                  exports=(), progress=False)
+        self.seconds = time.perf_counter() - t0
+        shutil.rmtree(self.scratch, ignore_errors=True)
+        log.info("warm-up: %d frames of %s tracked untimed in %.1f s", WARMUP_FRAMES, take.path, self.seconds)
+
+
 def track_variant(config: BenchConfig, motion: BenchMotion, variant: Variant, take: PreparedTake,
-                  model=None) -> VariantResult:
-    """Track `take` as `variant` says (resuming a run with the same settings), score it, return its row."""
+                  model=None, warm_up=None) -> VariantResult:
+    """Track `take` as `variant` says (resuming a run with the same settings), score it, return its row.
+
+    `warm_up` (a `WarmUp`, or None) is called before the run's timer starts when there are frames to track.
+    """
     from skintrack.track.run import run_track
 
     run_dir = config.out / "runs" / motion.name / variant.name
@@ -269,6 +300,8 @@ def track_variant(config: BenchConfig, motion: BenchMotion, variant: Variant, ta
     run_dir.mkdir(parents=True, exist_ok=True)
     write_record()
     before = _checkpoint_frames(run_dir)
+    if warm_up is not None and before < stop:
+        warm_up(take, config.model, track_cfg)
     t0, h0 = time.perf_counter(), host_times()
     run_track(take.path, config.model, run_dir, config=track_cfg, stop=stop, exports=(), progress=config.progress)
     seconds, used = time.perf_counter() - t0, usage_between(h0, host_times())
@@ -319,6 +352,7 @@ def run_bench(config: BenchConfig) -> BenchResult:
     rows: list[VariantResult] = []
     failures: list[RunFailure] = []
     k = 0
+    warm_up = WarmUp(config.out)
     for motion in motions:
         takes: dict[str, PreparedTake] = {}
         for kind, seconds in _kind_seconds(config, motion, variants).items():
@@ -329,7 +363,7 @@ def run_bench(config: BenchConfig) -> BenchResult:
             k += 1
             log.info("[%d/%d] %s (%s) / %s: tracking", k, n_runs, motion.name, motion.motion_type, variant.name)
             try:
-                row = track_variant(config, motion, variant, takes[variant.take], model)
+                row = track_variant(config, motion, variant, takes[variant.take], model, warm_up)
             except InputError as e:
                 log.error("[%d/%d] %s / %s failed: %s", k, n_runs, motion.name, variant.name, e)
                 failures.append(RunFailure(motion.name, variant.name, str(e)))
@@ -349,7 +383,7 @@ def run_bench(config: BenchConfig) -> BenchResult:
         "track": config_dict(config.track),
     }
     result = BenchResult(tuple(rows), machine, settings, {v.name: v.description for v in variants},
-                         time.perf_counter() - t_start, tuple(failures))
+                         time.perf_counter() - t_start, tuple(failures), warm_up.seconds)
     write_outputs(result, config.out)
     return result
 

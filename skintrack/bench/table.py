@@ -11,6 +11,7 @@ import math
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+from skintrack.bench.config import WARMUP_FRAMES
 from skintrack.bench.results import BenchResult, VariantResult
 from skintrack.io_utils import write_json_atomic, write_text_atomic
 
@@ -123,6 +124,7 @@ def bench_dict(result: BenchResult) -> dict:
         "settings": result.settings,
         "variants": result.variant_descriptions,
         "seconds_total": result.seconds_total,
+        "warmup_seconds": result.warmup_seconds,
         "results": [asdict(r) for r in result.results],
         "targets": [asdict(t) for t in check_targets(result)],
         "failures": [asdict(f) for f in result.failures],
@@ -146,6 +148,14 @@ def _table(head: list[str], rows: list[list[str]]) -> list[str]:
     return lines
 
 
+def _warmup_sentence(seconds: float) -> str:
+    if not math.isfinite(seconds):
+        return "No run was timed here (every run reused), so there was no warm-up."
+    return (f"Before the first timed run, {WARMUP_FRAMES} frames were tracked untimed ({seconds:.1f} s): on a fresh "
+            "install that compiles the numba kernels and builds the cached meshes, which the first run's "
+            "frames/s would otherwise count.")
+
+
 def bench_markdown(result: BenchResult) -> str:
     """bench.md: the paper's Table 1 (default variant), the variant table, every run, the targets."""
     m, s = result.machine, result.settings
@@ -162,7 +172,8 @@ def bench_markdown(result: BenchResult) -> str:
         "PDE: the tracker's per-frame figure against the observed silhouettes, mean over cameras. "
         "CPU ms / frame: the track step's CPU time (all threads) per tracked frame; host steal: the share of "
         "the machine's CPU time its hypervisor took for others meanwhile (a shared machine's speed varies "
-        "by the hour; these two tell that from slower code). Figures come from one run each.",
+        "by the hour; these two tell that from slower code). Figures come from one run each. "
+        + _warmup_sentence(result.warmup_seconds),
         "",
         "## Table 1: exact model, 4 cameras, flow + silhouettes",
         "",

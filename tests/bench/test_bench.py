@@ -244,6 +244,10 @@ def test_tiny_end_to_end_bench(tmp_path, capsys):
     assert (out / "takes" / "tiny_steps" / "exact" / "gt.npz").exists()
     assert (out / "runs" / "tiny_steps" / "default" / "metrics.json").exists()
     assert data["machine"]["cpu_count"] >= 1
+    # The untimed warm-up ran before the timed run, and its scratch folder is gone.
+    assert data["warmup_seconds"] is not None and data["warmup_seconds"] > 0.0
+    assert not (out / "warmup").exists()
+    assert "frames were tracked untimed" in (out / "bench.md").read_text()
     # A second run reuses the take and the finished run (no rendering, no tracking), same figures.
     take_mtime = (out / "takes" / "tiny_steps" / "exact" / "gt.npz").stat().st_mtime_ns
     assert main(argv) == 0
@@ -252,6 +256,9 @@ def test_tiny_end_to_end_bench(tmp_path, capsys):
     assert again["mpjpe_mean_mm"] == row["mpjpe_mean_mm"] and again["fps_end_to_end"] == row["fps_end_to_end"]
     assert again["cpu_seconds_per_frame"] == row["cpu_seconds_per_frame"]
     assert again["host_steal_percent"] == row["host_steal_percent"]
+    # Nothing was tracked, so nothing was warmed up.
+    assert json.loads((out / "bench.json").read_text())["warmup_seconds"] is None
+    assert "there was no warm-up" in (out / "bench.md").read_text()
     # A run recorded before the CPU time was measured keeps its frames/s and shows no CPU figures.
     record_path = out / "runs" / "tiny_steps" / "default" / "bench_run.json"
     record = json.loads(record_path.read_text())
