@@ -17,6 +17,10 @@ import numpy as np
 
 log = logging.getLogger(__name__)
 
+#: Frames left out of `DemoResult.fps_steady`: on a fresh install the first frames compile the numba
+#: kernels (about 6 s on 2 cores, once: they are cached on disk), which the overall figure counts.
+STEADY_FROM = 3
+
 
 @dataclass(frozen=True)
 class DemoResult:
@@ -25,7 +29,8 @@ class DemoResult:
     Attributes:
         out_dir: the demo folder; frames: tracked frames; pde_mean: mean PDE (percent);
         mpjpe_mm: mean joint position error against ground truth; fps: tracking frames per second
-        (the tracker's own time per frame); lost_frames: frames with MPJPE > 100 mm.
+        (the tracker's own time per frame); fps_steady: the same after the first `STEADY_FROM` frames
+        (NaN for a take that short); lost_frames: frames with MPJPE > 100 mm.
     """
 
     out_dir: Path
@@ -35,6 +40,23 @@ class DemoResult:
     lost_frames: int
     fps: float
     seconds_total: float
+    fps_steady: float = float("nan")
+
+    def speed_line(self) -> str:
+        """The demo's speed figure; the steady rate beside it where the first frames were much slower
+        (a fresh install compiling its kernels)."""
+        line = f"tracking {self.fps:.2f} frames/s"
+        if np.isfinite(self.fps_steady) and self.fps_steady > 1.2 * self.fps:
+            line += (f" ({self.fps_steady:.2f} after the first {STEADY_FROM} frames, which compiled the numba "
+                     "kernels: once per install)")
+        return line
+
+
+def frames_per_second(seconds: np.ndarray, skip: int = 0) -> float:
+    """Frames per second of per-frame wall times `seconds` (F,) float64, leaving out the first `skip`
+    frames; NaN when none is left."""
+    kept = np.asarray(seconds, dtype=np.float64)[skip:]
+    return float(len(kept) / max(float(np.sum(kept)), 1e-9)) if len(kept) else float("nan")
 
 
 def run_demo(out_dir: str | Path = "skintrack_demo", seconds: float = 3.0, image_scale: float = 0.75,
@@ -67,6 +89,7 @@ def run_demo(out_dir: str | Path = "skintrack_demo", seconds: float = 3.0, image
         pde_mean=float(np.nanmean(ck.pde)),
         mpjpe_mm=float(joints.per_frame.mean() * 1000.0) if joints is not None else float("nan"),
         lost_frames=int(np.sum(joints.per_frame > joints.lost_threshold)) if joints is not None else 0,
-        fps=len(ck) / max(float(np.sum(ck.seconds)), 1e-9),
+        fps=frames_per_second(ck.seconds),
         seconds_total=time.perf_counter() - t0,
+        fps_steady=frames_per_second(ck.seconds, STEADY_FROM),
     )

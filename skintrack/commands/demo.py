@@ -30,6 +30,6 @@ def _demo(args: argparse.Namespace) -> int:
     r = run_demo(args.out, args.seconds, args.image_scale, progress=not args.no_progress)
     print(f"skintrack demo: {r.frames} frames tracked")
     print(f"  mean PDE {r.pde_mean:.2f}%   MPJPE {r.mpjpe_mm:.1f} mm   lost frames {r.lost_frames}")
-    print(f"  tracking {r.fps:.2f} frames/s; whole demo {r.seconds_total:.0f} s")
+    print(f"  {r.speed_line()}; whole demo {r.seconds_total:.0f} s")
     print(f"  outputs in {r.out_dir}/ (take/, track/motion.npz, track/motion.bvh, track/report.html)")
     return 0

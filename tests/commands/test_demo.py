@@ -1,8 +1,13 @@
 """`skintrack demo` runs on a fresh machine (no shared data) and reports what it measured."""
 
 import json
+import math
+from pathlib import Path
+
+import numpy as np
 
 from skintrack.cli import main
+from skintrack.demo import STEADY_FROM, DemoResult, frames_per_second
 from skintrack.track.run import SHAPE_CHECK_BAND_PX, SHAPE_CHECK_PDE
 
 
@@ -27,3 +32,19 @@ def test_demo_rejects_bad_options(tmp_path, capsys):
     assert main(["demo", "-o", str(tmp_path), "--seconds", "0"]) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("skintrack: error:") and "\n" not in err
+
+
+def test_speed_line_names_the_steady_rate_only_after_slow_first_frames():
+    seconds = np.array([0.2, 6.0, 0.1] + [0.1] * 20)  # a fresh install: frame 2 compiles the kernels
+    assert STEADY_FROM == 3
+    assert math.isclose(frames_per_second(seconds), 23 / 8.3)
+    assert math.isclose(frames_per_second(seconds, STEADY_FROM), 10.0)
+    assert math.isnan(frames_per_second(seconds[:2], STEADY_FROM))
+    fresh = DemoResult(Path("d"), 23, 2.0, 1.0, 0, frames_per_second(seconds), 30.0,
+                       frames_per_second(seconds, STEADY_FROM))
+    assert fresh.speed_line() == ("tracking 2.77 frames/s (10.00 after the first 3 frames, which compiled the "
+                                  "numba kernels: once per install)")
+    warm = DemoResult(Path("d"), 23, 2.0, 1.0, 0, 9.5, 30.0, 10.0)
+    assert warm.speed_line() == "tracking 9.50 frames/s"
+    short = DemoResult(Path("d"), 2, 2.0, 1.0, 0, 9.5, 30.0, float("nan"))
+    assert short.speed_line() == "tracking 9.50 frames/s"
