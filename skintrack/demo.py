@@ -66,6 +66,7 @@ def run_demo(out_dir: str | Path = "skintrack_demo", seconds: float = 3.0, image
     from skintrack.model.load import load_model
     from skintrack.synth.procedural import stepping_motion
     from skintrack.synth.take_writer import SynthConfig, render_take
+    from skintrack.track.checkpoint import CHECKPOINT_NAME
     from skintrack.track.run import run_track
 
     t0 = time.perf_counter()
@@ -78,7 +79,14 @@ def run_demo(out_dir: str | Path = "skintrack_demo", seconds: float = 3.0, image
                          image_scale=image_scale, rest_frames=5, blend_frames=10)
     log.info("filming %d frames of the built-in subject into %s", theta.shape[0], take_dir)
     synth = render_take(model, theta, config, progress=progress)
-    log.info("tracking %s", take_dir)
+    # The demo measures: a rerun tracks again rather than resuming its own finished run (whose
+    # figures, speed included, would be the earlier run's).
+    previous = track_dir / CHECKPOINT_NAME
+    if previous.exists():
+        log.info("tracking %s again (the demo does not resume %s)", take_dir, previous)
+        previous.unlink()
+    else:
+        log.info("tracking %s", take_dir)
     result = run_track(take_dir, "builtin", track_dir, progress=progress)
     ev = run_eval(track_dir, gt=synth.gt, measure=False)
     ck = result.frames

@@ -26,6 +26,12 @@ def test_demo_runs_end_to_end(tmp_path, capsys):
     shape = json.loads((tmp_path / "demo" / "track" / "shape.json").read_text())
     assert not shape["fitted"] and shape["band_px"] <= SHAPE_CHECK_BAND_PX
     assert sum(shape["pde_before"]) / len(shape["pde_before"]) > SHAPE_CHECK_PDE
+    # A rerun tracks again instead of resuming (its figures are its own): new per-frame times.
+    first = np.load(tmp_path / "demo" / "track" / "checkpoint.npz")["seconds"]
+    assert main(["demo", "-o", str(tmp_path / "demo"), "--seconds", "0.5", "--image-scale", "0.25",
+                 "--no-progress"]) == 0
+    again = np.load(tmp_path / "demo" / "track" / "checkpoint.npz")["seconds"]
+    assert again.shape == first.shape and not np.array_equal(again, first)
 
 
 def test_demo_rejects_bad_options(tmp_path, capsys):
