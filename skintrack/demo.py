@@ -15,6 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
+from skintrack.track.checkpoint import CHECKPOINT_NAME, frames_per_second
+
 log = logging.getLogger(__name__)
 
 #: Frames left out of `DemoResult.fps_steady`: on a fresh install the first frames compile the numba
@@ -52,13 +54,6 @@ class DemoResult:
         return line
 
 
-def frames_per_second(seconds: np.ndarray, skip: int = 0) -> float:
-    """Frames per second of per-frame wall times `seconds` (F,) float64, leaving out the first `skip`
-    frames; NaN when none is left."""
-    kept = np.asarray(seconds, dtype=np.float64)[skip:]
-    return float(len(kept) / max(float(np.sum(kept)), 1e-9)) if len(kept) else float("nan")
-
-
 def run_demo(out_dir: str | Path = "skintrack_demo", seconds: float = 3.0, image_scale: float = 0.75,
              progress: bool = True) -> DemoResult:
     """Synthesise, track and evaluate a short take of the built-in subject (see the module docstring)."""
@@ -66,7 +61,6 @@ def run_demo(out_dir: str | Path = "skintrack_demo", seconds: float = 3.0, image
     from skintrack.model.load import load_model
     from skintrack.synth.procedural import stepping_motion
     from skintrack.synth.take_writer import SynthConfig, render_take
-    from skintrack.track.checkpoint import CHECKPOINT_NAME
     from skintrack.track.run import run_track
 
     t0 = time.perf_counter()

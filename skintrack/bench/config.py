@@ -57,7 +57,7 @@ QUICK_FILES: tuple[str, ...] = ("cmu_131_01_walk.bvh", "cmu_49_08_cartwheels.bvh
 #: Clip durations (seconds) of --quick: the default variant, and the other variants.
 QUICK_SECONDS = 2.0
 QUICK_VARIANT_SECONDS = 1.0
-#: Frames tracked untimed before the first timed run (`runner.warm_up`). On a fresh install the first
+#: Frames tracked untimed before the first timed run (`runner.WarmUp`). On a fresh install the first
 #: run compiles the numba kernels and decimates the model (both cached on disk afterwards): the
 #: benchmark walk's first run on a new machine gave 3.97 frames/s, and 7.34 tracked again at once.
 WARMUP_FRAMES = 3

@@ -99,7 +99,7 @@ class BenchResult:
         variant_descriptions: variant name -> one-line description, for the variants run.
         seconds_total: wall time of the whole run (seconds).
         failures: runs that stopped with an error.
-        warmup_seconds: wall time of the untimed warm-up before the first timed run (`warm_up`), NaN
+        warmup_seconds: wall time of the untimed warm-up before the first timed run (`runner.WarmUp`), NaN
             when the run timed nothing (every run reused).
     """
 

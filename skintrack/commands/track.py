@@ -153,6 +153,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _track(args: argparse.Namespace) -> int:
+    from skintrack.track.checkpoint import frames_per_second
     from skintrack.track.run import run_track
 
     result = run_track(
@@ -161,7 +162,7 @@ def _track(args: argparse.Namespace) -> int:
         exports=() if args.no_export else ("bvh", "csv"), progress=not args.no_progress,
     )
     ck = result.frames
-    fps = len(ck) / max(float(np.sum(ck.seconds)), 1e-9)
+    fps = frames_per_second(ck.seconds)
     print(f"tracked {len(ck)} frames at {fps:.2f} frames/s; mean PDE {np.nanmean(ck.pde):.2f}%; "
           f"outputs in {result.out_dir}")
     return 0

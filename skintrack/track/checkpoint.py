@@ -22,6 +22,13 @@ from skintrack.io_utils import save_npz_atomic
 CHECKPOINT_NAME = "checkpoint.npz"
 
 
+def frames_per_second(seconds: np.ndarray, skip: int = 0) -> float:
+    """Frames per second of per-frame wall times `seconds` (F,) float64 (`Checkpoint.seconds`), leaving
+    out the first `skip` frames; NaN when none is left."""
+    kept = np.asarray(seconds, dtype=np.float64)[skip:]
+    return float(len(kept) / max(float(np.sum(kept)), 1e-9)) if len(kept) else float("nan")
+
+
 def fingerprint(resolved: dict) -> str:
     """sha256 of the JSON of `resolved` (keys sorted)."""
     return hashlib.sha256(json.dumps(resolved, sort_keys=True, default=str).encode()).hexdigest()

@@ -31,7 +31,7 @@ from skintrack.errors import InputError
 from skintrack.evaluate.silhouette import pde_from_counts
 from skintrack.io_utils import save_npz_atomic, write_json_atomic
 from skintrack.threads import lower_priority, opencv_threads
-from skintrack.track.checkpoint import Checkpoint, fingerprint, load_checkpoint
+from skintrack.track.checkpoint import Checkpoint, fingerprint, frames_per_second, load_checkpoint
 from skintrack.track.correspondence import Correspondences
 from skintrack.track.floor import FloorOccluder
 from skintrack.track.matching import FlowMatchConfig, flow_correspondences
@@ -428,7 +428,7 @@ def _finish(take, model, out_dir: Path, world_from_model, ck: Checkpoint, camera
         "skintrack_version": __version__,
         "frames": len(ck),
         "seconds_tracking": float(np.sum(ck.seconds)),
-        "fps_tracking": float(len(ck) / max(float(np.sum(ck.seconds)), 1e-9)),
+        "fps_tracking": frames_per_second(ck.seconds),
         "pde_mean": float(np.nanmean(ck.pde)) if ck.pde.size else None,
         "frames_recovered": int(np.sum(ck.recovered)),
         "per_frame": [
