@@ -22,6 +22,13 @@ from skintrack.errors import InputError
 #: Hue units per degree on OpenCV's full-range 8-bit HLS scale.
 _HUE_PER_DEG = 256.0 / 360.0
 
+#: Largest difference, in 8-bit hue units, between OpenCV's 8-bit HLS_FULL hue of a pixel and its exact hue
+#: (degrees * 256 / 360). The 8-bit conversion's scale and rounding differ with OpenCV's build and the
+#: processor's code path: OpenCV 4.10 and 5.1 on x86-64 gave -1.50 to +0.50 over the whole RGB cube, so a
+#: pixel at 346.7 degrees came out as 245 where the exact value is 246.5. `ChromaKey.ranges` widens the
+#: window by this much on each side; `tests/cues/test_silhouette.py` checks the bound on the installed build.
+HUE_CONVERSION_TOLERANCE = 2.0
+
 
 @dataclass(frozen=True)
 class ChromaConfig:
@@ -89,14 +96,23 @@ class ChromaKey:
     lightness_max: float
 
     def ranges(self) -> list[tuple[np.ndarray, np.ndarray]]:
-        """The inclusive (lower, upper) HLS_FULL bounds for `cv2.inRange`, one or two (hue wrapping)."""
+        """The inclusive (lower, upper) HLS_FULL bounds for `cv2.inRange`, one or two (hue wrapping).
+
+        The edge of the hue window: every pixel whose exact hue lies within `hue_tolerance_deg` of
+        `hue_deg` is background, whatever the 8-bit conversion rounds it to, because the 8-bit bounds
+        are widened by `HUE_CONVERSION_TOLERANCE` units (2.8 degrees) on each side. A pixel outside the
+        window by up to twice that (the widening plus the conversion's own error, 5.6 degrees) may
+        therefore be background too; one farther out never is.
+        """
         centre = self.hue_deg * _HUE_PER_DEG
-        half = self.hue_tolerance_deg * _HUE_PER_DEG
+        half = self.hue_tolerance_deg * _HUE_PER_DEG + HUE_CONVERSION_TOLERANCE
         lo_h, hi_h = int(np.ceil(centre - half)), int(np.floor(centre + half))
         l_lo, l_hi = int(np.ceil(self.lightness_min)), int(np.floor(self.lightness_max))
         s_lo = int(np.ceil(self.saturation_min))
         spans = []
-        if lo_h < 0:
+        if hi_h - lo_h >= 255:
+            spans.append((0, 255))  # the widened window covers the whole hue circle
+        elif lo_h < 0:
             spans += [(lo_h + 256, 255), (0, hi_h)]
         elif hi_h > 255:
             spans += [(lo_h, 255), (0, hi_h - 256)]

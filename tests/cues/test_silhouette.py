@@ -5,7 +5,13 @@ import numpy as np
 import pytest
 
 from skintrack.cues.background import PlateConfig, median_plate, plate_foreground
-from skintrack.cues.chroma import ChromaConfig, ChromaKey, chroma_foreground, estimate_chroma_key
+from skintrack.cues.chroma import (
+    HUE_CONVERSION_TOLERANCE,
+    ChromaConfig,
+    ChromaKey,
+    chroma_foreground,
+    estimate_chroma_key,
+)
 from skintrack.cues.cleanup import CleanupConfig, clean_mask, fill_small_holes, keep_components
 from skintrack.cues.silhouette import SilhouetteConfig, prepare_background, silhouette
 from skintrack.errors import InputError
@@ -47,15 +53,81 @@ def test_raw_chroma_without_cleanup_is_worse(rng):
     assert iou(cleaned, truth) > iou(raw, truth)
 
 
+def _exact_hue_deg(pixels_bgr: np.ndarray) -> np.ndarray:
+    """(N, 3) uint8 BGR -> (N,) float64 exact HLS hue in degrees [0, 360) (NaN for greys)."""
+    b, g, r = (pixels_bgr[:, k].astype(np.float64) for k in range(3))
+    top, low = np.maximum(np.maximum(r, g), b), np.minimum(np.minimum(r, g), b)
+    span = np.where(top > low, top - low, np.nan)
+    hue = np.where(top == r, (g - b) / span * 60.0,
+                   np.where(top == g, 120.0 + (b - r) / span * 60.0, 240.0 + (r - g) / span * 60.0))
+    return np.mod(hue, 360.0)
+
+
+def _rgb_cube_slab(blue: np.ndarray) -> np.ndarray:
+    """(len(blue) * 65536, 3) uint8 BGR: every colour whose blue value is in `blue`."""
+    v = np.arange(256, dtype=np.uint8)
+    b, g, r = np.meshgrid(blue.astype(np.uint8), v, v, indexing="ij")
+    return np.stack([b, g, r], axis=-1).reshape(-1, 3)
+
+
+def test_8bit_hue_conversion_stays_within_the_keys_tolerance():
+    """The key's 8-bit bounds assume OpenCV's 8-bit hue is within HUE_CONVERSION_TOLERANCE units of
+    the exact hue: checked on every colour of the RGB cube, with the installed OpenCV."""
+    worst = 0.0
+    for start in range(0, 256, 32):
+        pixels = _rgb_cube_slab(np.arange(start, start + 32))
+        exact = _exact_hue_deg(pixels) * 256.0 / 360.0
+        got = cv2.cvtColor(pixels[:, None, :], cv2.COLOR_BGR2HLS_FULL)[:, 0, 0].astype(np.float64)
+        diff = (got - exact + 128.0) % 256.0 - 128.0  # circular: 255.6 -> 0 is +0.4, not -255.6
+        worst = max(worst, float(np.nanmax(np.abs(diff))))
+    assert worst <= HUE_CONVERSION_TOLERANCE, f"OpenCV {cv2.__version__}: 8-bit hue off by {worst:.3f} units"
+
+
+@pytest.mark.parametrize("key_hue_deg", [5.0, 355.0, 120.0, 240.0])
+def test_every_hue_inside_the_window_is_background(key_hue_deg):
+    """At the window's edge, in degrees: a colour whose exact hue is inside is keyed, whatever the 8-bit
+    conversion rounds it to; one outside by more than twice the conversion's tolerance (the window's
+    widening plus the conversion's own error) is not. The S and L
+    ranges are wide open so that only the hue decides."""
+    tolerance = 20.0
+    key = ChromaKey(hue_deg=key_hue_deg, hue_tolerance_deg=tolerance, saturation_min=1,
+                    lightness_min=1, lightness_max=254)
+    pixels = _rgb_cube_slab(np.arange(0, 256, 5))
+    hls = cv2.cvtColor(pixels[:, None, :], cv2.COLOR_BGR2HLS_FULL)[:, 0, :]
+    pixels = pixels[(hls[:, 2] >= 1) & (hls[:, 1] >= 1) & (hls[:, 1] <= 254)]
+    hue = _exact_hue_deg(pixels)
+    distance = np.abs((hue - key_hue_deg + 180.0) % 360.0 - 180.0)
+    foreground = chroma_foreground(pixels[:, None, :], key)[:, 0] > 0
+    inside = distance <= tolerance
+    far = distance > tolerance + 2.0 * HUE_CONVERSION_TOLERANCE * 360.0 / 256.0
+    assert inside.sum() > 1000 and far.sum() > 1000
+    assert not foreground[inside].any(), np.sort(distance[inside & foreground])[-5:]
+    assert foreground[far].all()
+
+
 def test_given_key_hue_and_wrap_around():
+    """A key at 5 degrees wraps around 0/360: reds on both sides of 0 are background, green is not."""
     key = ChromaKey(hue_deg=5.0, hue_tolerance_deg=20.0, saturation_min=100, lightness_min=20, lightness_max=230)
     assert len(key.ranges()) == 2
-    red = np.full((4, 4, 3), (20, 20, 200), np.uint8)
-    magenta_red = np.full((4, 4, 3), (60, 20, 200), np.uint8)
+    red = np.full((4, 4, 3), (20, 20, 200), np.uint8)  # 0 degrees
+    orange_red = np.full((4, 4, 3), (20, 50, 200), np.uint8)  # 10 degrees
+    magenta_red = np.full((4, 4, 3), (50, 20, 200), np.uint8)  # 350 degrees
+    purple = np.full((4, 4, 3), (160, 20, 200), np.uint8)  # 313 degrees, 52 outside
     green = np.full((4, 4, 3), (20, 200, 20), np.uint8)
-    assert not chroma_foreground(red, key).any()
-    assert not chroma_foreground(magenta_red, key).any()
+    for inside in (red, orange_red, magenta_red):
+        assert abs((_exact_hue_deg(inside[0, :1])[0] - 5.0 + 180.0) % 360.0 - 180.0) <= 15.0
+        assert not chroma_foreground(inside, key).any()
+    assert chroma_foreground(purple, key).all()
     assert chroma_foreground(green, key).all()
+
+
+def test_a_window_wider_than_the_circle_keys_every_hue():
+    key = ChromaKey(hue_deg=90.0, hue_tolerance_deg=179.0, saturation_min=1, lightness_min=1, lightness_max=254)
+    assert len(key.ranges()) == 1
+    pixels = _rgb_cube_slab(np.arange(0, 256, 17))
+    hls = cv2.cvtColor(pixels[:, None, :], cv2.COLOR_BGR2HLS_FULL)[:, 0, :]
+    keyable = (hls[:, 2] >= 1) & (hls[:, 1] >= 1) & (hls[:, 1] <= 254)
+    assert not chroma_foreground(pixels[keyable][:, None, :], key).any()
 
 
 def test_estimation_fails_cleanly_on_grey_image():
