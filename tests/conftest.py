@@ -19,6 +19,13 @@ def shared_path(*parts: str) -> Path:
     return p
 
 
+def pytest_terminal_summary(terminalreporter) -> None:
+    """Name the library versions the suite ran with (CI's log shows what pip resolved that day)."""
+    from skintrack.versions import versions_line
+
+    terminalreporter.write_line(f"versions: {versions_line()}")
+
+
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(12345)

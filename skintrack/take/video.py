@@ -109,6 +109,11 @@ def _seek_pts(index: int, stream, fps: float) -> int:
     return (stream.start_time or 0) + int(index / fps / stream.time_base)
 
 
+def _seek(container, stream, index: int, fps: float) -> None:
+    """Seek `container` to the key frame at or before frame `index` of `stream` (FFmpegError if it can't)."""
+    container.seek(_seek_pts(index, stream, fps), stream=stream, backward=True)
+
+
 def _decoded(container, stream, path: Path, fps: float, on_problem: Problem) -> Iterator[av.VideoFrame]:
     """Decoded frames of `stream`, skipping (and reporting) packets the decoder rejects."""
     try:
@@ -220,7 +225,7 @@ def decode_nearest(info: VideoInfo, targets, on_problem: Problem = log.warning,
             nonlocal floor
             if key > 0:
                 try:
-                    container.seek(_seek_pts(key, stream, info.fps), stream=stream, backward=True)
+                    _seek(container, stream, key, info.fps)
                 except av.error.FFmpegError as e:
                     raise _SeekFailed(f"{info.path}: seek to frame {key} failed ({_av_message(e)}); "
                                       "decoding the samples from the start") from None
@@ -289,7 +294,7 @@ def _decode_range(info: VideoInfo, start: int, stop: int, on_problem: Problem, t
             stream.thread_type = "AUTO"
         if seek:
             try:
-                container.seek(_seek_pts(start, stream, info.fps), stream=stream, backward=True)
+                _seek(container, stream, start, info.fps)
             except av.error.FFmpegError as e:
                 on_problem(f"{info.path}: seek to frame {start} failed ({_av_message(e)}); decoding from the start")
                 return True

@@ -96,7 +96,11 @@ def test_undistort_matches_opencv_within_image(rng):
     dist = DISTORTIONS["5"]
     cam = make_camera(rng, dist)
     uv = np.column_stack([rng.uniform(0, cam.width, 300), rng.uniform(0, cam.height, 300)])
-    ref = cv2.undistortPoints(uv.reshape(-1, 1, 2), cam.K, dist, criteria=(cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-15)).reshape(-1, 2)
+    criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-15)
+    if hasattr(cv2, "undistortPointsIter"):  # OpenCV 4: the iteration criteria have their own function
+        ref = cv2.undistortPointsIter(uv.reshape(-1, 1, 2), cam.K, dist, None, None, criteria).reshape(-1, 2)
+    else:  # OpenCV 5 folded them into undistortPoints
+        ref = cv2.undistortPoints(uv.reshape(-1, 1, 2), cam.K, dist, criteria=criteria).reshape(-1, 2)
     x, y = distortion.undistort((uv[:, 0] - cam.K[0, 2]) / cam.K[0, 0], (uv[:, 1] - cam.K[1, 2]) / cam.K[1, 1],
                                 distortion.full_coefficients(dist))
     assert np.max(np.abs(np.column_stack([x, y]) - ref)) < 1e-7

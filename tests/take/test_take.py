@@ -306,10 +306,11 @@ def test_sample_images_after_a_failed_seek_decode_from_the_start(tmp_path, monke
     make_take(tmp_path, n_cameras=1, n_frames=19, keyframe_interval=4)
     take = open_take(tmp_path)
 
-    def fails(self, *args, **kwargs):
+    def fails(*args, **kwargs):
         raise av.error.FFmpegError(-1, "no seeking here")
 
-    monkeypatch.setattr(av.container.InputContainer, "seek", fails)
+    # PyAV's container types are immutable in older releases (av 12): patch skintrack's one seek call.
+    monkeypatch.setattr("skintrack.take.video._seek", fails)
     problems = []
     images = take.sample_images([1, 7, 13, 18], on_problem=problems.append)[0]
     assert [decoded_frame(im) for im in images] == [1, 7, 13, 18]  # no B-frames: every frame decoded
