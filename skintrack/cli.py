@@ -22,6 +22,7 @@ import sys  # noqa: E402
 
 from skintrack import __version__  # noqa: E402
 from skintrack.errors import InputError  # noqa: E402
+from skintrack.versions import versions_line  # noqa: E402
 
 #: Command modules under skintrack.commands, in the order `--help` lists them.
 COMMAND_MODULES: tuple[str, ...] = (
@@ -41,7 +42,10 @@ def build_parser() -> argparse.ArgumentParser:
         prog="skintrack",
         description="Marker-less motion capture of a skinned body model from calibrated multi-view video.",
     )
-    parser.add_argument("--version", action="version", version=f"skintrack {__version__}")
+    parser.add_argument(
+        "--version", action="version", version=f"skintrack {__version__} ({versions_line()})",
+        help="print skintrack's version and those of Python and the installed dependencies, then exit",
+    )
     parser.add_argument("-v", "--verbose", action="store_true", help="log debug messages")
     parser.add_argument("-q", "--quiet", action="store_true", help="log warnings and errors only")
     sub = parser.add_subparsers(title="commands", metavar="COMMAND")
@@ -66,6 +70,12 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("skintrack: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        # The reader of our output went away (`skintrack take info T | head`): not an error of ours.
+        # Point stdout at /dev/null so that the interpreter's final flush does not raise again.
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 141
 
 
 if __name__ == "__main__":

@@ -40,3 +40,17 @@ def test_check_shared_take_info(capsys):
     assert main(["take", "info", str(folder)]) == 0
     out = capsys.readouterr().out
     assert "cameras 4, fps 21, frames 109" in out and "753.00" in out
+
+
+def test_a_closed_output_pipe_ends_quietly(tmp_path):
+    """`skintrack take info TAKE | head -0`: the reader is gone before we write; no traceback."""
+    import subprocess
+    import sys
+
+    make_take(tmp_path, n_cameras=2, n_frames=5)
+    proc = subprocess.Popen([sys.executable, "-m", "skintrack.cli", "take", "info", str(tmp_path)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc.stdout.close()  # before the command has imported anything, let alone printed
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=120) == 141
+    assert "Traceback" not in err and "BrokenPipeError" not in err, err
