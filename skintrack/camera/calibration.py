@@ -3,7 +3,8 @@
 Formats (one module each under `skintrack.camera.formats`):
     * EasyMocap ``intri.yml`` + ``extri.yml`` (a directory holding them, or either file);
     * Anipose / Pose2Sim / FreeMoCap ``*.toml`` (units declared or detected, returned in metres);
-    * skintrack ``*.json``.
+    * skintrack ``*.json``;
+    * Qualisys QTM ``*.qca.txt`` (Pose2Sim's projects; read only).
 Every reader returns ``tuple[Camera, ...]`` in file order, extrinsics cam_from_world in metres.
 """
 
@@ -18,6 +19,7 @@ from skintrack.camera.formats.easymocap import (
     read_easymocap_names,
     write_easymocap_calibration,
 )
+from skintrack.camera.formats.qualisys import read_qualisys_calibration
 from skintrack.camera.formats.skintrack_json import read_json_calibration, write_json_calibration
 from skintrack.camera.formats.toml_calibration import read_toml_calibration, write_toml_calibration
 from skintrack.errors import InputError
@@ -32,7 +34,17 @@ __all__ = [
     "write_toml_calibration",
     "read_json_calibration",
     "write_json_calibration",
+    "read_qualisys_calibration",
+    "is_qualisys",
 ]
+
+#: File name ending of a Qualisys QTM calibration exported as XML text.
+QUALISYS_SUFFIX = ".qca.txt"
+
+
+def is_qualisys(path: str | Path) -> bool:
+    """Whether `path` is named as a Qualisys calibration (``*.qca.txt``)."""
+    return Path(path).name.lower().endswith(QUALISYS_SUFFIX)
 
 
 def read_calibration(
@@ -43,7 +55,7 @@ def read_calibration(
     """Read cameras from `path`, choosing the format by name.
 
     Args:
-        path: a directory with intri.yml/extri.yml, intri.yml or extri.yml, a .toml or a .json file.
+        path: a directory with intri.yml/extri.yml, intri.yml or extri.yml, a .toml, .json or .qca.txt file.
         image_sizes: camera name -> (width, height) for EasyMocap files without H_/W_.
         units: "m" or "mm" to override a .toml file's declared or detected units.
     """
@@ -59,7 +71,11 @@ def read_calibration(
         return read_toml_calibration(path, units=units)
     if suffix == ".json":
         return read_json_calibration(path)
-    raise InputError("unknown calibration format (expected a directory with intri.yml, .yml, .toml or .json)", path)
+    if is_qualisys(path):
+        return read_qualisys_calibration(path)
+    raise InputError(
+        "unknown calibration format (expected a directory with intri.yml, .yml, .toml, .json or .qca.txt)", path
+    )
 
 
 def write_calibration(path: str | Path, cameras: Sequence[Camera]) -> Path:

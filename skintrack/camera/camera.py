@@ -141,6 +141,15 @@ class Camera:
             self.cam_from_world,
         )
 
+    def resized(self, width: int, height: int) -> "Camera":
+        """The camera for its images resized to exactly `width` x `height` (each axis by its own factor).
+
+        Pixel centres stay at integer coordinates: u' = sx (u + 0.5) - 0.5, v' = sy (v + 0.5) - 0.5.
+        """
+        sx, sy = width / self.width, height / self.height
+        S = np.array([[sx, 0.0, 0.5 * sx - 0.5], [0.0, sy, 0.5 * sy - 0.5], [0.0, 0.0, 1.0]])
+        return Camera(self.name, int(width), int(height), S @ self.K, self.dist, self.cam_from_world)
+
     # ----- projection -----
 
     def to_cam(self, points_world: np.ndarray) -> np.ndarray:

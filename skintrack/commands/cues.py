@@ -21,7 +21,7 @@ def register(subparsers) -> None:
         "previous frame for one frame of a take, and write them drawn over the frame as PNGs "
         "(mask_<cam>.png, border_<cam>.png, flow_<cam>.png).",
     )
-    p.add_argument("take", help="take folder (take.json or EasyMocap layout)")
+    p.add_argument("take", help="take folder (take.json, EasyMocap layout or Pose2Sim project)")
     p.add_argument("--frame", type=int, required=True, help="take frame index (flow is from frame - 1)")
     p.add_argument("-o", "--output", required=True, help="output folder for the PNGs (created)")
     p.add_argument("--method", choices=METHODS, default="auto",

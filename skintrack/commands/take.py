@@ -14,14 +14,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     info = sub.add_parser("info", help="summarise a take: cameras, resolution, fps, frames, focal lengths, positions",
                           description="Summarise a take without decoding it.")
-    info.add_argument("take", metavar="TAKE", help="take folder (take.json or EasyMocap layout)")
+    info.add_argument("take", metavar="TAKE", help="take folder (take.json, EasyMocap layout or Pose2Sim project)")
     info.add_argument("--truncate", action="store_true",
                       help="accept cameras with different frame counts, using the common length")
     info.set_defaults(func=_info)
 
     check = sub.add_parser("check", help="decode every frame and report problems (exit 0 if fine, 2 if not)",
                            description="Decode every frame of every camera and report problems.")
-    check.add_argument("take", metavar="TAKE", help="take folder (take.json or EasyMocap layout)")
+    check.add_argument("take", metavar="TAKE", help="take folder (take.json, EasyMocap layout or Pose2Sim project)")
     check.add_argument("--truncate", action="store_true",
                        help="accept cameras with different frame counts, using the common length")
     check.set_defaults(func=_check)

@@ -134,7 +134,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "config.json, motion.bvh and joints.csv. Interrupted runs continue where they stopped "
                     "when rerun with the same arguments.",
     )
-    p.add_argument("take", metavar="TAKE", help="take folder (EasyMocap layout or take.json)")
+    p.add_argument("take", metavar="TAKE", help="take folder (take.json, EasyMocap layout or Pose2Sim project)")
     p.add_argument("--model", required=True, help="skinned glTF model (.glb/.gltf) of the subject, or 'builtin'")
     p.add_argument("--rig", metavar="SPEC.yaml", default=None,
                    help="DoF spec YAML (default: the packaged spec for the model)")

@@ -13,6 +13,11 @@ take.json (all paths relative to the take folder; see docs/take_format.md):
      "cameras": {"01": {"video": "videos/01.mp4", "frame_offset": 0, "masks": "mask/01"},
                  "02": {"images": "images/02", "frame_offset": 2}}}
 
+Pose2Sim project folder (no take.json, no intri.yml): ``calibration/*.toml`` (Pose2Sim's) or
+``calibration/*.qca.txt`` (Qualisys) and ``videos/<cam>.mp4``; a camera's video is the one named after it,
+else (when no video has a camera's name and the counts agree) the videos in natural name order are the
+cameras in theirs, as Pose2Sim pairs them.
+
 ``frame_offset`` (int >= 0) is the index, in that camera's own file, of the take's frame 0 (for
 synchronisation). Without "cameras", each calibrated camera's files are found as in the EasyMocap layout.
 Every camera of the calibration must have files and every camera with files a calibration.
@@ -21,10 +26,12 @@ Every camera of the calibration must have files and every camera with files a ca
 from __future__ import annotations
 
 import json
+import logging
 from dataclasses import dataclass
 from pathlib import Path
 
-from skintrack.camera.calibration import read_calibration, read_easymocap_names
+from skintrack.camera.calibration import is_qualisys, read_calibration, read_easymocap_names
+from skintrack.camera.formats.qualisys import natural_key
 from skintrack.errors import InputError, require_dir
 from skintrack.take.video import VIDEO_EXTENSIONS
 
@@ -32,6 +39,10 @@ MANIFEST = "take.json"
 FORMAT = "skintrack-take"
 VERSION = 1
 MASK_FOLDERS = ("mask", "masks")
+#: A Pose2Sim project's calibration folder.
+POSE2SIM_CALIBRATION = "calibration"
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -88,6 +99,45 @@ def _find_files(root: Path, name: str, where: Path) -> CameraFiles:
                      where)
 
 
+def pose2sim_calibration(root: Path) -> Path | None:
+    """The calibration file of a Pose2Sim project folder `root`, or None when it has no calibration folder.
+
+    A ``.toml`` (what Pose2Sim's calibration step writes) is preferred to a Qualisys ``.qca.txt``; two
+    candidates of the same kind are refused as ambiguous.
+    """
+    folder = root / POSE2SIM_CALIBRATION
+    if not folder.is_dir():
+        return None
+    files = sorted(p for p in folder.iterdir() if p.is_file())
+    for kind, found in (("toml", [p for p in files if p.suffix.lower() == ".toml"]),
+                        ("qca.txt", [p for p in files if is_qualisys(p)])):
+        if len(found) > 1:
+            raise InputError(f"{len(found)} .{kind} calibrations ({', '.join(p.name for p in found)}): "
+                             "keep one, or name it in a take.json", folder)
+        if found:
+            return found[0]
+    raise InputError("no calibration in it (a Pose2Sim .toml or a Qualisys .qca.txt)", folder)
+
+
+def _pose2sim_cameras(root: Path, names: list[str], calib: Path) -> tuple[CameraFiles, ...]:
+    """Each calibrated camera's video in a Pose2Sim project: by name, else by natural order."""
+    folder = root / "videos"
+    videos = sorted((v for v in folder.iterdir() if v.is_file() and v.suffix.lower() in VIDEO_EXTENSIONS),
+                    key=lambda v: natural_key(v.name)) if folder.is_dir() else []
+    by_name = {v.stem: v for v in videos}
+    if any(n in by_name for n in names):
+        _unexpected_files(root, names, calib)
+        return tuple(_find_files(root, n, calib) for n in names)
+    if len(videos) != len(names):
+        raise InputError(f"{len(videos)} videos in videos/ for {len(names)} calibrated cameras "
+                         f"({', '.join(names)}), and none is named after a camera", root)
+    ordered = sorted(names, key=natural_key)
+    log.warning("%s: no video is named after a camera; paired in natural order as Pose2Sim does: %s", root,
+                ", ".join(f"{n} = {v.name}" for n, v in zip(ordered, videos)))
+    paired = dict(zip(ordered, videos))
+    return tuple(CameraFiles(n, paired[n], None, None) for n in names)
+
+
 def _unexpected_files(root: Path, names: list[str], where: Path) -> None:
     videos = root / "videos"
     if videos.is_dir():
@@ -111,10 +161,15 @@ def read_layout(root: str | Path) -> TakeLayout:
     """The files of the take in folder `root` (take.json if present, else the EasyMocap layout)."""
     root = require_dir(root, "take folder")
     manifest = root / MANIFEST
+    if not manifest.is_file() and not (root / "intri.yml").is_file():
+        calib = pose2sim_calibration(root)
+        if calib is None:
+            raise InputError(f"no {MANIFEST}, no intri.yml and no calibration/ folder: not a take folder", root)
+        cameras = _pose2sim_cameras(root, calibration_names(calib), calib)
+        init = root / "init.json"
+        return TakeLayout(root, calib, cameras, None, init if init.is_file() else None, None)
     if not manifest.is_file():
         calib = root
-        if not (root / "intri.yml").is_file():
-            raise InputError(f"no {MANIFEST} and no intri.yml: not a take folder", root)
         names = calibration_names(calib)
         cameras = tuple(_find_files(root, n, root / "intri.yml") for n in names)
         _unexpected_files(root, names, root / "intri.yml")

@@ -18,7 +18,12 @@ def describe_take(take: Take) -> str:
     """Multi-line summary: cameras, resolution, fps, frames, focal lengths, camera centres in the world frame."""
     fps = "unknown" if take.fps is None else f"{take.fps:g}"
     duration = "" if take.fps is None else f" ({take.n_frames / take.fps:.2f} s)"
-    source = take.layout.manifest.name if take.layout.manifest is not None else "EasyMocap layout"
+    if take.layout.manifest is not None:
+        source = take.layout.manifest.name
+    elif take.layout.calibration.is_file():
+        source = f"Pose2Sim project, {take.layout.calibration.relative_to(take.path)}"
+    else:
+        source = "EasyMocap layout"
     lines = [
         f"take {take.path} ({source})",
         f"cameras {len(take.cameras)}, fps {fps}, frames {take.n_frames}{duration}, masks {'yes' if take.has_masks else 'no'}",

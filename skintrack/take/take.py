@@ -32,6 +32,10 @@ log = logging.getLogger(__name__)
 QUEUE_DEPTH = 3
 #: Relative disagreement between the cameras' frame rates that raises an error.
 FPS_RTOL = 1e-3
+#: Largest relative difference, per axis, between a camera's images and its calibration's image size
+#: that is taken as the calibrated image resized (a warning) rather than refused: 1080 x 1920 videos
+#: of a 1088 x 1920 calibration (Pose2Sim's demo) differ by 0.7 %.
+SIZE_MISMATCH_RTOL = 0.03
 
 Problem = Callable[[str], None]
 
@@ -293,6 +297,30 @@ def _probe(files: CameraFiles) -> _Source:
     return _Source(files, info, images, masks, width, height, n)
 
 
+def fit_image_size(camera: Camera, width: int, height: int, where: Path) -> Camera:
+    """`camera` for images of `width` x `height` read from `where`.
+
+    The rule: images of the calibration's size use it as it is. Images that differ from it by at most
+    `SIZE_MISMATCH_RTOL` per axis are taken as the calibrated image resized to their size
+    (`Camera.resized`: the intrinsics scaled per axis, pixel centres kept at integers), with a warning.
+    Anything else is refused: calibrate at the videos' size (or give a Qualisys file's binning).
+    """
+    if (camera.width, camera.height) == (width, height):
+        return camera
+    sx, sy = width / camera.width, height / camera.height
+    if max(abs(sx - 1.0), abs(sy - 1.0)) <= SIZE_MISMATCH_RTOL:
+        log.warning(
+            "%s: the images are %dx%d but camera %s's calibration is %dx%d; taking them as the calibrated "
+            "image resized (intrinsics scaled by %.4f, %.4f). Calibrate at the video's size if points "
+            "land off", where, width, height, camera.name, camera.width, camera.height, sx, sy,
+        )
+        return camera.resized(width, height)
+    raise InputError(
+        f"image size {width}x{height} differs from the calibration's {camera.width}x{camera.height} "
+        f"for camera {camera.name}", where
+    )
+
+
 def open_take(path: str | Path, truncate: bool = False) -> Take:
     """Open the take in folder `path` (take.json manifest or EasyMocap layout; docs/take_format.md).
 
@@ -306,7 +334,8 @@ def open_take(path: str | Path, truncate: bool = False) -> Take:
 
     Raises:
         InputError: one line naming the file and problem: missing or unreadable video, camera in the
-            calibration without files or the reverse, image size differing from the calibration,
+            calibration without files or the reverse, image size differing from the calibration
+            (beyond `fit_image_size`'s rule),
             different frame counts (without truncate), frame rates that disagree, invalid init.json.
     """
     layout = read_layout(path)
@@ -314,14 +343,7 @@ def open_take(path: str | Path, truncate: bool = False) -> Take:
     sizes = {s.files.name: (s.width, s.height) for s in sources}
     cameras = read_calibration(layout.calibration, image_sizes=sizes)
     by_name = {c.name: c for c in cameras}
-    for s in sources:
-        c = by_name[s.files.name]
-        if (c.width, c.height) != (s.width, s.height):
-            raise InputError(
-                f"image size {s.width}x{s.height} differs from the calibration's {c.width}x{c.height} "
-                f"for camera {c.name}", s.where
-            )
-    cameras = tuple(by_name[s.files.name] for s in sources)
+    cameras = tuple(fit_image_size(by_name[s.files.name], s.width, s.height, s.where) for s in sources)
 
     counts = {s.files.name: s.n_file_frames - s.files.frame_offset for s in sources}
     n_frames = min(counts.values())

@@ -1,8 +1,10 @@
 """Anipose / Pose2Sim / FreeMoCap `calibration.toml`.
 
-One table per camera (``[cam_0]``, ``[cam_1]``, ... or any name other than ``metadata``) with
+One table per camera (``[cam_0]``, ``[cam_1]``, ... any name) with
 ``name``, ``size = [width, height]``, ``matrix`` (3x3), ``distortions`` (4, 5 or 8 OpenCV coefficients),
 ``rotation`` (Rodrigues vector, cam_from_world) and ``translation``; Pose2Sim adds ``fisheye = false``.
+A table with none of the camera keys (`CAMERA_KEYS`) is not a camera and is skipped: ``[metadata]``,
+and Pose2Sim's ``[charuco]``, ``[checkerboard]`` and the like.
 
 Units: Anipose and FreeMoCap usually calibrate in millimetres (their board square size), Pose2Sim in
 metres. The units are taken, in this order, from the `units` argument, from ``[metadata] units``
@@ -35,6 +37,9 @@ MM_DETECTION_THRESHOLD = 50.0
 
 _UNIT_SCALE = {"m": 1.0, "mm": 1e-3}
 
+#: Keys of which a camera table has at least one (and a settings table such as [charuco] none).
+CAMERA_KEYS = frozenset({"matrix", "distortions", "rotation", "translation"})
+
 
 def _array(table: dict, key: str, shape: tuple[int, ...] | None, what: str, path: Path) -> np.ndarray:
     if key not in table:
@@ -63,9 +68,12 @@ def read_toml_calibration(path: str | Path, units: str | None = None) -> tuple[C
         data = tomllib.loads(path.read_text(encoding="utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
         raise InputError(f"not valid TOML ({' '.join(str(e).split())})", path) from None
-    tables = [(key, value) for key, value in data.items() if key != "metadata" and isinstance(value, dict)]
+    tables = [(key, value) for key, value in data.items() if isinstance(value, dict) and CAMERA_KEYS & value.keys()]
+    skipped = [key for key, value in data.items() if isinstance(value, dict) and not CAMERA_KEYS & value.keys()]
+    if skipped:
+        log.debug("%s: tables that are not cameras, skipped: %s", path, ", ".join(skipped))
     if not tables:
-        raise InputError("no camera tables", path)
+        raise InputError("no camera tables (a table with 'matrix', 'size', 'rotation', ...)", path)
     raw = []
     for key, t in tables:
         what = f"[{key}]"
@@ -84,7 +92,8 @@ def read_toml_calibration(path: str | Path, units: str | None = None) -> tuple[C
         T = _array(t, "translation", (3,), what, path)
         raw.append((str(t.get("name", key)), size, K, dist, R, T, what))
 
-    declared = units if units is not None else data.get("metadata", {}).get("units")
+    metadata = data.get("metadata", {})
+    declared = units if units is not None else metadata.get("units") if isinstance(metadata, dict) else None
     if declared is not None:
         if declared not in _UNIT_SCALE:
             raise InputError(f"units must be 'm' or 'mm', got {declared!r}", path)
