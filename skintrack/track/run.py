@@ -75,7 +75,7 @@ def read_start(path: str | Path | None, take, model, frame: int = 0) -> StartPos
         if path is None:
             log.info("%s has no init.json: placing the subject from the silhouettes of frame %d", take.path, frame)
         ai = auto_initialise_take(take, model, frame=frame)
-        log.info("automatic placement: PDE %.1f%% after %d candidates", ai.mean_pde, ai.candidates)
+        log.info("automatic placement: PDE %.1f%% after %d candidates", ai.mean_pde, len(ai.candidates))
         return StartPose(ai.world_from_model, ai.theta, "auto")
     if path is None:
         return StartPose(np.asarray(take.init.world_from_model, dtype=np.float64), np.zeros(model.n_dofs),

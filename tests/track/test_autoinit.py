@@ -155,3 +155,20 @@ def test_bad_input(builtin_model, cameras):
         AutoInitConfig(search_scale=0.0)
     with pytest.raises(InputError, match="hull_min_views"):
         visual_hull(cameras, masks, AutoInitConfig(hull_min_views=5))
+
+
+def test_read_start_auto_logs_the_placement(builtin_model, monkeypatch, caplog):
+    """The placement's log line formats (it gave a logging TypeError: a tuple for %d)."""
+    import logging
+    from types import SimpleNamespace
+
+    from skintrack.track import autoinit, run
+
+    placement = autoinit.AutoInit(np.eye(4), np.zeros(builtin_model.n_dofs), np.array([12.0, np.nan, 14.0]),
+                                  candidates=(None, None, None), headings_tried=8,
+                                  hull_centroid_world=np.zeros(3), floor_height=0.0, up_world=UP)
+    monkeypatch.setattr(autoinit, "auto_initialise_take", lambda take, model, frame=0: placement)
+    with caplog.at_level(logging.INFO, logger="skintrack.track.run"):
+        start = run.read_start("auto", SimpleNamespace(path="take", init=None), builtin_model)
+    assert start.source == "auto"
+    assert "automatic placement: PDE 13.0% after 3 candidates" in caplog.text
