@@ -26,7 +26,9 @@ def register(subparsers) -> None:
     p.add_argument("-o", "--output", required=True, help="output folder for the PNGs (created)")
     p.add_argument("--method", choices=METHODS, default="auto",
                    help="silhouettes from the chroma key, a clean plate (temporal median), the take's masks, "
-                   "or auto (the take's masks when present, else chroma key); default auto")
+                   "a learned person segmentation (person; pip install 'skintrack[person]'), or auto (the "
+                   "take's masks when present, else the chroma key where its colour frames every view, "
+                   "else person); default auto")
     p.add_argument("--key-hue", type=float, default=None,
                    help="chroma key hue in degrees (default: estimated from the image borders)")
     p.add_argument("--hue-tolerance", type=float, default=ChromaConfig().hue_tolerance_deg,

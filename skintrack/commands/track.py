@@ -22,10 +22,12 @@ def add_tracking_options(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("tracking")
     g.add_argument("--cameras", default="", metavar="NAMES",
                    help="comma-separated camera names to use (default: all cameras of the take)")
-    g.add_argument("--silhouettes-from", choices=("auto", "chroma", "plate", "take"), default="auto",
+    g.add_argument("--silhouettes-from", choices=("auto", "chroma", "plate", "take", "person"), default="auto",
                    help="observed silhouettes: chroma key (blue/green room), plate (background subtraction "
-                        "against the temporal median), take (the take's mask/ folder), or auto: the take's "
-                        "masks when it has them, else the chroma key (default %(default)s)")
+                        "against the temporal median), take (the take's mask/ folder), person (a learned "
+                        "person segmentation for ordinary rooms; pip install 'skintrack[person]'), or auto: "
+                        "the take's masks when it has them, else the chroma key where its colour frames "
+                        "every view, else person (default %(default)s)")
     g.add_argument("--no-flow", action="store_true", help="do not use optical-flow correspondences")
     g.add_argument("--no-silhouettes", action="store_true", help="do not use silhouette correspondences")
     g.add_argument("--flow-weight", type=float, default=d_solver.flow_weight,

@@ -254,6 +254,15 @@ def _circular_distance(hue: np.ndarray, centre: float) -> np.ndarray:
     return np.minimum(d, 256.0 - d)
 
 
+def keyed_border_fraction(image_bgr: np.ndarray, key: ChromaKey, border_fraction: float = 0.05) -> float:
+    """Share of the image-border band (`border_fraction` of the smaller side wide) that `key` calls
+    background: about 1 in a chroma room, whose walls frame every view; 0.2-0.35 in an ordinary room
+    with some blue in it (the shared real take's gym mats)."""
+    _check_image(image_bgr)
+    band = _border_band(image_bgr, border_fraction)[:, None, :]
+    return float(np.count_nonzero(chroma_foreground(band, key) == 0)) / band.shape[0]
+
+
 def chroma_foreground(image_bgr: np.ndarray, key: ChromaKey) -> np.ndarray:
     """Raw (uncleaned) foreground of one image: (H, W) uint8 {0, 255}, 255 where the pixel is not key.
 

@@ -17,6 +17,7 @@ import numpy as np
 
 from skintrack.cues.border import BorderMap
 from skintrack.cues.flow import FlowTracks, KltConfig, KltTracker
+from skintrack.cues.person import PersonSegmenter, PersonView
 from skintrack.cues.silhouette import CameraBackground, SilhouetteConfig, prepare_background, silhouette
 from skintrack.errors import InputError
 
@@ -58,11 +59,14 @@ class CameraCues:
         border: its border map.
         flow: KLT tracks from the previous frame to this one, None on the first frame fed (or after a
             jump) or with flow off.
+        person: the person segmentation's result (mask and body keypoints) with the "person" method,
+            else None.
     """
 
     mask: np.ndarray
     border: BorderMap
     flow: FlowTracks | None
+    person: PersonView | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -92,6 +96,8 @@ class CueExtractor:
         self.n_cameras = n_cameras
         self.backgrounds: tuple[CameraBackground, ...] | None = None if backgrounds is None else tuple(backgrounds)
         self._trackers = [KltTracker(config.klt) for _ in range(n_cameras)]
+        self._people = ([PersonSegmenter(config.silhouette.person) for _ in range(n_cameras)]
+                        if config.silhouette.method == "person" else None)
         self._last_index: int | None = None
         workers = config.n_workers or min(n_cameras, os.cpu_count() or 1)
         self._pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="cues")
@@ -142,7 +148,7 @@ class CueExtractor:
         masks = [None] * self.n_cameras if masks is None else list(masks)
         if len(masks) != self.n_cameras:
             raise InputError(f"frame {index} has {len(masks)} masks, expected {self.n_cameras}")
-        needs_background = self.config.silhouette.method != "take" and any(m is None for m in masks)
+        needs_background = self.config.silhouette.method not in ("take", "person") and any(m is None for m in masks)
         if self.backgrounds is None and needs_background:
             log.info("no sample frames given: estimating the chroma keys from frame %d alone", index)
             self.prepare([[im] for im in images_bgr])
@@ -152,6 +158,8 @@ class CueExtractor:
         if not consecutive:
             for t in self._trackers:
                 t.reset()
+            for p in self._people or ():
+                p.reset()
         self._last_index = index
         backgrounds = self.backgrounds or tuple(CameraBackground(None, None, None) for _ in range(self.n_cameras))
         jobs = [
@@ -163,9 +171,14 @@ class CueExtractor:
         self, c: int, image_bgr: np.ndarray, background: CameraBackground, given: np.ndarray | None
     ) -> CameraCues:
         cfg = self.config
-        mask = silhouette(image_bgr, background, cfg.silhouette, given)
+        person = None
+        if self._people is not None and given is None:
+            person = self._people[c](image_bgr)
+            mask = person.mask
+        else:
+            mask = silhouette(image_bgr, background, cfg.silhouette, given)
         border = BorderMap.from_mask(mask, cfg.normal_sigma_px, cfg.lookup_margin_px)
         flow = None
         if cfg.flow:
             flow = self._trackers[c].step(cv2.cvtColor(image_bgr, cv2.COLOR_BGR2GRAY), mask)
-        return CameraCues(mask=mask, border=border, flow=flow)
+        return CameraCues(mask=mask, border=border, flow=flow, person=person)

@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 
 import numpy as np
 
+from skintrack.cues import blazepose
+from skintrack.cues.chroma import estimate_chroma_key, keyed_border_fraction
 from skintrack.cues.extract import CueConfig, CueExtractor, FrameCues
 from skintrack.errors import InputError
 from skintrack.take.take import Take, TakeFrame
@@ -29,6 +32,60 @@ def sample_take_images(take: Take, n_samples: int = 12,
     return take.sample_images(sorted(wanted), camera_indices)
 
 
+#: Median share of a camera's image-border band that its chroma key must call background for the key to
+#: fit the take ("auto" silhouettes): 0.99-1.00 in every camera of the rendered chroma rooms (the shared
+#: sample takes), 0.18-0.36 in the shared real take's lab.
+CHROMA_BORDER_MIN = 0.6
+#: Sample frames per camera the "auto" choice looks at.
+AUTO_SAMPLES = 3
+
+
+def chroma_fits(samples_bgr: list[list[np.ndarray]], config: CueConfig) -> tuple[bool, str]:
+    """Whether a chroma key fits every camera of a take, and why (a short phrase for the log).
+
+    Args:
+        samples_bgr: per camera, (H, W, 3) uint8 BGR sample frames.
+    """
+    fractions = []
+    for c, samples in enumerate(samples_bgr):
+        try:
+            key = estimate_chroma_key(samples, config.silhouette.chroma)
+        except InputError as e:
+            return False, f"camera {c + 1} has no chroma key ({e.problem})"
+        fractions.append(float(np.median([keyed_border_fraction(im, key) for im in samples])))
+    worst = int(np.argmin(fractions))
+    listing = ", ".join(f"{f:.2f}" for f in fractions)
+    if fractions[worst] < CHROMA_BORDER_MIN:
+        return False, f"the key colour frames too little of the views (border share {listing}, need {CHROMA_BORDER_MIN})"
+    return True, f"the key colour frames every view (border share {listing})"
+
+
+def resolve_silhouettes(take: Take, config: CueConfig, camera_indices: list[int] | None = None) -> CueConfig:
+    """`config` with an "auto" silhouette method made concrete for `take`, saying why in a log line.
+
+    "auto" is the take's masks when it has them; else the chroma key where it fits every camera
+    (`chroma_fits`); else the person segmentation (`person.py`) when its runtime is installed; else
+    the chroma key, with a warning naming the extra that would do better.
+    """
+    method = config.silhouette.method
+    if method != "auto":
+        return config
+    if take.has_masks:
+        chosen, why = "take", "the take has masks"
+    else:
+        fits, why = chroma_fits(sample_take_images(take, AUTO_SAMPLES, camera_indices), config)
+        if fits:
+            chosen = "chroma"
+        elif blazepose.available():
+            chosen = "person"
+        else:
+            chosen = "chroma"
+            log.warning("%s: %s, and the person segmentation is not installed (pip install "
+                        "'skintrack[person]'): keying anyway", take.path, why)
+    log.info("silhouettes: %s (%s)", chosen, why)
+    return dataclasses.replace(config, silhouette=dataclasses.replace(config.silhouette, method=chosen))
+
+
 def masks_are_silhouettes(take: Take, config: CueConfig) -> bool:
     """True when the take's masks are the silhouettes (method "take", or "auto" on a take with masks),
     False when the silhouettes are keyed from the images."""
@@ -44,8 +101,8 @@ def extractor_for_take(take: Take, config: CueConfig = CueConfig(), n_samples: i
     if config.silhouette.method == "take" and not take.has_masks:
         raise InputError("silhouette method 'take' needs masks, and the take has none", take.path)
     extractor = CueExtractor(config, n)
-    if masks_are_silhouettes(take, config):
-        return extractor
+    if masks_are_silhouettes(take, config) or config.silhouette.method == "person":
+        return extractor  # no background to prepare
     try:
         extractor.prepare(sample_take_images(take, n_samples, camera_indices))
     except BaseException:

@@ -74,11 +74,11 @@ def write_cue_pictures(take_path: str | Path, frame: int, out_dir: str | Path, c
 
     Returns the written paths (three PNGs per camera, named after the camera).
     """
-    from skintrack.cues.from_take import cues_at_frame
+    from skintrack.cues.from_take import cues_at_frame, resolve_silhouettes
     from skintrack.take.take import open_take
 
     take = open_take(take_path)
-    take_frame, cues = cues_at_frame(take, frame, config)
+    take_frame, cues = cues_at_frame(take, frame, resolve_silhouettes(take, config))
     out = Path(out_dir)
     written: list[Path] = []
     for camera, image, cam_cues in zip(take.cameras, take_frame.images, cues.cameras):

@@ -1,4 +1,5 @@
-"""Observed silhouettes: chroma key, background subtraction or the take's own masks, then clean-up.
+"""Observed silhouettes: chroma key, background subtraction, the take's own masks, or a person
+segmentation (`person.py`, stateful per camera: run by `CueExtractor`), then clean-up.
 
 Each camera gets a `CameraBackground` once (`prepare_background`, from sample frames of that camera):
 its chroma key, its clean plate and, in a chroma room, its static matte: the border-touching regions
@@ -18,11 +19,12 @@ import numpy as np
 from skintrack.cues.background import PlateConfig, median_plate, plate_foreground
 from skintrack.cues.chroma import ChromaConfig, ChromaKey, chroma_foreground, estimate_chroma_key
 from skintrack.cues.cleanup import CleanupConfig, clean_mask
+from skintrack.cues.person import PersonConfig
 from skintrack.cues.refine import RefineConfig, refine_outline
 from skintrack.errors import InputError
 
-Method = Literal["auto", "chroma", "plate", "take"]
-METHODS: tuple[str, ...] = ("auto", "chroma", "plate", "take")
+Method = Literal["auto", "chroma", "plate", "take", "person"]
+METHODS: tuple[str, ...] = ("auto", "chroma", "plate", "take", "person")
 
 
 @dataclass(frozen=True)
@@ -30,14 +32,16 @@ class SilhouetteConfig:
     """How silhouettes are obtained.
 
     Attributes:
-        method: "chroma" (HLS key), "plate" (background subtraction), "take" (the take's masks), or
-            "auto": the take's masks when it has them, else the chroma key.
+        method: "chroma" (HLS key), "plate" (background subtraction), "take" (the take's masks),
+            "person" (a learned person segmentation, `person.py`), or "auto": the take's masks when it
+            has them, else the chroma key.
         chroma: chroma key thresholds.
         plate: background subtraction thresholds.
         refine: luminance refinement of the keyed outline (chroma is half resolution in video).
         cleanup: morphological clean-up and blob removal of computed masks.
         static_matte: in chroma mode, find the static non-key regions and use the plate there.
         min_matte_samples: fewest sample frames for the static matte (and a median plate).
+        person: the person segmentation's thresholds.
     """
 
     method: Method = "auto"
@@ -47,6 +51,7 @@ class SilhouetteConfig:
     cleanup: CleanupConfig = field(default_factory=CleanupConfig)
     static_matte: bool = True
     min_matte_samples: int = 5
+    person: PersonConfig = field(default_factory=PersonConfig)
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
@@ -85,7 +90,7 @@ def prepare_background(
         method: overrides config.method ("auto" is resolved by the caller, who knows about masks).
     """
     method = config.method if method is None else method
-    if method == "take":
+    if method in ("take", "person"):
         return CameraBackground(key=None, plate=None, matte=None)
     if method == "plate":
         if plate_bgr is None:

@@ -158,3 +158,31 @@ def fit_start_pose(model, triangulated: Triangulated, names: Sequence[str], up_w
              1e3 * float(np.max(ik.joint_error[0])))
     return KeypointStart(world_from_model, theta, fitted, points_w, ik.joint_error[0],
                          triangulated.reprojection_px[chosen])
+
+
+def keypoint_start_of_take(take, model, frame: int = 0, cue_config=None,
+                           up_world: np.ndarray = np.array([0.0, 0.0, 1.0])) -> KeypointStart:
+    """`fit_start_pose` on the body keypoints the person segmentation finds in `frame` of an opened take.
+
+    Args:
+        take: an opened take; model: the subject; cue_config: its `CueConfig` (the person
+            segmentation's thresholds), made to use the "person" method.
+        up_world: (3,) unit world up.
+    """
+    import dataclasses
+
+    from skintrack.cues.extract import CueConfig
+    from skintrack.cues.from_take import cues_at_frame
+    from skintrack.cues.person import KEYPOINT_NAMES
+
+    config = cue_config if cue_config is not None else CueConfig()
+    config = dataclasses.replace(config, flow=False,
+                                 silhouette=dataclasses.replace(config.silhouette, method="person"))
+    _, cues = cues_at_frame(take, frame, config)
+    views = [c.person for c in cues.cameras]
+    found = [v.found for v in views]
+    log.info("keypoint start pose at frame %d: a person found in %d of %d cameras", frame, sum(found), len(found))
+    keypoints = np.stack([v.keypoints_px for v in views])
+    confidence = np.stack([v.visibility for v in views])
+    triangulated = triangulate_keypoints(take.cameras, keypoints, confidence)
+    return fit_start_pose(model, triangulated, KEYPOINT_NAMES, up_world)

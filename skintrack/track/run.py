@@ -7,12 +7,14 @@ model's DoF order (or (F, D) with `frame`, as motion.npz) and `world_from_model`
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from skintrack.cues.from_take import resolve_silhouettes
 from skintrack.errors import InputError, require_file
 from skintrack.evaluate.silhouette import pde_from_counts
 from skintrack.io_utils import save_npz_atomic, write_json_atomic
@@ -63,18 +65,26 @@ class StartPose:
     source: str
 
 
-def read_start(path: str | Path | None, take, model, frame: int = 0) -> StartPose:
+def read_start(path: str | Path | None, take, model, frame: int = 0, cue_config=None) -> StartPose:
     """The start pose from `path` (init.json, a pose .npz, or "auto"), else the take's own init.json.
 
-    "auto" (or no path and no init.json) places the rest-pose model from the silhouettes of `frame`
-    (`skintrack.track.autoinit`).
+    "auto" (or no path and no init.json) finds the subject in `frame`: with person silhouettes, the
+    model is fitted to the body keypoints triangulated from every camera (any pose,
+    `skintrack.track.keypoint_start`); otherwise the rest-pose model is placed in the silhouettes
+    (`skintrack.track.autoinit`). `cue_config` gives the silhouettes the run uses.
     """
     if (path is None and take.init is None) or (path is not None and str(path) == "auto"):
+        if path is None:
+            log.info("%s has no init.json: placing the subject from frame %d", take.path, frame)
+        method = cue_config.silhouette.method if cue_config is not None else "auto"
+        if method == "person":
+            from skintrack.track.keypoint_start import keypoint_start_of_take
+
+            ks = keypoint_start_of_take(take, model, frame=frame, cue_config=cue_config)
+            return StartPose(ks.world_from_model, ks.theta, "auto")
         from skintrack.track.autoinit import auto_initialise_take
 
-        if path is None:
-            log.info("%s has no init.json: placing the subject from the silhouettes of frame %d", take.path, frame)
-        ai = auto_initialise_take(take, model, frame=frame)
+        ai = auto_initialise_take(take, model, frame=frame, cue_config=cue_config)
         log.info("automatic placement: PDE %.1f%% after %d candidates", ai.mean_pde, len(ai.candidates))
         return StartPose(ai.world_from_model, ai.theta, "auto")
     if path is None:
@@ -127,7 +137,8 @@ def run_track(
     if not take.fps:
         raise InputError('the take has no frame rate (image sequences): add "fps" to its take.json', take.path)
     model = load_model(model_path, spec_path)
-    start_pose = read_start(init_path, take, model, frame=start)
+    config = dataclasses.replace(config, cues=resolve_silhouettes(take, config.cues, camera_indices(take, config.cameras)))
+    start_pose = read_start(init_path, take, model, frame=start, cue_config=config.cues)
     identity = {
         "take": str(Path(take_path).resolve()),
         "model": str(model_path) if str(model_path) == "builtin" else str(Path(model_path).resolve()),

@@ -167,7 +167,7 @@ def test_read_start_auto_logs_the_placement(builtin_model, monkeypatch, caplog):
     placement = autoinit.AutoInit(np.eye(4), np.zeros(builtin_model.n_dofs), np.array([12.0, np.nan, 14.0]),
                                   candidates=(None, None, None), headings_tried=8,
                                   hull_centroid_world=np.zeros(3), floor_height=0.0, up_world=UP)
-    monkeypatch.setattr(autoinit, "auto_initialise_take", lambda take, model, frame=0: placement)
+    monkeypatch.setattr(autoinit, "auto_initialise_take", lambda take, model, frame=0, cue_config=None: placement)
     with caplog.at_level(logging.INFO, logger="skintrack.track.run"):
         start = run.read_start("auto", SimpleNamespace(path="take", init=None), builtin_model)
     assert start.source == "auto"
