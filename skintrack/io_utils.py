@@ -69,3 +69,35 @@ def save_npz_atomic(target: str | Path, **arrays: Any) -> None:
     with atomic_path(target, suffix=".npz") as tmp:
         with open(tmp, "wb") as f:
             np.savez(f, **arrays)
+
+
+def dataclass_from_dict(cls, data: Any):
+    """An instance of the dataclass `cls` from `data` (as `dataclasses.asdict` wrote it, e.g. in a
+    run's config.json): nested dataclass fields are built likewise, lists become tuples where the
+    field is a tuple, keys the class does not have are ignored and missing ones keep their defaults.
+
+    Raises:
+        InputError: `data` is not a mapping, or a value is refused by the class's own checks.
+    """
+    import dataclasses
+    import typing
+
+    from skintrack.errors import InputError
+
+    if not isinstance(data, dict):
+        raise InputError(f"expected an object for {cls.__name__}, got {type(data).__name__}")
+    hints = typing.get_type_hints(cls)
+    values = {}
+    for f in dataclasses.fields(cls):
+        if f.name not in data:
+            continue
+        value, hint = data[f.name], hints.get(f.name)
+        if dataclasses.is_dataclass(hint) and isinstance(value, dict):
+            value = dataclass_from_dict(hint, value)
+        elif typing.get_origin(hint) is tuple and isinstance(value, list):
+            value = tuple(value)
+        values[f.name] = value
+    try:
+        return cls(**values)
+    except (TypeError, ValueError) as e:
+        raise InputError(f"bad {cls.__name__} ({' '.join(str(e).split())[:200]})") from None

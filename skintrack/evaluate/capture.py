@@ -106,6 +106,30 @@ def _backgrounds(take, config, n: int) -> list:
     return [prepare_background(s, config, method=method) for s in samples]
 
 
+class _Observed:
+    """Each camera's observed silhouettes, frame after frame: keyed against a background model, or
+    from a person segmentation that follows the subject through the frames it is given."""
+
+    def __init__(self, take, config, n: int):
+        self.config = config
+        self.people = None
+        if config.method == "person" and not take.has_masks:
+            from skintrack.cues.person import PersonSegmenter
+
+            self.people = [PersonSegmenter(config.person) for _ in take.cameras]
+            self.backgrounds = None
+        else:
+            self.backgrounds = _backgrounds(take, config, n)
+
+    def mask(self, c: int, image: np.ndarray, given: np.ndarray | None) -> np.ndarray:
+        """(H, W) bool observed silhouette of camera `c` in `image`."""
+        from skintrack.cues.silhouette import silhouette
+
+        if self.people is not None:
+            return self.people[c](image).mask > 0
+        return silhouette(image, self.backgrounds[c], self.config, given) > 0
+
+
 def measure_silhouettes(
     motion: Motion,
     model,
@@ -124,9 +148,10 @@ def measure_silhouettes(
         image_frames: frames to keep report images of (measured whatever the stride).
         stride: measure every stride-th frame (1: all).
         video_dir: if given, write overlay_<camera>.mp4 there for every frame.
-        silhouette_config: `SilhouetteConfig` for the observed silhouettes (default: its defaults).
+        silhouette_config: `SilhouetteConfig` for the observed silhouettes (default: its defaults;
+            `evaluate_output` gives the run's own, from its config.json).
     """
-    from skintrack.cues.silhouette import SilhouetteConfig, silhouette
+    from skintrack.cues.silhouette import SilhouetteConfig
 
     config = silhouette_config if silhouette_config is not None else SilhouetteConfig()
     n = min(motion.n_frames, take.n_frames)
@@ -135,7 +160,7 @@ def measure_silhouettes(
                     motion.n_frames, n)
     cams = take.cameras
     C = len(cams)
-    backgrounds = _backgrounds(take, config, n)
+    observed = _Observed(take, config, n)
     tris = np.asarray(model.rig.triangles)
     wfm = motion.world_from_model
     parents = np.asarray(model.parents)
@@ -163,7 +188,7 @@ def measure_silhouettes(
                 mod = model_silhouette(verts, tris, cam)
                 if measure:
                     given = frame.masks[c] if frame.masks is not None else None
-                    obs = silhouette(frame.images[c], backgrounds[c], config, given) > 0
+                    obs = observed.mask(c, frame.images[c], given)
                     table[f, c] = pde(obs, mod)
                     ious[f, c] = iou(obs, mod)
                     if f in keep:

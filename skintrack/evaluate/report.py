@@ -77,6 +77,24 @@ def _report_frames(motion: Motion) -> list[int]:
     return sorted(set(frames))
 
 
+def run_silhouette_config(out_dir: Path):
+    """The `SilhouetteConfig` the run in `out_dir` tracked with (its config.json), or None when the
+    run has no readable config.json (then the defaults are used, with a log line)."""
+    import json
+
+    from skintrack.cues.silhouette import SilhouetteConfig
+    from skintrack.io_utils import dataclass_from_dict
+
+    path = Path(out_dir) / "config.json"
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+        return dataclass_from_dict(SilhouetteConfig, data["config"]["cues"]["silhouette"])
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        log.info("%s: no silhouette settings of the run (%s): measuring with the defaults", path,
+                 " ".join(str(e).split())[:120])
+        return None
+
+
 def evaluate_output(
     out: str | Path,
     gt: str | Path | None = None,
@@ -124,7 +142,8 @@ def evaluate_output(
 
     if opened is not None and (measure or video):
         m = measure_silhouettes(motion, model, opened, _report_frames(motion) if measure else (),
-                                stride if measure else motion.n_frames + 1, out_dir if video else None)
+                                stride if measure else motion.n_frames + 1, out_dir if video else None,
+                                silhouette_config=run_silhouette_config(out_dir))
         if measure:
             cams, table, ious, source, images = m.camera_names, m.pde, m.iou, "take", m.images
         else:
