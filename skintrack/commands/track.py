@@ -88,6 +88,9 @@ def add_tracking_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--raster-scale", type=float, default=d_solver.raster_scale,
                    help="resolution of the model rendering for silhouette matching, relative to the images "
                         "(default %(default)s)")
+    g.add_argument("--working-size", type=int, default=d_track.max_image_side, metavar="PX",
+                   help="track images whose larger side exceeds PX pixels resized to PX (cues, silhouettes "
+                        "and the solve; 0: full resolution; default %(default)s)")
     g.add_argument("--render-vertices", type=int, default=d_track.render_vertices, metavar="N",
                    help="vertices of the decimated mesh rendered in each round for the silhouette matches "
                         "(decimated once and cached; 0: the model's full mesh; default %(default)s). The PDE "
@@ -123,6 +126,7 @@ def tracking_config(args: argparse.Namespace) -> TrackConfig:
         fit_shape=args.fit_shape,
         floor_height=args.floor,
         render_vertices=args.render_vertices or None,
+        max_image_side=args.working_size or None,
         cameras=tuple(c for c in args.cameras.split(",") if c),
     )
 
@@ -150,6 +154,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--save-vertices", action="store_true", help="add posed vertices (F, V, 3) to motion.npz")
     p.add_argument("--no-export", action="store_true", help="do not write motion.bvh and joints.csv")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--truncate", action="store_true",
+                   help="track the frames all cameras have when their counts differ (after their frame offsets)")
     add_tracking_options(p)
     p.set_defaults(func=_track)
 
@@ -161,7 +167,7 @@ def _track(args: argparse.Namespace) -> int:
     result = run_track(
         args.take, args.model, args.out, spec_path=args.rig, init_path=args.init, config=tracking_config(args),
         start=args.start, stop=args.stop, save_vertices=args.save_vertices,
-        exports=() if args.no_export else ("bvh", "csv"), progress=not args.no_progress,
+        exports=() if args.no_export else ("bvh", "csv"), progress=not args.no_progress, truncate=args.truncate,
     )
     ck = result.frames
     fps = frames_per_second(ck.seconds)

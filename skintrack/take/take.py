@@ -8,6 +8,7 @@ whatever the take's length. `Take.sample_images` reads frames spread over the ta
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import queue
 import threading
@@ -16,6 +17,7 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from skintrack.camera.calibration import read_calibration
@@ -67,6 +69,8 @@ class _Source:
     width: int
     height: int
     n_file_frames: int
+    #: (width, height) the images and masks are resized to (the take's working size), or None.
+    out_size: tuple[int, int] | None = None
 
     @property
     def where(self) -> Path:
@@ -85,17 +89,30 @@ class _Source:
         masks = (read_masks(self.masks, start + off, stop + off, on_problem)
                  if self.masks is not None and with_masks else None)
         for _, image in images:
-            if image is not None and image.shape[:2] != (self.height, self.width):
-                raise InputError(
-                    f"frame is {image.shape[1]}x{image.shape[0]}, expected {self.width}x{self.height}", self.where
-                )
+            if image is not None:
+                image = self.resized(self.checked(image))
             mask = None
             if masks is not None:
                 _, mask = next(masks)
                 if mask.shape != (self.height, self.width):
                     raise InputError(f"mask is {mask.shape[1]}x{mask.shape[0]}, expected {self.width}x{self.height}",
                                      self.files.masks)
+                if self.out_size is not None:
+                    mask = cv2.resize(mask.astype(np.uint8), self.out_size, interpolation=cv2.INTER_AREA) > 0
             yield image, mask
+
+    def checked(self, image: np.ndarray) -> np.ndarray:
+        """`image` ((H, W, 3) uint8) if it has this camera's size, else InputError naming the file."""
+        if image.shape[:2] != (self.height, self.width):
+            raise InputError(f"frame is {image.shape[1]}x{image.shape[0]}, expected {self.width}x{self.height}",
+                             self.where)
+        return image
+
+    def resized(self, image: np.ndarray) -> np.ndarray:
+        """`image` at the take's working size (area interpolation), or as it is without one."""
+        if self.out_size is None:
+            return image
+        return cv2.resize(image, self.out_size, interpolation=cv2.INTER_AREA)
 
 
 class Take:
@@ -163,11 +180,7 @@ class Take:
                 images = decode_nearest(src.video, [f + off for f in wanted], report)
             else:
                 images = [next(read_images(src.images, f + off, f + off + 1, report))[1] for f in wanted]
-            for image in images:
-                if image.shape[:2] != (src.height, src.width):
-                    raise InputError(f"frame is {image.shape[1]}x{image.shape[0]}, expected "
-                                     f"{src.width}x{src.height}", src.where)
-            return images
+            return [src.resized(src.checked(image)) for image in images]
 
         if not wanted:
             return [[] for _ in cams]
@@ -321,7 +334,16 @@ def fit_image_size(camera: Camera, width: int, height: int, where: Path) -> Came
     )
 
 
-def open_take(path: str | Path, truncate: bool = False) -> Take:
+def working_size(width: int, height: int, max_side: int | None) -> tuple[int, int] | None:
+    """(width, height) of images whose larger side is at most `max_side` pixels, or None when
+    (width, height) already is (or `max_side` is None): the aspect ratio kept, sides rounded."""
+    if max_side is None or max(width, height) <= max_side:
+        return None
+    scale = max_side / max(width, height)
+    return max(1, int(round(width * scale))), max(1, int(round(height * scale)))
+
+
+def open_take(path: str | Path, truncate: bool = False, max_image_side: int | None = None) -> Take:
     """Open the take in folder `path` (take.json manifest or EasyMocap layout; docs/take_format.md).
 
     Reads the calibration (image sizes from the videos/images where the calibration has none), probes
@@ -331,6 +353,9 @@ def open_take(path: str | Path, truncate: bool = False) -> Take:
         path: the take folder.
         truncate: if the cameras have different frame counts, use the common (shortest) length
             instead of raising InputError.
+        max_image_side: a working size: a camera whose images are larger (on their larger side) is
+            read at this size, its frames and masks resized as they are decoded and its camera
+            resized to match (`Camera.resized`). None: the images as they are.
 
     Raises:
         InputError: one line naming the file and problem: missing or unreadable video, camera in the
@@ -344,6 +369,15 @@ def open_take(path: str | Path, truncate: bool = False) -> Take:
     cameras = read_calibration(layout.calibration, image_sizes=sizes)
     by_name = {c.name: c for c in cameras}
     cameras = tuple(fit_image_size(by_name[s.files.name], s.width, s.height, s.where) for s in sources)
+    if max_image_side is not None:
+        if int(max_image_side) < 16:
+            raise InputError(f"the working size must be at least 16 pixels, got {max_image_side}", layout.root)
+        sizes = [working_size(s.width, s.height, int(max_image_side)) for s in sources]
+        sources = tuple(dataclasses.replace(s, out_size=size) for s, size in zip(sources, sizes))
+        cameras = tuple(c if size is None else c.resized(*size) for c, size in zip(cameras, sizes))
+        for c, size, s in zip(cameras, sizes, sources):
+            if size is not None:
+                log.info("camera %s: %dx%d images tracked at %dx%d", c.name, s.width, s.height, *size)
 
     counts = {s.files.name: s.n_file_frames - s.files.frame_offset for s in sources}
     n_frames = min(counts.values())

@@ -94,6 +94,11 @@ class TrackConfig:
     consistency: ConsistencyConfig = field(default_factory=ConsistencyConfig)
     #: Camera names to use (empty: all).
     cameras: tuple[str, ...] = ()
+    #: Working size: the images of a camera whose larger side exceeds this many pixels are tracked
+    #: resized to it (cues, silhouettes and the solve; `open_take(max_image_side=...)`); None: as
+    #: they are. 1280 leaves the benchmark's 1034 x 778 takes and the shared sample takes as they
+    #: are and takes 1080 x 1920 footage at 720 x 1280.
+    max_image_side: int | None = 1280
     #: Height of the studio floor along world +Z (metres): the floor hides what of the model is below
     #: it (`floor.py`); None: no floor.
     floor_height: float | None = None
@@ -109,6 +114,8 @@ class TrackConfig:
             raise InputError(f"prediction must be 'previous' or 'constant_velocity', got {self.prediction!r}")
         if not (self.use_flow or self.use_silhouettes):
             raise InputError("at least one cue (flow or silhouettes) must be used")
+        if self.max_image_side is not None and self.max_image_side < 64:
+            raise InputError(f"max_image_side must be at least 64 pixels (or None), got {self.max_image_side}")
         if self.render_vertices is not None and self.render_vertices < 100:
             raise InputError(f"render_vertices must be at least 100 (or 0/None for the full mesh), "
                              f"got {self.render_vertices}")
@@ -227,6 +234,7 @@ def track(
     full_mesh = RenderMesh.of_model(model)
     solve_mesh = full_mesh if config.render_vertices is None else RenderMesh.of_model(model, config.render_vertices)
     solver_cfg = solver_for_take(take, config)
+    loss_cfg = config.loss.for_silhouettes(config.cues.silhouette.method)
     t_begin = time.perf_counter()
     bar = None
     if progress and first_todo < stop:
@@ -304,7 +312,7 @@ def track(
                 recovered = False
                 if config.recovery and tf.index != start and detect_loss(
                     np.vstack([ck.pde, frame_pde]), np.append(ck.n_silhouette.sum(1), sol.n_silhouette.sum()),
-                    config.loss,
+                    loss_cfg,
                 ):
                     rec = recover(model, cameras, world_from_model, sol.theta, borders, masks_t,
                                   config.recovery_search, mesh=solve_mesh, silhouette=solver_cfg.silhouette,

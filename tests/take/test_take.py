@@ -363,3 +363,29 @@ def test_shared_take_reads_and_seeks():
     for img in head[0].images:
         b, g, r = img[10:60, 10:60].reshape(-1, 3).mean(axis=0)
         assert b > g and b > r
+
+
+def test_a_working_size_resizes_frames_masks_and_cameras(tmp_path):
+    from skintrack.take.take import working_size
+
+    cams = make_take(tmp_path, n_cameras=2, n_frames=4, masks=True)
+    full = open_take(tmp_path)
+    small = open_take(tmp_path, max_image_side=32)
+    assert working_size(WIDTH, HEIGHT, 32) == (32, 24) and working_size(WIDTH, HEIGHT, 64) is None
+    assert small.image_size == (32, 24) and small.cameras[0].width == 32
+    point = np.array([[0.1, -0.05, 0.2]])
+    np.testing.assert_allclose(small.cameras[1].project(point), (full.cameras[1].project(point) + 0.5) * 0.5 - 0.5)
+    frames_full, frames_small = list(full.frames()), list(small.frames())
+    for a, b in zip(frames_full, frames_small):
+        assert b.images[0].shape == (24, 32, 3) and b.masks[0].shape == (24, 32) and b.masks[0].dtype == bool
+        assert decoded_frame(cv2_resize_back(b.images[1]), 1) == a.index
+    assert open_take(tmp_path, max_image_side=500).image_size == (WIDTH, HEIGHT)
+    with pytest.raises(InputError, match="at least 16 pixels"):
+        open_take(tmp_path, max_image_side=8)
+    assert len(cams) == 2
+
+
+def cv2_resize_back(image):
+    import cv2
+
+    return cv2.resize(image, (WIDTH, HEIGHT), interpolation=cv2.INTER_NEAREST)
