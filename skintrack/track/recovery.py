@@ -16,6 +16,7 @@ images (pseudo-vectors) of the left ones, so equal values mean mirrored poses.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -65,16 +66,28 @@ class LossConfig:
     #: runs 34 lost frames against 49. No exact-model frame of the walk, hop, jumps, run or ground
     #: motion reaches 6 %, so they do not change.
     pde_ceiling: float = 15.0
+    #: The ceiling with person silhouettes (`for_silhouettes`): their outline comes from a 256-pixel
+    #: crop (soft by 2-4 px at 1080 x 1920) and real cameras are calibrated and synchronised less well
+    #: than renders, so a model that sits on the subject stays at 11-22 % per camera (the shared real
+    #: take, mean 16.6 %, its overlays checked by eye). With the 15 % ceiling 42 of its 100 frames were
+    #: re-searched, each keeping a pose within a point of the one it had, at 1.0 frames/s.
+    person_pde_ceiling: float = 30.0
     #: Correspondence collapse: the latest count falls below this fraction of the median.
     collapse_fraction: float = 0.4
 
     def __post_init__(self) -> None:
         if self.window < 1 or self.min_history < 1:
             raise InputError("window and min_history must be >= 1")
+        if self.person_pde_ceiling <= 0.0:
+            raise InputError("person_pde_ceiling must be > 0")
         if self.pde_factor < 1.0 or self.pde_margin < 0.0 or self.pde_ceiling <= 0.0:
             raise InputError("pde_factor must be >= 1, pde_margin >= 0 and pde_ceiling > 0")
         if not 0.0 <= self.collapse_fraction < 1.0:
             raise InputError(f"collapse_fraction must lie in [0, 1), got {self.collapse_fraction}")
+
+    def for_silhouettes(self, method: str) -> "LossConfig":
+        """The settings for silhouettes from `method`: with "person" the ceiling is `person_pde_ceiling`."""
+        return dataclasses.replace(self, pde_ceiling=self.person_pde_ceiling) if method == "person" else self
 
 
 def loss_reason(pde_history: np.ndarray, n_correspondences: np.ndarray | None,

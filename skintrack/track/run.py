@@ -54,6 +54,13 @@ SHAPE_CHECK_BAND_PX = 1.0
 #: hide them); both track worse with the fitted shape (10.4 -> 13.7 mm and 23.9 -> 39.2 mm), and the
 #: rule before this one (any decrease against the start pose) kept it.
 SHAPE_FIT_GAIN = 2.0 / 3.0
+#: With person silhouettes the gain is taken above the PDE an exact model would still have against an
+#: outline this uncertain (pixels; `outline_floor_pde`): the segmentation comes from a 256-pixel crop,
+#: its outline soft by 2-4 px at 1080 x 1920 (docs/person.md), so its PDE cannot fall as a keyed one
+#: does. On the shared real take (frame 0, generic model on a taller man) the fit lowered the PDE from
+#: 24.6-25.5 % (the pose fitted alone) to 16.5 %, a ratio of 0.65-0.67 at the two working sizes, which
+#: the plain rule kept at one and refused at the other; above a 2-px floor (4.8 %) it is 0.57-0.59.
+PERSON_OUTLINE_PX = 2.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -128,12 +135,13 @@ def run_track(
     save_vertices: bool = False,
     exports: tuple[str, ...] = ("bvh", "csv"),
     progress: bool = True,
+    truncate: bool = False,
 ) -> TrackResult:
     """Track a take end to end and write OUT/motion.npz, diagnostics.json, config.json and exports."""
     from skintrack.model.load import load_model
     from skintrack.take.take import open_take
 
-    take = open_take(take_path)
+    take = open_take(take_path, truncate=truncate, max_image_side=config.max_image_side)
     if not take.fps:
         raise InputError('the take has no frame rate (image sequences): add "fps" to its take.json', take.path)
     model = load_model(model_path, spec_path)
@@ -193,15 +201,28 @@ def shape_hint(pde: np.ndarray, config: TrackConfig) -> str | None:
             "with the subject in an open pose at the first frame)")
 
 
-def shape_fit_accepted(before, pose_only, fitted) -> bool:
+def shape_fit_accepted(before, pose_only, fitted, floor: float = 0.0) -> bool:
     """Whether a fitted shape is kept (`SHAPE_FIT_GAIN`).
 
     Args:
         before, pose_only, fitted: (C,) per-camera PDE (percent) of the fitted frame at the start pose,
             after the fit of the pose alone, and with the fitted shape; NaN where a silhouette is empty.
+        floor: the PDE (percent) that even the exact model would keep against these silhouettes
+            (`outline_floor_pde`; 0 for keyed ones): the gain is measured above it.
     """
-    reference = min(float(np.nanmean(before)), float(np.nanmean(pose_only)))
-    return bool(np.nanmean(fitted) <= SHAPE_FIT_GAIN * reference)
+    reference = min(float(np.nanmean(before)), float(np.nanmean(pose_only))) - floor
+    return bool(np.nanmean(fitted) - floor <= SHAPE_FIT_GAIN * reference)
+
+
+def outline_floor_pde(masks, border_points, outline_px: float) -> float:
+    """Mean over cameras of the PDE (percent) that an outline uncertain by `outline_px` pixels leaves:
+    100 * outline_px * border pixels / silhouette pixels.
+
+    Args:
+        masks: C (H, W) observed silhouettes; border_points: (C,) their border pixel counts.
+    """
+    floors = [100.0 * outline_px * n / max(int(np.count_nonzero(m)), 1) for m, n in zip(masks, border_points)]
+    return float(np.mean(floors)) if floors else 0.0
 
 
 def check_subject_shape(take, model, start_pose: StartPose, config: TrackConfig, frame: int,
@@ -294,13 +315,18 @@ def fit_subject_shape(take, model, start_pose: StartPose, config: TrackConfig, f
         return [round(float(x), 3) for x in silhouette_pde(views, [c.mask for c in cues.cameras])]
 
     posed, after = frame_pde(model, pose_only.theta), frame_pde(fitted, fit.theta)
-    accepted = shape_fit_accepted(before, posed, after)
+    floor_pde = 0.0
+    if config.cues.silhouette.method == "person":
+        floor_pde = outline_floor_pde([c.mask for c in cues.cameras], [c.border.n_points for c in cues.cameras],
+                                      PERSON_OUTLINE_PX)
+    accepted = shape_fit_accepted(before, posed, after, floor_pde)
     seconds = time.perf_counter() - t0
     log.info("subject shape fitted at frame %d in %.1f s: PDE %.2f%% at the start pose, %.2f%% with the pose "
              "fitted alone, %.2f%% with the shape; height %.3f -> %.3f m; %s", frame, seconds, np.nanmean(before),
              np.nanmean(posed), np.nanmean(after), model.subject_height(), fitted.subject_height(),
              "tracking with the fitted shape" if accepted else
-             f"less than {1 - SHAPE_FIT_GAIN:.0%} below the model as loaded, which is kept")
+             f"less than {1 - SHAPE_FIT_GAIN:.0%} below the model as loaded"
+             + (f" (above the outline's {floor_pde:.1f}%)" if floor_pde else "") + ", which is kept")
     out_dir.mkdir(parents=True, exist_ok=True)
     write_json_atomic(out_dir / "shape.json", {
         "frame": frame,
@@ -311,6 +337,7 @@ def fit_subject_shape(take, model, start_pose: StartPose, config: TrackConfig, f
         "band_px": None if band_px is None else round(float(band_px), 3),
         "pde_pose_only": posed,
         "pde_after": after,
+        "pde_floor": round(floor_pde, 3),
         "height_m": [round(model.subject_height(), 4), round(fitted.subject_height(), 4)],
         "rounds": fit.rounds,
         "iterations": fit.iterations,

@@ -256,3 +256,16 @@ def test_the_last_good_frame_is_refined_whatever_it_screens(builtin_model, world
     assert len(refined) == RecoveryConfig().max_refined == len([c for c in without.candidates if c.theta is not None])
     with pytest.raises(InputError, match="theta_last"):
         recover(m, cameras, world_from_model, lost, borders, masks, theta_last=last[:-1])
+
+
+def test_person_silhouettes_have_their_own_pde_ceiling():
+    from skintrack.track.recovery import LossConfig, loss_reason
+
+    config = LossConfig()
+    history = np.full((10, 2), 18.0)  # a steady 18 %: lost against keyed silhouettes' 15 % ceiling
+    assert "ceiling" in loss_reason(history, None, config)
+    person = config.for_silhouettes("person")
+    assert person.pde_ceiling == config.person_pde_ceiling and loss_reason(history, None, person) is None
+    assert config.for_silhouettes("chroma") is config
+    history[-1] = 40.0  # a spike is still a spike
+    assert loss_reason(history, None, person) is not None

@@ -97,3 +97,14 @@ def test_empty_silhouettes_and_bad_config_are_input_errors(builtin_model, camera
         ShapeFitConfig(sigma_global=0.0)
     with pytest.raises(InputError, match="at least 1"):
         ShapeFitConfig(rounds=0)
+
+
+def test_the_shape_fits_gain_is_taken_above_the_outlines_floor():
+    from skintrack.track.run import outline_floor_pde, shape_fit_accepted
+
+    # The shared real take's figures: pose alone 24.56 %, with the shape 16.55 %: a ratio of 0.67.
+    assert not shape_fit_accepted([33.15], [24.56], [16.55])
+    assert shape_fit_accepted([33.15], [24.56], [16.55], floor=4.8)
+    mask = np.zeros((100, 100), bool)
+    mask[10:60, 20:70] = True  # 2500 pixels, 196 border pixels
+    assert outline_floor_pde([mask], [196], 2.0) == pytest.approx(100 * 2 * 196 / 2500)
