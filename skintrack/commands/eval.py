@@ -20,6 +20,10 @@ def register(subparsers) -> None:
                    help="use the PDE stored in motion.npz instead of re-measuring it on the take (no images)")
     p.add_argument("--video", action="store_true",
                    help="also write OUT/overlay_<camera>.mp4: model outline and skeleton over the input")
+    p.add_argument("--held-out", metavar="CAM", default=None,
+                   help="check that camera CAM was left out of the tracking (track --cameras) and print its "
+                        "score: the model's silhouette against silhouettes the tracker never saw. Every "
+                        "camera the run did not use is reported as held out anyway")
     p.set_defaults(func=run)
 
 
@@ -29,4 +33,14 @@ def run(args: argparse.Namespace) -> int:
     ev = run_eval(args.out, gt=args.gt, take=args.take, stride=args.stride, measure=not args.no_measure,
                   video=args.video)
     print(table_text(ev))
+    if args.held_out is not None:
+        from skintrack.errors import InputError
+
+        if args.held_out not in ev.camera_names:
+            raise InputError(f"the take has no camera {args.held_out} ({', '.join(ev.camera_names)})")
+        if args.held_out not in ev.held_out:
+            raise InputError(f"camera {args.held_out} was used by the tracking (track --cameras names the "
+                             "cameras to use; leave this one out)", ev.motion.path.parent / "config.json")
+        row = next(s for s in ev.summaries if s.name == f"{args.held_out} held out")
+        print(f"held-out camera {args.held_out}: IoU {row.mean_iou:.3f}, PDE {row.mean:.2f}% over {row.frames} frames")
     return 0

@@ -8,6 +8,7 @@ truth (`--gt`).
 
 from __future__ import annotations
 
+import dataclasses
 import datetime
 import logging
 from dataclasses import dataclass
@@ -52,6 +53,8 @@ class Evaluation:
         gt_path: the ground truth used, or None.
         images: report images of chosen frames.
         videos: overlay videos written.
+        held_out: cameras of the take that the tracking did not use (its config.json `cameras`): their
+            rows score the model against silhouettes it never saw, and "all" leaves them out.
     """
 
     motion: Motion
@@ -64,6 +67,7 @@ class Evaluation:
     gt_path: Path | None
     images: tuple[FrameImages, ...]
     videos: tuple[Path, ...]
+    held_out: tuple[str, ...] = ()
 
 
 def _report_frames(motion: Motion) -> list[int]:
@@ -93,6 +97,31 @@ def run_silhouette_config(out_dir: Path):
         log.info("%s: no silhouette settings of the run (%s): measuring with the defaults", path,
                  " ".join(str(e).split())[:120])
         return None
+
+
+def run_tracked_cameras(out_dir: Path) -> tuple[str, ...]:
+    """The cameras the run in `out_dir` tracked with (its config.json `cameras`); () for all of them."""
+    import json
+
+    try:
+        data = json.loads((Path(out_dir) / "config.json").read_text(encoding="utf-8"))
+        cameras = data["config"]["cameras"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return ()
+    return tuple(str(c) for c in cameras) if isinstance(cameras, list) else ()
+
+
+def _summaries(table: np.ndarray, cams: tuple[str, ...], ious, held_out: tuple[str, ...]):
+    """Per-camera rows and "all" over the tracked cameras, then a row per held-out camera."""
+    if not held_out:
+        return summarize_pde(table, cams, ious)
+    used = [k for k, c in enumerate(cams) if c not in held_out]
+    rows = list(summarize_pde(table[:, used], tuple(cams[k] for k in used), None if ious is None else ious[:, used]))
+    for name in held_out:
+        k = cams.index(name)
+        row = summarize_pde(table[:, [k]], (name,), None if ious is None else ious[:, [k]])[0]
+        rows.append(dataclasses.replace(row, name=f"{name} held out"))
+    return tuple(rows)
 
 
 def evaluate_output(
@@ -166,8 +195,10 @@ def evaluate_output(
             pred_theta=motion.theta[:n], pred_dof_names=motion.dof_names,
             gt_theta=None if truth.theta is None else truth.theta[:n], gt_dof_names=truth.dof_names,
         )
-    return Evaluation(motion, tuple(cams), table, ious, source, summarize_pde(table, tuple(cams), ious),
-                      joints, gt_path, tuple(images), tuple(videos))
+    tracked = run_tracked_cameras(out_dir)
+    held_out = tuple(c for c in cams if tracked and c not in tracked) if source == "take" else ()
+    return Evaluation(motion, tuple(cams), table, ious, source, _summaries(table, tuple(cams), ious, held_out),
+                      joints, gt_path, tuple(images), tuple(videos), held_out)
 
 
 def _num(v: float, digits: int = 2):
@@ -189,6 +220,7 @@ def metrics_dict(ev: Evaluation) -> dict:
                 for s in ev.summaries
             ],
             "cameras": list(ev.camera_names),
+            "held_out": list(ev.held_out),
             "per_frame_percent": [[_num(v, 3) for v in row] for row in ev.pde],
         },
     }
@@ -215,10 +247,12 @@ def table_text(ev: Evaluation) -> str:
     """The console table: PDE per camera and overall (frames, mean %, st. dev. %), then joint errors."""
     lines = [f"PDE ({_SOURCE[ev.pde_source]}), "
              f"{ev.motion.n_frames} frames at {ev.motion.fps:g} fps"]
-    lines.append(f"{'camera':<12}{'frames':>8}{'mean %':>10}{'st.dev %':>10}{'max %':>10}{'IoU':>8}")
+    lines.append(f"{'camera':<16}{'frames':>8}{'mean %':>10}{'st.dev %':>10}{'max %':>10}{'IoU':>8}")
     for s in ev.summaries:
-        lines.append(f"{s.name:<12}{s.frames:>8d}{s.mean:>10.2f}{s.std:>10.2f}{s.max:>10.2f}"
+        lines.append(f"{s.name:<16}{s.frames:>8d}{s.mean:>10.2f}{s.std:>10.2f}{s.max:>10.2f}"
                      f"{'' if not np.isfinite(s.mean_iou) else f'{s.mean_iou:.3f}':>8}")
+    if ev.held_out:
+        lines.append(f"held out: {', '.join(ev.held_out)}, which the tracking did not use ('all' leaves them out)")
     if ev.joints is not None:
         j = ev.joints
         lines.append("")
