@@ -393,6 +393,8 @@ def recover(
     mesh=None,
     silhouette: SilhouetteMatchConfig | None = None,
     theta_last: np.ndarray | None = None,
+    solver: SolverConfig | None = None,
+    floor=None,
 ) -> RecoveryResult:
     """Re-initialise one frame's pose from a neighbouring frame's pose with a wide search.
 
@@ -402,7 +404,12 @@ def recover(
         borders: C `BorderMap`s of the frame's observed silhouettes (or None for a camera).
         masks: C (H, W) bool or uint8 observed silhouettes of the frame, full resolution.
         mesh: the `RenderMesh` to render (the model's own, built here, when None).
-        silhouette: the tracker's silhouette matching settings (default `SilhouetteMatchConfig()`).
+        silhouette: the tracker's silhouette matching settings (default `SilhouetteMatchConfig()`), where
+            `solver` is not given.
+        solver: the tracker's solver settings (robust loss, inner iterations, silhouette matching...):
+            the refinement uses them with its own rounds, raster scale and prior (`RecoveryConfig`).
+        floor: the tracker's `FloorOccluder` (or None): the screening and the refinement render with it,
+            as the tracker that judges the winner does.
         theta_last: (D,) float64 the last good frame's pose, where `theta_prev` is the lost estimate:
             refined too in the first pass ("last frame"), whatever its screening. In a fast motion it
             screens worst of all (it is a frame behind) while the lost estimate has gone wrong on the way.
@@ -422,10 +429,12 @@ def recover(
     up = world_up(cameras, config.up_world)
     small = downsample_masks(masks, config.screen_scale)
     score_masks = downsample_masks(masks, config.score_scale)
-    solver_cfg = SolverConfig(outer_iterations=config.outer_iterations, raster_scale=config.raster_scale,
-                              prior_sigma_rotation=config.prior_sigma_rotation,
-                              prior_sigma_translation=config.prior_sigma_translation,
-                              silhouette=silhouette if silhouette is not None else SilhouetteMatchConfig())
+    if solver is None:
+        solver = SolverConfig(silhouette=silhouette if silhouette is not None else SilhouetteMatchConfig())
+    solver_cfg = dataclasses.replace(solver, outer_iterations=config.outer_iterations,
+                                     raster_scale=config.raster_scale,
+                                     prior_sigma_rotation=config.prior_sigma_rotation,
+                                     prior_sigma_translation=config.prior_sigma_translation)
     best, candidates, names = None, [], []
     start_from = theta_prev
     extra = None
@@ -437,7 +446,7 @@ def recover(
     for _ in range(config.passes):
         prefix = "".join(f"{n} then " for n in names)
         found, tried = _search(model, cameras, world_from_model, start_from, borders, small, score_masks, up,
-                               config, solver_cfg, mesh, prefix, extra if not names else None)
+                               config, solver_cfg, mesh, prefix, extra if not names else None, floor)
         candidates.extend(tried)
         if best is not None and found[0] >= best[0]:
             break
@@ -452,7 +461,7 @@ def recover(
 
 
 def _search(model, cameras, world_from_model, theta_from, borders, small, score_masks, up, config, solver_cfg,
-            mesh, prefix: str, extra: tuple[str, np.ndarray] | None = None):
+            mesh, prefix: str, extra: tuple[str, np.ndarray] | None = None, floor=None):
     """One pass: screen the start hypotheses from theta_from, refine the best; ((score, theta, pde, name),
     candidates), the names prefixed with `prefix` (the earlier passes' winners). `extra` (name, theta) is
     one more start, always refined beside the first ("previous"), in place of the worst-screened one."""
@@ -463,7 +472,7 @@ def _search(model, cameras, world_from_model, theta_from, borders, small, score_
         forced.append(len(starts) - 1)
     screen = np.array([
         pooled_pde(render_views(model, th, world_from_model, cameras, scale=config.screen_scale,
-                                mesh=mesh, with_contour=False), small)
+                                mesh=mesh, with_contour=False, floor=floor), small)
         for _, th in starts
     ])
     order = forced + [int(i) for i in np.argsort(screen, kind="stable") if i not in forced]
@@ -472,9 +481,9 @@ def _search(model, cameras, world_from_model, theta_from, borders, small, score_
     def refined(i: int):
         th = starts[i][1]
         sol = solve_frame(model, cameras, world_from_model, th, Correspondences.empty(), borders, solver_cfg,
-                          theta_prior=th, mesh=mesh)
+                          theta_prior=th, mesh=mesh, floor=floor)
         views = render_views(model, sol.theta, world_from_model, cameras, scale=config.score_scale,
-                             mesh=mesh, with_contour=False)
+                             mesh=mesh, with_contour=False, floor=floor)
         return sol.theta, views
 
     if config.workers > 1 and len(refine) > 1:

@@ -315,8 +315,8 @@ def track(
                     loss_cfg,
                 ):
                     rec = recover(model, cameras, world_from_model, sol.theta, borders, masks_t,
-                                  config.recovery_search, mesh=solve_mesh, silhouette=solver_cfg.silhouette,
-                                  theta_last=ck.theta[-1] if len(ck) else None)
+                                  config.recovery_search, mesh=solve_mesh, solver=solver_cfg,
+                                  theta_last=ck.theta[-1] if len(ck) else None, floor=floor)
                     views_rec = views_at(rec.theta)
                     pde_rec = silhouette_pde(views_rec, masks_t)
                     log.info("frame %d looked lost (PDE %.1f%%); recovery (%s): PDE %.1f%%", tf.index,

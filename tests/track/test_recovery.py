@@ -269,3 +269,34 @@ def test_person_silhouettes_have_their_own_pde_ceiling():
     assert config.for_silhouettes("chroma") is config
     history[-1] = 40.0  # a spike is still a spike
     assert loss_reason(history, None, person) is not None
+
+
+def test_recovery_uses_the_trackers_solver_settings_and_floor(builtin_model, world_from_model, cameras, stuck_knee,
+                                                                monkeypatch):
+    """A user's --robust cauchy and --iterations reach the recovery's solves, with its own rounds; the
+    tracker's floor reaches the screening and the refinement (both were dropped before)."""
+    from skintrack.track import recovery
+    from skintrack.track.floor import FloorOccluder
+
+    _, stuck, masks, borders, _ = stuck_knee
+    seen_configs, seen_floors = [], []
+    real_solve, real_render = recovery.solve_frame, recovery.render_views
+
+    def solve(*args, floor=None, **kwargs):
+        seen_configs.append(args[6])
+        seen_floors.append(floor)
+        return real_solve(*args, floor=floor, **kwargs)
+
+    def render(*args, floor=None, **kwargs):
+        seen_floors.append(floor)
+        return real_render(*args, floor=floor, **kwargs)
+
+    monkeypatch.setattr(recovery, "solve_frame", solve)
+    monkeypatch.setattr(recovery, "render_views", render)
+    floor = FloorOccluder(cameras, -0.5)
+    user = SolverConfig(robust_loss="cauchy", inner_iterations=3)
+    config = RecoveryConfig(workers=1, max_refined=2)
+    recover(builtin_model, cameras, world_from_model, stuck, borders, masks, config, solver=user, floor=floor)
+    assert seen_configs and all(c.robust_loss == "cauchy" and c.inner_iterations == 3 for c in seen_configs)
+    assert all(c.outer_iterations == config.outer_iterations for c in seen_configs)
+    assert seen_floors and all(f is floor for f in seen_floors)
