@@ -20,6 +20,9 @@ def register(subparsers) -> None:
                    help="use the PDE stored in motion.npz instead of re-measuring it on the take (no images)")
     p.add_argument("--video", action="store_true",
                    help="also write OUT/overlay_<camera>.mp4: model outline and skeleton over the input")
+    p.add_argument("--keypoints", action="store_true",
+                   help="also compare the tracked joints with body keypoints detected in every camera and "
+                        "triangulated (a check without ground truth; needs pip install 'skintrack[person]')")
     p.add_argument("--held-out", metavar="CAM", default=None,
                    help="check that camera CAM was left out of the tracking (track --cameras) and print its "
                         "score: the model's silhouette against silhouettes the tracker never saw. Every "
@@ -31,7 +34,7 @@ def run(args: argparse.Namespace) -> int:
     from skintrack.evaluate.report import run_eval, table_text
 
     ev = run_eval(args.out, gt=args.gt, take=args.take, stride=args.stride, measure=not args.no_measure,
-                  video=args.video)
+                  video=args.video, keypoints=args.keypoints)
     print(table_text(ev))
     if args.held_out is not None:
         from skintrack.errors import InputError

@@ -23,6 +23,7 @@ from skintrack.evaluate.capture import FrameImages, measure_silhouettes
 from skintrack.evaluate.ground_truth import read_ground_truth
 from skintrack.evaluate.images import fit_width, label, png_data_uri
 from skintrack.evaluate.joints import JointErrors, joint_errors
+from skintrack.evaluate.keypoints import KeypointCheck
 from skintrack.evaluate.plots import bar_plot_svg, line_plot_svg
 from skintrack.evaluate.silhouette import PdeSummary, summarize_pde
 from skintrack.export.motion import Motion, read_motion
@@ -53,6 +54,7 @@ class Evaluation:
         gt_path: the ground truth used, or None.
         images: report images of chosen frames.
         videos: overlay videos written.
+        keypoints: the tracked joints against triangulated body keypoints, or None.
         held_out: cameras of the take that the tracking did not use (its config.json `cameras`): their
             rows score the model against silhouettes it never saw, and "all" leaves them out.
     """
@@ -68,6 +70,7 @@ class Evaluation:
     images: tuple[FrameImages, ...]
     videos: tuple[Path, ...]
     held_out: tuple[str, ...] = ()
+    keypoints: KeypointCheck | None = None
 
 
 def _report_frames(motion: Motion) -> list[int]:
@@ -132,6 +135,7 @@ def evaluate_output(
     measure: bool = True,
     video: bool = False,
     model=None,
+    keypoints: bool = False,
 ) -> Evaluation:
     """Evaluate a tracker output (its directory); writes only the overlay videos (when `video`).
 
@@ -143,6 +147,8 @@ def evaluate_output(
         measure: re-measure PDE against the take (False: use motion.npz's figures, no images).
         video: write OUT/overlay_<camera>.mp4 (model outline and skeleton over the input).
         model: the motion's `BodyModel` if already loaded.
+        keypoints: also compare the tracked joints with body keypoints detected in every camera and
+            triangulated (`skintrack.evaluate.keypoints`; needs the `person` extra and the take).
     """
     if stride < 1:
         raise InputError(f"stride must be >= 1, got {stride}")
@@ -195,10 +201,18 @@ def evaluate_output(
             pred_theta=motion.theta[:n], pred_dof_names=motion.dof_names,
             gt_theta=None if truth.theta is None else truth.theta[:n], gt_dof_names=truth.dof_names,
         )
+    check = None
+    if keypoints:
+        if opened is None:
+            raise InputError("the keypoint cross-check needs the take (give --take)")
+        from skintrack.evaluate.keypoints import keypoint_crosscheck
+
+        config = run_silhouette_config(out_dir)
+        check = keypoint_crosscheck(motion, opened, stride, None if config is None else config.person)
     tracked = run_tracked_cameras(out_dir)
     held_out = tuple(c for c in cams if tracked and c not in tracked) if source == "take" else ()
     return Evaluation(motion, tuple(cams), table, ious, source, _summaries(table, tuple(cams), ious, held_out),
-                      joints, gt_path, tuple(images), tuple(videos), held_out)
+                      joints, gt_path, tuple(images), tuple(videos), held_out, check)
 
 
 def _num(v: float, digits: int = 2):
@@ -224,6 +238,14 @@ def metrics_dict(ev: Evaluation) -> dict:
             "per_frame_percent": [[_num(v, 3) for v in row] for row in ev.pde],
         },
     }
+    if ev.keypoints is not None:
+        k = ev.keypoints
+        d["keypoints"] = {
+            "frames": k.frames,
+            "mean_mm": _num(1000 * k.mean_m),
+            "per_joint_mm": {n: _num(1000 * v) for n, v in zip(k.names, k.per_joint_m)},
+            "bones": dict(zip(k.names, k.bones)),
+        }
     if ev.joints is not None:
         j = ev.joints
         d["joints"] = {
@@ -243,6 +265,10 @@ def metrics_dict(ev: Evaluation) -> dict:
     return d
 
 
+def _mm(metres: float) -> str:
+    return "-" if not np.isfinite(metres) else f"{1000 * metres:.0f} mm"
+
+
 def table_text(ev: Evaluation) -> str:
     """The console table: PDE per camera and overall (frames, mean %, st. dev. %), then joint errors."""
     lines = [f"PDE ({_SOURCE[ev.pde_source]}), "
@@ -253,6 +279,12 @@ def table_text(ev: Evaluation) -> str:
                      f"{'' if not np.isfinite(s.mean_iou) else f'{s.mean_iou:.3f}':>8}")
     if ev.held_out:
         lines.append(f"held out: {', '.join(ev.held_out)}, which the tracking did not use ('all' leaves them out)")
+    if ev.keypoints is not None:
+        k = ev.keypoints
+        lines.append("")
+        lines.append(f"Keypoint cross-check over {k.frames} frames: tracked joints {1000 * k.mean_m:.0f} mm from the "
+                     "joints triangulated from 2D body keypoints")
+        lines.append("  " + ", ".join(f"{n} {_mm(v)}" for n, v in zip(k.names, k.per_joint_m)))
     if ev.joints is not None:
         j = ev.joints
         lines.append("")
