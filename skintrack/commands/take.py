@@ -26,9 +26,49 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                        help="accept cameras with different frame counts, using the common length")
     check.set_defaults(func=_check)
 
+    sync = sub.add_parser(
+        "sync", help="find each camera's frame offset from the images (unsynchronised cameras)",
+        description="Estimate each camera's integer frame offset (take.json's frame_offset) from body keypoints "
+                    "detected in every camera and the calibration: the offset at which a camera's keypoints "
+                    "agree best with those triangulated from the others. Needs pip install 'skintrack[person]'. "
+                    "Offsets are relative to the camera that started last (all >= 0).")
+    sync.add_argument("take", metavar="TAKE", help="take folder (take.json, EasyMocap layout or Pose2Sim project)")
+    sync.add_argument("--max-offset", type=int, default=8, metavar="N",
+                      help="largest offset change tried either way, in frames (default %(default)s)")
+    sync.add_argument("--window", type=int, default=None, metavar="FRAMES",
+                      help="frames looked at from the start (default: the whole take, at most 240)")
+    sync.add_argument("--write", action="store_true",
+                      help="write the offsets into the take's take.json (created for an EasyMocap or Pose2Sim folder)")
+    sync.add_argument("--json", action="store_true",
+                      help='print {"<camera>": offset, ...} and nothing else on standard output')
+    sync.set_defaults(func=_sync)
+
 
 def _info(args: argparse.Namespace) -> int:
     print(describe_take(open_take(args.take, truncate=args.truncate)))
+    return 0
+
+
+def _sync(args: argparse.Namespace) -> int:
+    import json
+
+    from skintrack.take.sync import synchronise, write_offsets
+
+    take = open_take(args.take, truncate=True)
+    results = synchronise(take, max_offset=args.max_offset, window=args.window)
+    offsets = {r.camera: r.offset for r in results}
+    if args.json:
+        print(json.dumps(offsets))
+    else:
+        print(f"{'camera':<12}{'offset':>7}{'change':>8}{'fractional':>12}{'runner-up':>11}{'ratio':>8}"
+              f"{'contrast':>10}  confident")
+        for r in results:
+            print(f"{r.camera:<12}{r.offset:>7d}{r.shift:>+8d}{r.fractional:>12.2f}{r.runner_up:>+11d}{r.ratio:>8.2f}"
+                  f"{r.contrast:>10.2f}  {'yes' if r.confident else 'no'}")
+    if args.write:
+        path = write_offsets(take, offsets)
+        if not args.json:
+            print(f"wrote {path}")
     return 0
 
 
