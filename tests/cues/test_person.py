@@ -73,24 +73,33 @@ def _first_frames():
 @pytest.mark.skipif(not blazepose.available(), reason="ai-edge-litert (the 'person' extra) is not installed")
 def test_keypoints_and_masks_match_mediapipe_on_the_real_take():
     """The shared real take's frame 0 in all 4 cameras: the keypoints within a few pixels of
-    mediapipe's own (0.7-1.7 px mean when this was written), the masks nearly the same."""
+    mediapipe's own, the masks nearly the same.
+
+    Mean keypoint distance per camera when this was written: 0.7, 1.7, 1.2, 1.7 px (OpenCV 5.1, PyAV 18,
+    ai-edge-litert 2.4) and 0.5, 4.3, 0.7, 1.0 px (OpenCV 4.8, PyAV 12, ai-edge-litert 2.0: cam02 is
+    VP9, which that FFmpeg decodes a little differently, and the model moves about 1.6 px for a 1 px
+    change of its crop). Feeding RGB for BGR gives 8.6-12.4 px, the image moved by 4 px 3.6-7.9 px:
+    hence each camera below 6 px and their mean below 3 px."""
     import cv2
 
     images = _first_frames()
     reference = np.load(REFERENCE)
     models = blazepose.load()
+    means = []
     for c, image in enumerate(images):
         view = PersonSegmenter(models=models)(image)
         assert view.found and view.score > 0.9
         want = reference["keypoints"][c]
         seen = want[:, 2] > 0.5
         distance = np.linalg.norm(view.keypoints_px - want[:, :2], axis=1)
-        assert np.mean(distance[seen]) < 3.0, (c, np.round(distance, 1))
+        means.append(float(np.mean(distance[seen])))
+        assert means[-1] < 6.0, (c, np.round(distance, 1))
         small = cv2.resize((view.mask > 0).astype(np.uint8), reference[f"mask_cam0{c + 1}"].shape[::-1],
                            interpolation=cv2.INTER_AREA).astype(bool)
         ref = reference[f"mask_cam0{c + 1}"]
         iou = np.count_nonzero(small & ref) / np.count_nonzero(small | ref)
         assert iou > 0.95, (c, iou)
+    assert np.mean(means) < 3.0, means
 
 
 @pytest.mark.skipif(not blazepose.available(), reason="ai-edge-litert (the 'person' extra) is not installed")
