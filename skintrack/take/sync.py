@@ -296,3 +296,55 @@ def write_offsets(take, offsets: dict[str, int]):
     path = root / MANIFEST
     write_json_atomic(path, data)
     return path
+
+
+class SyncWatch:
+    """Watches the first frames a run tracks for cameras out of sync, and warns once; it never changes
+    the offsets. Fed the frames' person keypoints (`CameraCues.person`), which the tracker's person
+    silhouettes compute anyway, so it costs one `estimate_offsets` (a fraction of a second).
+
+    Args:
+        take_path: named in the warning's command; names: the tracked cameras; cameras: those cameras.
+        window: frames collected before the check; max_offset: largest offset looked for.
+    """
+
+    def __init__(self, take_path, names: Sequence[str], cameras: Sequence, window: int = 40, max_offset: int = 4):
+        from skintrack.cues.person import KEYPOINT_NAMES
+        from skintrack.track.keypoint_start import KEYPOINT_BONES
+
+        if window < MIN_OVERLAP + 4 * max_offset:
+            raise InputError(f"a sync window of {window} frames is too short for offsets up to {max_offset}")
+        self.take_path, self.names, self.cameras = take_path, tuple(names), tuple(cameras)
+        self.window, self.max_offset = window, max_offset
+        self._limbs = [KEYPOINT_NAMES.index(n) for n in KEYPOINT_BONES]
+        self._keypoints: list[np.ndarray] = []
+        self._visibility: list[np.ndarray] = []
+        self.result: tuple[CameraSync, ...] | None = None
+
+    def add(self, frame_cues) -> None:
+        """One frame's `FrameCues` (consecutive frames); checks once the window is full."""
+        if self.result is not None or any(c.person is None for c in frame_cues.cameras):
+            return
+        self._keypoints.append(np.stack([c.person.keypoints_px[self._limbs] for c in frame_cues.cameras]))
+        self._visibility.append(np.stack([c.person.visibility[self._limbs] for c in frame_cues.cameras]))
+        if len(self._keypoints) == self.window:
+            self.check()
+
+    def check(self) -> None:
+        kp = np.stack(self._keypoints, axis=1)
+        vis = np.stack(self._visibility, axis=1)
+        try:
+            self.result = estimate_offsets(self.cameras, self.names, [0] * len(self.names), kp, vis,
+                                           self.max_offset)
+        except InputError as e:
+            log.info("synchronisation not checked: %s", e.problem)
+            self.result = ()
+            return
+        off = [(r.camera, r.offset, r.fractional - min(x.fractional for x in self.result)) for r in self.result]
+        if any(o for _, o, _ in off):
+            listing = ", ".join(f"{name} {o:+d} ({f:+.1f})" for name, o, f in off if o)
+            log.warning("cameras look out of sync over the first %d frames: %s frames against the others; "
+                        "find the offsets with `skintrack take sync %s --write` (tracking goes on with the "
+                        "take's own offsets)", self.window, listing, self.take_path)
+        else:
+            log.info("cameras look in sync over the first %d frames", self.window)

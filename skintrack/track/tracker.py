@@ -143,6 +143,20 @@ def solver_for_take(take, config: TrackConfig) -> SolverConfig:
     return dataclasses.replace(config.solver, silhouette=sil)
 
 
+#: Frames of a run's start the synchronisation watch looks at (person silhouettes, 2 cameras or more).
+SYNC_WATCH_FRAMES = 40
+
+
+def _sync_watch(take, cameras, config: TrackConfig, start: int, first_todo: int, stop: int):
+    """A `SyncWatch` over the run's first frames where the person silhouettes give keypoints, else None."""
+    if (config.cues.silhouette.method != "person" or len(cameras) < 2 or first_todo != start
+            or stop - start < SYNC_WATCH_FRAMES):
+        return None
+    from skintrack.take.sync import SyncWatch
+
+    return SyncWatch(take.path, [c.name for c in cameras], cameras, window=SYNC_WATCH_FRAMES)
+
+
 def camera_indices(take, names: Sequence[str]) -> list[int]:
     """Indices into take.cameras of the cameras named (all of them when `names` is empty)."""
     have = take.camera_names
@@ -271,10 +285,14 @@ def track(
             # prefetch thread, which runs up to two frames ahead of it).
             last_box = [None if not len(ck) else _box(model, ck.theta[-1], world_from_model)]
 
+            watch = _sync_watch(take, cameras, config, start, first_todo, stop)
+
             def cue_stream():
                 for tf in take.frames(decode_from, stop, masks=use_masks):
                     masks = None if tf.masks is None else [tf.masks[i] for i in cam_idx]
                     cues = extractor.process(tf.index, [tf.images[i] for i in cam_idx], masks)
+                    if watch is not None:
+                        watch.add(cues)
                     if config.consistent_silhouettes:
                         box = last_box[0] if last_box[0] is not None else _box(model, theta0, world_from_model)
                         cues = _consistent(cues, cameras, box, config)

@@ -111,3 +111,27 @@ def test_write_offsets_creates_a_take_json_for_a_pose2sim_folder(tmp_path):
     assert reopened.camera_names == take.camera_names
     with pytest.raises(InputError, match="every camera"):
         write_offsets(take, {"cam01": 0})
+
+
+def test_the_tracking_runs_watch_warns_once_about_a_late_camera(rng, caplog):
+    import logging
+    from types import SimpleNamespace
+
+    from skintrack.cues.person import KEYPOINT_NAMES
+    from skintrack.take.sync import SyncWatch
+    from skintrack.track.keypoint_start import KEYPOINT_BONES
+
+    cams = _ring_cameras()
+    kp, vis = _observed(cams, _moving_joints(rng, frames=60), (0, 0, 3, 0), rng)
+    limbs = [KEYPOINT_NAMES.index(n) for n in KEYPOINT_BONES]
+    watch = SyncWatch("TAKE", [c.name for c in cams], cams, window=40)
+    with caplog.at_level(logging.WARNING):
+        for f in range(kp.shape[1]):
+            people = []
+            for c in range(4):
+                full_kp, full_vis = np.full((33, 2), np.nan), np.zeros(33)
+                full_kp[limbs], full_vis[limbs] = kp[c, f], vis[c, f]
+                people.append(SimpleNamespace(person=SimpleNamespace(keypoints_px=full_kp, visibility=full_vis)))
+            watch.add(SimpleNamespace(cameras=people))
+    assert [r.offset for r in watch.result] == [0, 0, 3, 0]
+    assert caplog.text.count("look out of sync") == 1 and "skintrack take sync TAKE --write" in caplog.text
