@@ -83,14 +83,14 @@ class _Source:
         off = self.files.frame_offset
         if self.video is not None:
             keep = None if only is None else frozenset(i + off for i in only)
-            images = decode_video(self.video, start + off, stop + off, on_problem, threads, keep)
+            images = decode_video(self.video, start + off, stop + off, on_problem, threads, keep, self.out_size)
         else:
             images = read_images(self.images, start + off, stop + off, on_problem)
         masks = (read_masks(self.masks, start + off, stop + off, on_problem)
                  if self.masks is not None and with_masks else None)
         for _, image in images:
             if image is not None:
-                image = self.resized(self.checked(image))
+                image = self.resized(self.checked(image))  # videos come at the working size already
             mask = None
             if masks is not None:
                 _, mask = next(masks)
@@ -102,15 +102,17 @@ class _Source:
             yield image, mask
 
     def checked(self, image: np.ndarray) -> np.ndarray:
-        """`image` ((H, W, 3) uint8) if it has this camera's size, else InputError naming the file."""
-        if image.shape[:2] != (self.height, self.width):
+        """`image` ((H, W, 3) uint8) if it has this camera's size (or its working size, which videos are
+        decoded at), else InputError naming the file."""
+        if image.shape[:2] != (self.height, self.width) and (
+                self.out_size is None or image.shape[1::-1] != self.out_size or self.video is None):
             raise InputError(f"frame is {image.shape[1]}x{image.shape[0]}, expected {self.width}x{self.height}",
                              self.where)
         return image
 
     def resized(self, image: np.ndarray) -> np.ndarray:
         """`image` at the take's working size (area interpolation), or as it is without one."""
-        if self.out_size is None:
+        if self.out_size is None or image.shape[1::-1] == self.out_size:
             return image
         return cv2.resize(image, self.out_size, interpolation=cv2.INTER_AREA)
 
@@ -177,7 +179,7 @@ class Take:
             src = self._sources[c]
             off = src.files.frame_offset
             if src.video is not None:
-                images = decode_nearest(src.video, [f + off for f in wanted], report)
+                images = decode_nearest(src.video, [f + off for f in wanted], report, size=src.out_size)
             else:
                 images = [next(read_images(src.images, f + off, f + off + 1, report))[1] for f in wanted]
             return [src.resized(src.checked(image)) for image in images]

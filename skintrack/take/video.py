@@ -130,6 +130,16 @@ def _decoded(container, stream, path: Path, fps: float, on_problem: Problem) -> 
         on_problem(f"{path}: reading stopped early: {_av_message(e)}")
 
 
+def to_bgr(frame, info: VideoInfo, size: tuple[int, int] | None = None) -> np.ndarray:
+    """A decoded frame as (H, W, 3) uint8 BGR: at `size` (width, height) where given, scaled while it
+    is converted from YUV (swscale's area filter: 7 ms for 1088 x 1920 -> 725 x 1280, against 23 ms for
+    OpenCV's INTER_AREA after a full-size conversion). A frame whose size is not the video's is left at
+    its own, for the caller's size check to report."""
+    if size is None or (frame.width, frame.height) != (info.width, info.height):
+        return frame.to_ndarray(format="bgr24")
+    return frame.to_ndarray(width=size[0], height=size[1], format="bgr24", interpolation="AREA")
+
+
 def decode_video(
     info: VideoInfo,
     start: int = 0,
@@ -137,6 +147,7 @@ def decode_video(
     on_problem: Problem = log.warning,
     threads: bool = True,
     keep: frozenset[int] | None = None,
+    size: tuple[int, int] | None = None,
 ) -> Iterator[tuple[int, np.ndarray | None]]:
     """Frames [start, stop) of a video, each as (index, (H, W, 3) uint8 BGR), one at a time.
 
@@ -152,6 +163,7 @@ def decode_video(
         threads: let FFmpeg decode with its own threads (``thread_type = "AUTO"``).
         keep: video frame indices to convert to images; the others are decoded (a video decodes in
             order) but produced as (index, None). None: every frame.
+        size: (width, height) to produce the images at (`to_bgr`), or None for the video's own.
 
     Raises:
         InputError: the file cannot be opened, or no frame of the range can be decoded.
@@ -159,9 +171,9 @@ def decode_video(
     stop = info.n_frames if stop is None else min(stop, info.n_frames)
     if start >= stop:
         return
-    overshot = yield from _decode_range(info, start, stop, on_problem, threads, keep, seek=start > 0)
+    overshot = yield from _decode_range(info, start, stop, on_problem, threads, keep, seek=start > 0, size=size)
     if overshot:
-        yield from _decode_range(info, start, stop, on_problem, threads, keep, seek=False)
+        yield from _decode_range(info, start, stop, on_problem, threads, keep, seek=False, size=size)
 
 
 def _key_frames(info: VideoInfo) -> list[int]:
@@ -179,7 +191,7 @@ def _key_frames(info: VideoInfo) -> list[int]:
 
 
 def decode_nearest(info: VideoInfo, targets, on_problem: Problem = log.warning,
-                   seek: bool = True) -> list[np.ndarray]:
+                   seek: bool = True, size: tuple[int, int] | None = None) -> list[np.ndarray]:
     """One (H, W, 3) uint8 BGR image per frame index of `targets`: a decoded frame near it, as cheap
     to decode as can be. Meant for samples spread over a video (backgrounds), where a frame or two
     either way makes no difference.
@@ -197,6 +209,7 @@ def decode_nearest(info: VideoInfo, targets, on_problem: Problem = log.warning,
         on_problem: called with a one-line message per corrupt packet (the frame is not decoded) and
             for a seek that fails (the video is then decoded forward from its start).
         seek: use the key frames (False: decode forward from the start).
+        size: (width, height) to produce the images at (`to_bgr`), or None for the video's own.
 
     Raises:
         InputError: the file cannot be opened, or no frame near a target can be decoded.
@@ -260,7 +273,7 @@ def decode_nearest(info: VideoInfo, targets, on_problem: Problem = log.warning,
             if prev is not None and current[0] > t and t - prev[0] <= current[0] - t:
                 pick = prev
             chosen[t] = pick
-        images = {index: frame.to_ndarray(format="bgr24") for index, frame in dict(chosen.values()).items()}
+        images = {index: to_bgr(frame, info, size) for index, frame in dict(chosen.values()).items()}
         return [images[chosen[int(t)][0]] for t in targets]
     except _NoTimestamps:
         pass
@@ -270,9 +283,10 @@ def decode_nearest(info: VideoInfo, targets, on_problem: Problem = log.warning,
     finally:
         container.close()
     if seek_failed:
-        return decode_nearest(info, targets, on_problem, seek=False)
+        return decode_nearest(info, targets, on_problem, seek=False, size=size)
     # Without timestamps the frames are counted, which needs every one decoded.
-    every = dict(decode_video(info, 0, wanted[-1] + 1, on_problem, threads=False, keep=frozenset(wanted)))
+    every = dict(decode_video(info, 0, wanted[-1] + 1, on_problem, threads=False, keep=frozenset(wanted),
+                              size=size))
     return [every[int(t)] for t in targets]
 
 
@@ -285,7 +299,7 @@ class _SeekFailed(Exception):
 
 
 def _decode_range(info: VideoInfo, start: int, stop: int, on_problem: Problem, threads: bool,
-                  keep: frozenset[int] | None, seek: bool):
+                  keep: frozenset[int] | None, seek: bool, size: tuple[int, int] | None = None):
     """Generator behind `decode_video`; returns True, having produced nothing, if a seek overshot."""
     container = _open(info.path)
     try:
@@ -302,7 +316,7 @@ def _decode_range(info: VideoInfo, start: int, stop: int, on_problem: Problem, t
         last = None  # the last good decoded frame
 
         def image(frame, index: int) -> np.ndarray | None:
-            return frame.to_ndarray(format="bgr24") if keep is None or index in keep else None
+            return to_bgr(frame, info, size) if keep is None or index in keep else None
 
         for frame in _decoded(container, stream, info.path, info.fps, on_problem):
             if frame.pts is None:

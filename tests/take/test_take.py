@@ -221,9 +221,9 @@ def test_decoding_runs_at_most_a_few_frames_ahead(tmp_path, monkeypatch):
     produced = [0, 0]
     original = take_module.decode_video
 
-    def counting(info, start, stop, on_problem, threads, keep=None):
+    def counting(info, start, stop, on_problem, threads, keep=None, size=None):
         cam = int(info.path.stem) - 1
-        for item in original(info, start, stop, on_problem, threads, keep):
+        for item in original(info, start, stop, on_problem, threads, keep, size):
             produced[cam] += 1
             yield item
 
