@@ -134,7 +134,8 @@ class CueExtractor:
         self.close()
 
     def process(
-        self, index: int, images_bgr: Sequence[np.ndarray], masks: Sequence[np.ndarray | None] | None = None
+        self, index: int, images_bgr: Sequence[np.ndarray], masks: Sequence[np.ndarray | None] | None = None,
+        guides: Sequence | None = None,
     ) -> FrameCues:
         """Cues of one frame.
 
@@ -142,6 +143,8 @@ class CueExtractor:
             index: take frame index; flow is computed when it follows the previous call's index.
             images_bgr: C images (H, W, 3) uint8 BGR, in camera order.
             masks: C take masks ((H, W) bool/uint8, or None per camera), or None.
+            guides: with person silhouettes, C squares where each camera should find the subject
+                (`person.roi_from_joints`, or None per camera), or None.
         """
         if len(images_bgr) != self.n_cameras:
             raise InputError(f"frame {index} has {len(images_bgr)} images, expected {self.n_cameras}")
@@ -162,18 +165,20 @@ class CueExtractor:
                 p.reset()
         self._last_index = index
         backgrounds = self.backgrounds or tuple(CameraBackground(None, None, None) for _ in range(self.n_cameras))
+        guides = [None] * self.n_cameras if guides is None else list(guides)
         jobs = [
-            self._pool.submit(self._camera, c, images_bgr[c], backgrounds[c], masks[c]) for c in range(self.n_cameras)
+            self._pool.submit(self._camera, c, images_bgr[c], backgrounds[c], masks[c], guides[c])
+            for c in range(self.n_cameras)
         ]
         return FrameCues(index=index, cameras=tuple(j.result() for j in jobs))
 
     def _camera(
-        self, c: int, image_bgr: np.ndarray, background: CameraBackground, given: np.ndarray | None
+        self, c: int, image_bgr: np.ndarray, background: CameraBackground, given: np.ndarray | None, guide=None
     ) -> CameraCues:
         cfg = self.config
         person = None
         if self._people is not None and given is None:
-            person = self._people[c](image_bgr)
+            person = self._people[c](image_bgr, guide)
             mask = person.mask
         else:
             mask = silhouette(image_bgr, background, cfg.silhouette, given)

@@ -68,6 +68,72 @@ class PersonView:
         return self.score > 0.0
 
 
+#: A ROI has wandered from its guide when their centres are farther apart than this share of the
+#: guide's side, or their sides differ by more than this factor.
+WANDER_SHIFT = 0.25
+WANDER_SCALE = 1.6
+
+
+def wandered(roi: blazepose.Roi, guide: blazepose.Roi) -> bool:
+    """Whether `roi` no longer frames what `guide` does (`WANDER_SHIFT`, `WANDER_SCALE`)."""
+    shift = float(np.hypot(roi.cu - guide.cu, roi.cv - guide.cv))
+    ratio = max(roi.size, 1e-9) / max(guide.size, 1e-9)
+    return shift > WANDER_SHIFT * guide.size or not 1.0 / WANDER_SCALE <= ratio <= WANDER_SCALE
+
+
+#: The person found is the subject where its limb keypoints (seen ones) lie within this share of the
+#: guide's square, on median, of the tracked model's projected joints. `benchmarks/bench_distractor.py`
+#: (the shared walk, a real man composited walking across cameras 01 and 02, in front of the subject
+#: where they cross), MPJPE clean / with the distractor: no check 10.6 / 109.7 mm (59 lost frames);
+#: 0.2: 10.6 / 67.3 (32 lost); 0.15: 13.4 / 26.5; 0.12: 13.8 / 12.1, none lost, with 7 of the clean
+#: take's 520 views given up (the model's joints are not the detector's in some poses).
+AGREE_SHARE = 0.12
+
+
+@dataclass(frozen=True, eq=False)
+class PersonGuide:
+    """Where a camera should find the subject: the tracked model's projection at the last pose.
+
+    Attributes:
+        roi: the landmark model's square around it (`roi_from_joints`).
+        keypoints_px: (33, 2) float64 the model's projected joints at the keypoints they stand for
+            (`keypoint_start.KEYPOINT_BONES`), NaN elsewhere.
+    """
+
+    roi: blazepose.Roi
+    keypoints_px: np.ndarray
+
+    def agrees(self, landmarks: np.ndarray) -> bool:
+        """Whether landmarks ((33, >=4): u, v, z, visibility) found in the image are the guide's person."""
+        known = np.all(np.isfinite(self.keypoints_px), axis=1) & (landmarks[:, 3] >= 0.5)
+        if np.count_nonzero(known) < 4:
+            return True  # too little to tell
+        distance = np.linalg.norm(landmarks[known, :2] - self.keypoints_px[known], axis=1)
+        return bool(np.median(distance) <= AGREE_SHARE * self.roi.size)
+
+
+def roi_from_joints(joints_px: np.ndarray, hips: tuple[int, int], head: int) -> blazepose.Roi | None:
+    """The landmark model's square for a body whose joints project to `joints_px`, placed as MediaPipe
+    places it from its alignment points: centred on the hips' midpoint, turned so that the head is up,
+    its side 2.5 times the farthest joint's distance from the hips (plus a tenth for the head's top and
+    the hands beyond their joints).
+
+    Args:
+        joints_px: (B, 2) float64 projected joints (bone heads), pixels; NaN where not in front.
+        hips: indices of the two hip joints; head: index of the head joint.
+    """
+    if not np.all(np.isfinite(joints_px[list(hips) + [head]])):
+        return None
+    centre = joints_px[list(hips)].mean(axis=0)
+    seen = joints_px[np.all(np.isfinite(joints_px), axis=1)]
+    radius = 1.1 * float(np.max(np.linalg.norm(seen - centre, axis=1)))
+    up = joints_px[head] - centre
+    if radius < 2.0 or not np.linalg.norm(up) > 1e-6:
+        return None
+    top = centre + radius * up / np.linalg.norm(up)
+    return blazepose.roi_from_keypoints(np.vstack([np.zeros((33, 2)), centre, top, np.zeros((4, 2))]))
+
+
 class PersonSegmenter:
     """One camera's person tracker. Not thread-safe: one per camera, called with its frames in order.
 
@@ -86,16 +152,30 @@ class PersonSegmenter:
         if self._tracker is not None:
             self._tracker.reset()
 
-    def __call__(self, image_bgr: np.ndarray) -> PersonView:
-        """The person in `image_bgr` ((H, W, 3) uint8 BGR), the frame after the previous call's."""
+    def __call__(self, image_bgr: np.ndarray, guide: PersonGuide | None = None) -> PersonView:
+        """The person in `image_bgr` ((H, W, 3) uint8 BGR), the frame after the previous call's.
+
+        Args:
+            guide: where the subject is expected (the tracked model's projection), or None. Where the
+                square the landmarks placed has wandered from the guide's (another person), or there is
+                none yet, the guide's is used instead; and where the person found does not stand where
+                the guide's joints are (another person in front of the subject), the view is given up
+                for this frame: an empty mask, which leaves this camera out of the frame's silhouettes.
+        """
         cfg = self.config
         if self._tracker is None:
             if self._models is None:
                 self._models = blazepose.load()
             self._tracker = blazepose.Tracker(self._models, min_detection_score=cfg.min_detection_score,
                                               min_pose_score=cfg.min_pose_score)
+        if guide is not None and (self._tracker.roi is None or wandered(self._tracker.roi, guide.roi)):
+            self._tracker.reset()
+            self._tracker.roi = guide.roi
         result = self._tracker(image_bgr)
         h, w = image_bgr.shape[:2]
+        if result is not None and guide is not None and not guide.agrees(result.landmarks[:33]):
+            self._tracker.reset()  # the next frame starts again from the guide
+            result = None
         if result is None:
             return PersonView(np.zeros((h, w), np.uint8), np.full((33, 2), np.nan), np.zeros(33), 0.0)
         mask = clean_mask(np.where(result.mask >= cfg.threshold, 255, 0).astype(np.uint8), cfg.cleanup)

@@ -298,6 +298,12 @@ def write_offsets(take, offsets: dict[str, int]):
     return path
 
 
+#: The tracking run's watch warns about a camera whose fractional offset from the earliest is at least
+#: this: the shared real take's cam03 gives 3.0 over its first 40 frames, its cam02 1.2 (its README:
+#: within about a frame), the shared walk's cameras (rendered in sync) up to 1.1.
+SYNC_WARN_FRAMES = 1.5
+
+
 class SyncWatch:
     """Watches the first frames a run tracks for cameras out of sync, and warns once; it never changes
     the offsets. Fed the frames' person keypoints (`CameraCues.person`), which the tracker's person
@@ -340,9 +346,10 @@ class SyncWatch:
             log.info("synchronisation not checked: %s", e.problem)
             self.result = ()
             return
-        off = [(r.camera, r.offset, r.fractional - min(x.fractional for x in self.result)) for r in self.result]
-        if any(o for _, o, _ in off):
-            listing = ", ".join(f"{name} {o:+d} ({f:+.1f})" for name, o, f in off if o)
+        earliest = min(x.fractional for x in self.result)
+        off = [(r.camera, r.offset, r.fractional - earliest) for r in self.result]
+        if any(abs(f) >= SYNC_WARN_FRAMES for _, _, f in off):
+            listing = ", ".join(f"{name} {o:+d} ({f:+.1f})" for name, o, f in off if abs(f) >= SYNC_WARN_FRAMES)
             log.warning("cameras look out of sync over the first %d frames: %s frames against the others; "
                         "find the offsets with `skintrack take sync %s --write` (tracking goes on with the "
                         "take's own offsets)", self.window, listing, self.take_path)

@@ -147,6 +147,30 @@ def solver_for_take(take, config: TrackConfig) -> SolverConfig:
 SYNC_WATCH_FRAMES = 40
 
 
+def _person_guides(model, theta: np.ndarray, world_from_model: np.ndarray, cameras) -> list:
+    """Per camera, where the person model should find the subject posed at `theta` (`PersonGuide`)."""
+    from skintrack.cues.person import KEYPOINT_NAMES, PersonGuide, roi_from_joints
+    from skintrack.track.keypoint_start import KEYPOINT_BONES
+
+    names = model.bone_names
+    if not all(n in names for n in ("upperleg01.L", "upperleg01.R", "head")):
+        return [None] * len(cameras)
+    hips, head = (names.index("upperleg01.L"), names.index("upperleg01.R")), names.index("head")
+    pairs = [(KEYPOINT_NAMES.index(k), names.index(b)) for k, b in KEYPOINT_BONES.items() if b in names]
+    joints, _ = model.joints_and_jacobian(theta)
+    joints_world = joints @ world_from_model[:3, :3].T + world_from_model[:3, 3]
+    guides = []
+    for cam in cameras:
+        z = cam.to_cam(joints_world)[:, 2]
+        uv = np.where((z > 1e-3)[:, None], cam.project(joints_world), np.nan)
+        roi = roi_from_joints(uv, hips, head)
+        keypoints = np.full((33, 2), np.nan)
+        for k, b in pairs:
+            keypoints[k] = uv[b]
+        guides.append(None if roi is None else PersonGuide(roi, keypoints))
+    return guides
+
+
 def _sync_watch(take, cameras, config: TrackConfig, start: int, first_todo: int, stop: int):
     """A `SyncWatch` over the run's first frames where the person silhouettes give keypoints, else None."""
     if (config.cues.silhouette.method != "person" or len(cameras) < 2 or first_todo != start
@@ -286,11 +310,17 @@ def track(
             last_box = [None if not len(ck) else _box(model, ck.theta[-1], world_from_model)]
 
             watch = _sync_watch(take, cameras, config, start, first_todo, stop)
+            # With person silhouettes, where each camera should find the subject: the last finished pose
+            # (the prefetch runs a frame or two ahead of the solve; extrapolating to the frame at constant
+            # velocity gave the same on bench_distractor.py: 13.5 / 16.0 mm against 13.8 / 12.1).
+            last_theta = [ck.theta[-1] if len(ck) else theta0]
+            guided = config.cues.silhouette.method == "person"
 
             def cue_stream():
                 for tf in take.frames(decode_from, stop, masks=use_masks):
                     masks = None if tf.masks is None else [tf.masks[i] for i in cam_idx]
-                    cues = extractor.process(tf.index, [tf.images[i] for i in cam_idx], masks)
+                    guides = _person_guides(model, last_theta[0], world_from_model, cameras) if guided else None
+                    cues = extractor.process(tf.index, [tf.images[i] for i in cam_idx], masks, guides)
                     if watch is not None:
                         watch.add(cues)
                     if config.consistent_silhouettes:
@@ -349,6 +379,7 @@ def track(
                                  sol.n_silhouette, seconds, recovered)
                 if config.consistent_silhouettes:
                     last_box[0] = _box(model, sol.theta, world_from_model)
+                last_theta[0] = sol.theta
                 ck.save(out_dir)
                 mean_pde = float(np.nanmean(frame_pde)) if np.any(np.isfinite(frame_pde)) else float("nan")
                 if bar is not None:

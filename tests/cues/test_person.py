@@ -167,3 +167,25 @@ def test_keypoint_start_pose_on_the_real_take():
     assert 0.0 < ankles[:, 2].min() < 0.15 and ankles[:, 2].max() < 0.4  # mid-stride on the treadmill (z = 0)
     shoulders = start.joints_world[start.names.index("left_shoulder"), 2]
     assert 1.2 < shoulders < 1.7
+
+
+def test_the_guide_places_an_upright_square_and_tells_the_subject_from_another_person():
+    from skintrack.cues.person import PersonGuide, roi_from_joints, wandered
+
+    joints = np.array([[100.0, 300.0], [140.0, 300.0], [120.0, 100.0], [60.0, 200.0], [180.0, 200.0]])
+    roi = roi_from_joints(joints, hips=(0, 1), head=2)
+    assert roi.rotation == pytest.approx(0.0, abs=1e-9) and (roi.cu, roi.cv) == (120.0, 300.0)
+    assert roi.size == pytest.approx(2 * 1.1 * 200.0 * blazepose.ROI_SCALE)
+    assert roi_from_joints(np.full((5, 2), np.nan), (0, 1), 2) is None
+    assert not wandered(roi, roi) and wandered(roi._replace(cu=roi.cu + 0.3 * roi.size), roi)
+    assert wandered(roi._replace(size=2 * roi.size), roi)
+    keypoints = np.full((33, 2), np.nan)
+    keypoints[11:17] = np.array([[100, 150], [140, 150], [90, 200], [150, 200], [85, 240], [155, 240]])
+    guide = PersonGuide(roi, keypoints)
+    landmarks = np.zeros((33, 5))
+    landmarks[:, :2], landmarks[:, 3] = np.nan_to_num(keypoints) + 3.0, 0.9
+    assert guide.agrees(landmarks)
+    landmarks[:, 0] += 0.2 * roi.size  # someone standing beside the subject
+    assert not guide.agrees(landmarks)
+    landmarks[:, 3] = 0.1  # nothing seen well enough to tell
+    assert guide.agrees(landmarks)
