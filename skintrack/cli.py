@@ -22,7 +22,6 @@ import sys  # noqa: E402
 
 from skintrack import __version__  # noqa: E402
 from skintrack.errors import InputError  # noqa: E402
-from skintrack.versions import versions_line  # noqa: E402
 
 #: Command modules under skintrack.commands, in the order `--help` lists them.
 COMMAND_MODULES: tuple[str, ...] = (
@@ -37,13 +36,27 @@ COMMAND_MODULES: tuple[str, ...] = (
 )
 
 
+class _VersionAction(argparse.Action):
+    """`--version`: skintrack's version and the installed dependencies', looked up only when asked for
+    (reading the packages' metadata takes about 90 ms, which every other command would pay)."""
+
+    def __init__(self, option_strings, dest=argparse.SUPPRESS, default=argparse.SUPPRESS, help=None):
+        super().__init__(option_strings, dest=dest, default=default, nargs=0, help=help)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        from skintrack.versions import versions_line
+
+        print(f"skintrack {__version__} ({versions_line()})")
+        parser.exit()
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="skintrack",
         description="Marker-less motion capture of a skinned body model from calibrated multi-view video.",
     )
     parser.add_argument(
-        "--version", action="version", version=f"skintrack {__version__} ({versions_line()})",
+        "--version", action=_VersionAction,
         help="print skintrack's version and those of Python and the installed dependencies, then exit",
     )
     parser.add_argument("-v", "--verbose", action="store_true", help="log debug messages")
