@@ -24,4 +24,4 @@ def test_version_option_prints_the_line_and_only_then_reads_the_metadata(monkeyp
     monkeypatch.setattr(versions, "versions_line", lambda: "Python 3; numpy 9")
     with pytest.raises(SystemExit) as e:
         cli.main(["--version"])
-    assert e.value.code == 0 and capsys.readouterr().out == "skintrack 0.1.0 (Python 3; numpy 9)\n"
+    assert e.value.code == 0 and capsys.readouterr().out == f"skintrack {cli.__version__} (Python 3; numpy 9)\n"

@@ -90,7 +90,7 @@ class _Source:
                  if self.masks is not None and with_masks else None)
         for _, image in images:
             if image is not None:
-                image = self.resized(self.checked(image))  # videos come at the working size already
+                image = self.fitted(image)
             mask = None
             if masks is not None:
                 _, mask = next(masks)
@@ -101,20 +101,16 @@ class _Source:
                     mask = cv2.resize(mask.astype(np.uint8), self.out_size, interpolation=cv2.INTER_AREA) > 0
             yield image, mask
 
-    def checked(self, image: np.ndarray) -> np.ndarray:
-        """`image` ((H, W, 3) uint8) if it has this camera's size (or its working size, which videos are
-        decoded at), else InputError naming the file."""
-        if image.shape[:2] != (self.height, self.width) and (
-                self.out_size is None or image.shape[1::-1] != self.out_size or self.video is None):
-            raise InputError(f"frame is {image.shape[1]}x{image.shape[0]}, expected {self.width}x{self.height}",
-                             self.where)
-        return image
-
-    def resized(self, image: np.ndarray) -> np.ndarray:
-        """`image` at the take's working size (area interpolation), or as it is without one."""
-        if self.out_size is None or image.shape[1::-1] == self.out_size:
+    def fitted(self, image: np.ndarray) -> np.ndarray:
+        """`image` ((H, W, 3) uint8) at the size the take reads this camera at: a video's frame decoded at
+        the working size as it is, a frame of the camera's own size resized to the working size (area
+        interpolation) where there is one; any other size is an InputError naming the file."""
+        size = image.shape[1::-1]
+        if self.video is not None and self.out_size is not None and size == self.out_size:
             return image
-        return cv2.resize(image, self.out_size, interpolation=cv2.INTER_AREA)
+        if size != (self.width, self.height):
+            raise InputError(f"frame is {size[0]}x{size[1]}, expected {self.width}x{self.height}", self.where)
+        return image if self.out_size is None else cv2.resize(image, self.out_size, interpolation=cv2.INTER_AREA)
 
 
 class Take:
@@ -182,7 +178,7 @@ class Take:
                 images = decode_nearest(src.video, [f + off for f in wanted], report, size=src.out_size)
             else:
                 images = [next(read_images(src.images, f + off, f + off + 1, report))[1] for f in wanted]
-            return [src.resized(src.checked(image)) for image in images]
+            return [src.fitted(image) for image in images]
 
         if not wanted:
             return [[] for _ in cams]
@@ -318,7 +314,7 @@ def fit_image_size(camera: Camera, width: int, height: int, where: Path) -> Came
     The rule: images of the calibration's size use it as it is. Images that differ from it by at most
     `SIZE_MISMATCH_RTOL` per axis are taken as the calibrated image resized to their size
     (`Camera.resized`: the intrinsics scaled per axis, pixel centres kept at integers), with a warning.
-    Anything else is refused: calibrate at the videos' size (or give a Qualisys file's binning).
+    Anything else is refused: calibrate at the videos' size.
     """
     if (camera.width, camera.height) == (width, height):
         return camera
