@@ -28,7 +28,6 @@ from skintrack.errors import InputError
 from skintrack.geometry import so3
 from skintrack.track.autoinit import downsample_masks, pooled_pde, rotation_about, views_pde, world_up
 from skintrack.track.correspondence import Correspondences
-from skintrack.track.matching import SilhouetteMatchConfig
 from skintrack.track.solver import SolverConfig, solve_frame
 from skintrack.track.views import RenderMesh, render_views
 
@@ -391,7 +390,6 @@ def recover(
     masks: Sequence[np.ndarray],
     config: RecoveryConfig = RecoveryConfig(),
     mesh=None,
-    silhouette: SilhouetteMatchConfig | None = None,
     theta_last: np.ndarray | None = None,
     solver: SolverConfig | None = None,
     floor=None,
@@ -404,10 +402,9 @@ def recover(
         borders: C `BorderMap`s of the frame's observed silhouettes (or None for a camera).
         masks: C (H, W) bool or uint8 observed silhouettes of the frame, full resolution.
         mesh: the `RenderMesh` to render (the model's own, built here, when None).
-        silhouette: the tracker's silhouette matching settings (default `SilhouetteMatchConfig()`), where
-            `solver` is not given.
-        solver: the tracker's solver settings (robust loss, inner iterations, silhouette matching...):
-            the refinement uses them with its own rounds, raster scale and prior (`RecoveryConfig`).
+        solver: the tracker's solver settings (robust loss, inner iterations, silhouette matching...;
+            default `SolverConfig()`): the refinement uses them with its own rounds, raster scale and
+            prior (`RecoveryConfig`).
         floor: the tracker's `FloorOccluder` (or None): the screening and the refinement render with it,
             as the tracker that judges the winner does.
         theta_last: (D,) float64 the last good frame's pose, where `theta_prev` is the lost estimate:
@@ -429,9 +426,7 @@ def recover(
     up = world_up(cameras, config.up_world)
     small = downsample_masks(masks, config.screen_scale)
     score_masks = downsample_masks(masks, config.score_scale)
-    if solver is None:
-        solver = SolverConfig(silhouette=silhouette if silhouette is not None else SilhouetteMatchConfig())
-    solver_cfg = dataclasses.replace(solver, outer_iterations=config.outer_iterations,
+    solver_cfg = dataclasses.replace(solver if solver is not None else SolverConfig(), outer_iterations=config.outer_iterations,
                                      raster_scale=config.raster_scale,
                                      prior_sigma_rotation=config.prior_sigma_rotation,
                                      prior_sigma_translation=config.prior_sigma_translation)

@@ -150,19 +150,20 @@ SYNC_WATCH_FRAMES = 40
 def _person_guides(model, theta: np.ndarray, world_from_model: np.ndarray, cameras) -> list:
     """Per camera, where the person model should find the subject posed at `theta` (`PersonGuide`)."""
     from skintrack.cues.person import KEYPOINT_NAMES, PersonGuide, roi_from_joints
+    from skintrack.evaluate.capture import project_joints
     from skintrack.track.keypoint_start import KEYPOINT_BONES
 
     names = model.bone_names
-    if not all(n in names for n in ("upperleg01.L", "upperleg01.R", "head")):
+    hip_bones = (KEYPOINT_BONES["left_hip"], KEYPOINT_BONES["right_hip"])
+    if not all(n in names for n in (*hip_bones, "head")):
         return [None] * len(cameras)
-    hips, head = (names.index("upperleg01.L"), names.index("upperleg01.R")), names.index("head")
+    hips, head = (names.index(hip_bones[0]), names.index(hip_bones[1])), names.index("head")
     pairs = [(KEYPOINT_NAMES.index(k), names.index(b)) for k, b in KEYPOINT_BONES.items() if b in names]
     joints, _ = model.joints_and_jacobian(theta)
     joints_world = joints @ world_from_model[:3, :3].T + world_from_model[:3, 3]
     guides = []
     for cam in cameras:
-        z = cam.to_cam(joints_world)[:, 2]
-        uv = np.where((z > 1e-3)[:, None], cam.project(joints_world), np.nan)
+        uv = project_joints(joints_world, cam)
         roi = roi_from_joints(uv, hips, head)
         keypoints = np.full((33, 2), np.nan)
         for k, b in pairs:
