@@ -143,8 +143,8 @@ class CueExtractor:
             index: take frame index; flow is computed when it follows the previous call's index.
             images_bgr: C images (H, W, 3) uint8 BGR, in camera order.
             masks: C take masks ((H, W) bool/uint8, or None per camera), or None.
-            guides: with person silhouettes, C squares where each camera should find the subject
-                (`person.roi_from_joints`, or None per camera), or None.
+            guides: with person silhouettes, where each camera should find the subject (C
+                `person.PersonGuide`s, or None per camera), or None.
         """
         if len(images_bgr) != self.n_cameras:
             raise InputError(f"frame {index} has {len(images_bgr)} images, expected {self.n_cameras}")

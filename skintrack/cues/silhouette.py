@@ -33,8 +33,9 @@ class SilhouetteConfig:
 
     Attributes:
         method: "chroma" (HLS key), "plate" (background subtraction), "take" (the take's masks),
-            "person" (a learned person segmentation, `person.py`), or "auto": the take's masks when it
-            has them, else the chroma key.
+            "person" (a learned person segmentation, `person.py`), or "auto", which
+            `from_take.resolve_silhouettes` makes concrete for a take (its masks, else the chroma key
+            where it fits, else person); left unresolved, the take's masks or else the chroma key.
         chroma: chroma key thresholds.
         plate: background subtraction thresholds.
         refine: luminance refinement of the keyed outline (chroma is half resolution in video).

@@ -73,7 +73,7 @@ def read_toml_calibration(path: str | Path, units: str | None = None) -> tuple[C
     if skipped:
         log.debug("%s: tables that are not cameras, skipped: %s", path, ", ".join(skipped))
     if not tables:
-        raise InputError("no camera tables (a table with 'matrix', 'size', 'rotation', ...)", path)
+        raise InputError(f"no camera tables (a table with one of {', '.join(sorted(CAMERA_KEYS))})", path)
     raw = []
     for key, t in tables:
         what = f"[{key}]"
