@@ -117,6 +117,7 @@ class _Observed:
             from skintrack.cues.person import PersonSegmenter
 
             self.people = [PersonSegmenter(config.person) for _ in take.cameras]
+            self.views = [None] * len(take.cameras)  # the last frame's PersonView per camera
             self.backgrounds = None
         else:
             self.backgrounds = _backgrounds(take, config, n)
@@ -126,7 +127,8 @@ class _Observed:
         from skintrack.cues.silhouette import silhouette
 
         if self.people is not None:
-            return self.people[c](image).mask > 0
+            self.views[c] = self.people[c](image)
+            return self.views[c].mask > 0
         return silhouette(image, self.backgrounds[c], self.config, given) > 0
 
 
@@ -138,6 +140,7 @@ def measure_silhouettes(
     stride: int = 1,
     video_dir: Path | None = None,
     silhouette_config=None,
+    on_person=None,
 ) -> SilhouetteMeasurement:
     """Measure PDE/IoU of every `stride`-th frame of `motion` against `take` (motion frame f = take frame f).
 
@@ -150,6 +153,8 @@ def measure_silhouettes(
         video_dir: if given, write overlay_<camera>.mp4 there for every frame.
         silhouette_config: `SilhouetteConfig` for the observed silhouettes (default: its defaults;
             `evaluate_output` gives the run's own, from its config.json).
+        on_person: with person silhouettes, called with (frame index, the C `PersonView`s) for every
+            measured frame (`keypoints.KeypointCollector.add`), or None.
     """
     from skintrack.cues.silhouette import SilhouetteConfig
 
@@ -202,6 +207,8 @@ def measure_silhouettes(
                         overlays.append(over[y0:y1, x0:x1].copy())
                     if writers:
                         writers[c].write(over)
+            if measure and on_person is not None and observed.people is not None:
+                on_person(f, list(observed.views))
             if f in keep:
                 kept.append(FrameImages(f, tuple(comparisons), tuple(overlays), tuple(boxes), table[f].copy()))
     return SilhouetteMeasurement(tuple(c.name for c in cams), table, ious, tuple(kept), tuple(videos))

@@ -54,6 +54,44 @@ class KeypointCheck:
         return int(np.count_nonzero(np.isfinite(self.distance_m).any(axis=1)))
 
 
+class KeypointCollector:
+    """Builds a `KeypointCheck` from the person views of the frames it is given (`add`), so that a pass
+    over the take that runs the person model anyway (`capture.measure_silhouettes`) can feed it.
+
+    Args:
+        motion: a tracked `Motion` (bone heads in the world frame); cameras: the take's C cameras.
+    """
+
+    def __init__(self, motion, cameras):
+        from skintrack.cues.person import KEYPOINT_NAMES
+        from skintrack.track.keypoint_start import KEYPOINT_BONES
+
+        pairs = [(n, b) for n, b in KEYPOINT_BONES.items() if b in motion.bone_names]
+        if not pairs:
+            raise InputError("the motion has none of the bones the keypoints are compared with", motion.path)
+        self.motion, self.cameras = motion, tuple(cameras)
+        self.names = tuple(n for n, _ in pairs)
+        self.bones = tuple(b for _, b in pairs)
+        self._kp_index = [KEYPOINT_NAMES.index(n) for n in self.names]
+        self._bone_index = [motion.bone_names.index(b) for b in self.bones]
+        self._distance = np.full((motion.n_frames, len(self.names)), np.nan)
+
+    def add(self, index: int, views) -> None:
+        """Take frame `index`'s C `PersonView`s, in camera order."""
+        from skintrack.track.keypoint_start import triangulate_keypoints
+
+        keypoints = np.stack([v.keypoints_px[self._kp_index] for v in views])
+        confidence = np.stack([v.visibility[self._kp_index] for v in views])
+        points = triangulate_keypoints(self.cameras, keypoints, confidence).points_world
+        self._distance[index] = np.linalg.norm(points - self.motion.bone_heads_world[index, self._bone_index], axis=1)
+
+    def result(self) -> KeypointCheck:
+        check = KeypointCheck(self.names, self.bones, self._distance.copy())
+        log.info("keypoint cross-check: %d frames, tracked joints %.0f mm from the triangulated keypoints on "
+                 "average", check.frames, 1e3 * check.mean_m)
+        return check
+
+
 def keypoint_crosscheck(motion, take, stride: int = 1, person_config=None) -> KeypointCheck:
     """Distances of `motion`'s joints from the keypoints triangulated in every `stride`-th frame of `take`.
 
@@ -64,30 +102,14 @@ def keypoint_crosscheck(motion, take, stride: int = 1, person_config=None) -> Ke
             keeps following the subject).
         person_config: the `PersonConfig` of the segmentation (default its defaults).
     """
-    from skintrack.cues.person import KEYPOINT_NAMES, PersonConfig, PersonSegmenter
-    from skintrack.track.keypoint_start import KEYPOINT_BONES, triangulate_keypoints
+    from skintrack.cues.person import PersonConfig, PersonSegmenter
 
     if stride < 1:
         raise InputError(f"stride must be >= 1, got {stride}")
-    pairs = [(n, b) for n, b in KEYPOINT_BONES.items() if b in motion.bone_names]
-    if not pairs:
-        raise InputError("the motion has none of the bones the keypoints are compared with", motion.path)
-    names = tuple(n for n, _ in pairs)
-    bones = tuple(b for _, b in pairs)
-    kp_index = [KEYPOINT_NAMES.index(n) for n in names]
-    bone_index = [motion.bone_names.index(b) for b in bones]
+    collector = KeypointCollector(motion, take.cameras)
     people = [PersonSegmenter(person_config or PersonConfig()) for _ in take.cameras]
-    n = min(motion.n_frames, take.n_frames)
-    distance = np.full((motion.n_frames, len(names)), np.nan)
-    for frame in take.frames(0, n, masks=False):
+    for frame in take.frames(0, min(motion.n_frames, take.n_frames), masks=False):
         views = [p(image) for p, image in zip(people, frame.images)]
-        if frame.index % stride:
-            continue
-        keypoints = np.stack([v.keypoints_px[kp_index] for v in views])
-        confidence = np.stack([v.visibility[kp_index] for v in views])
-        points = triangulate_keypoints(take.cameras, keypoints, confidence).points_world
-        distance[frame.index] = np.linalg.norm(points - motion.bone_heads_world[frame.index, bone_index], axis=1)
-    check = KeypointCheck(names, bones, distance)
-    log.info("keypoint cross-check: %d frames, tracked joints %.0f mm from the triangulated keypoints on average",
-             check.frames, 1e3 * check.mean_m)
-    return check
+        if frame.index % stride == 0:
+            collector.add(frame.index, views)
+    return collector.result()

@@ -175,10 +175,21 @@ def evaluate_output(
     if video and opened is None:
         raise InputError("--video needs the take (give --take)")
 
+    silhouettes = run_silhouette_config(out_dir)
+    if keypoints and opened is None:
+        raise InputError("the keypoint cross-check needs the take (give --take)")
+    # Where the re-measure runs the person model on every frame anyway, the keypoint check shares its pass.
+    collector = None
+    if (keypoints and measure and stride == 1 and silhouettes is not None and silhouettes.method == "person"
+            and not opened.has_masks):
+        from skintrack.evaluate.keypoints import KeypointCollector
+
+        collector = KeypointCollector(motion, opened.cameras)
     if opened is not None and (measure or video):
         m = measure_silhouettes(motion, model, opened, _report_frames(motion) if measure else (),
                                 stride if measure else motion.n_frames + 1, out_dir if video else None,
-                                silhouette_config=run_silhouette_config(out_dir))
+                                silhouette_config=silhouettes,
+                                on_person=None if collector is None else collector.add)
         if measure:
             cams, table, ious, source, images = m.camera_names, m.pde, m.iou, "take", m.images
         else:
@@ -202,13 +213,12 @@ def evaluate_output(
             gt_theta=None if truth.theta is None else truth.theta[:n], gt_dof_names=truth.dof_names,
         )
     check = None
-    if keypoints:
-        if opened is None:
-            raise InputError("the keypoint cross-check needs the take (give --take)")
+    if collector is not None:
+        check = collector.result()
+    elif keypoints:
         from skintrack.evaluate.keypoints import keypoint_crosscheck
 
-        config = run_silhouette_config(out_dir)
-        check = keypoint_crosscheck(motion, opened, stride, None if config is None else config.person)
+        check = keypoint_crosscheck(motion, opened, stride, None if silhouettes is None else silhouettes.person)
     tracked = run_tracked_cameras(out_dir)
     held_out = tuple(c for c in cams if tracked and c not in tracked) if source == "take" else ()
     return Evaluation(motion, tuple(cams), table, ious, source, _summaries(table, tuple(cams), ious, held_out),
