@@ -25,8 +25,9 @@ _HUE_PER_DEG = 256.0 / 360.0
 #: Largest difference, in 8-bit hue units, between OpenCV's 8-bit HLS_FULL hue of a pixel and its exact hue
 #: (degrees * 256 / 360). The 8-bit conversion's scale and rounding differ with OpenCV's build and the
 #: processor's code path: OpenCV 4.10 and 5.1 on x86-64 gave -1.50 to +0.50 over the whole RGB cube, so a
-#: pixel at 346.7 degrees came out as 245 where the exact value is 246.5. `ChromaKey.ranges` widens the
-#: window by this much on each side; `tests/cues/test_silhouette.py` checks the bound on the installed build.
+#: pixel at 346.7 degrees came out as 245 where the exact value is 246.5. `chroma_foreground` decides the
+#: pixels this close to the window's edge on their exact hue; `tests/cues/test_silhouette.py` checks the
+#: bound on the installed build.
 HUE_CONVERSION_TOLERANCE = 2.0
 
 
@@ -95,23 +96,25 @@ class ChromaKey:
     lightness_min: float
     lightness_max: float
 
-    def ranges(self) -> list[tuple[np.ndarray, np.ndarray]]:
-        """The inclusive (lower, upper) HLS_FULL bounds for `cv2.inRange`, one or two (hue wrapping).
+    def ranges(self, margin: float = HUE_CONVERSION_TOLERANCE) -> list[tuple[np.ndarray, np.ndarray]]:
+        """The inclusive (lower, upper) HLS_FULL bounds for `cv2.inRange`: none, one or two (hue wrapping).
 
-        The edge of the hue window: every pixel whose exact hue lies within `hue_tolerance_deg` of
-        `hue_deg` is background, whatever the 8-bit conversion rounds it to, because the 8-bit bounds
-        are widened by `HUE_CONVERSION_TOLERANCE` units (2.8 degrees) on each side. A pixel outside the
-        window by up to twice that (the widening plus the conversion's own error, 5.6 degrees) may
-        therefore be background too; one farther out never is.
+        Args:
+            margin: 8-bit hue units the window is widened by on each side (negative: narrowed). The
+                default widens it by `HUE_CONVERSION_TOLERANCE`, so that every pixel whose exact hue is
+                inside the window is within the bounds whatever the 8-bit conversion rounds it to;
+                `chroma_foreground` decides the pixels of the margins on their exact hue.
         """
         centre = self.hue_deg * _HUE_PER_DEG
-        half = self.hue_tolerance_deg * _HUE_PER_DEG + HUE_CONVERSION_TOLERANCE
+        half = self.hue_tolerance_deg * _HUE_PER_DEG + margin
         lo_h, hi_h = int(np.ceil(centre - half)), int(np.floor(centre + half))
         l_lo, l_hi = int(np.ceil(self.lightness_min)), int(np.floor(self.lightness_max))
         s_lo = int(np.ceil(self.saturation_min))
         spans = []
-        if hi_h - lo_h >= 255:
-            spans.append((0, 255))  # the widened window covers the whole hue circle
+        if hi_h < lo_h:
+            pass  # narrowed to nothing
+        elif hi_h - lo_h >= 255:
+            spans.append((0, 255))  # the window covers the whole hue circle
         elif lo_h < 0:
             spans += [(lo_h + 256, 255), (0, hi_h)]
         elif hi_h > 255:
@@ -122,6 +125,17 @@ class ChromaKey:
             (np.array([a, l_lo, s_lo], dtype=np.uint8), np.array([b, l_hi, 255], dtype=np.uint8))
             for a, b in spans
         ]
+
+
+def exact_hue_deg(pixels_bgr: np.ndarray) -> np.ndarray:
+    """(N, 3) uint8 BGR -> (N,) float64 HLS hue in degrees [0, 360), computed exactly (NaN for greys)."""
+    b, g, r = (pixels_bgr[:, k].astype(np.float64) for k in range(3))
+    top, low = np.maximum(np.maximum(r, g), b), np.minimum(np.minimum(r, g), b)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        span = np.where(top > low, top - low, np.nan)
+        hue = np.where(top == r, (g - b) / span * 60.0,
+                       np.where(top == g, 120.0 + (b - r) / span * 60.0, 240.0 + (r - g) / span * 60.0))
+    return np.mod(hue, 360.0)
 
 
 def to_hls(image_bgr: np.ndarray) -> np.ndarray:
@@ -263,16 +277,32 @@ def keyed_border_fraction(image_bgr: np.ndarray, key: ChromaKey, border_fraction
     return float(np.count_nonzero(chroma_foreground(band, key) == 0)) / band.shape[0]
 
 
+def _in_ranges(hls: np.ndarray, spans: list[tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
+    """(H, W) uint8 {0, 255}: the pixels of `hls` inside any of the `cv2.inRange` bounds `spans`."""
+    inside = np.zeros(hls.shape[:2], np.uint8)
+    for lower, upper in spans:
+        inside = cv2.bitwise_or(inside, cv2.inRange(hls, lower, upper))
+    return inside
+
+
 def chroma_foreground(image_bgr: np.ndarray, key: ChromaKey) -> np.ndarray:
     """Raw (uncleaned) foreground of one image: (H, W) uint8 {0, 255}, 255 where the pixel is not key.
+
+    The hue test is exact in degrees: a pixel whose 8-bit hue is within `HUE_CONVERSION_TOLERANCE` units
+    of the window's edge (either side) is decided on its exact hue (`exact_hue_deg`), the others on
+    their 8-bit hue, which cannot be on the wrong side there.
 
     Args:
         image_bgr: (H, W, 3) uint8 BGR.
         key: the camera's chroma key.
     """
     hls = to_hls(image_bgr)
-    background = None
-    for lower, upper in key.ranges():
-        part = cv2.inRange(hls, lower, upper)
-        background = part if background is None else cv2.bitwise_or(background, part)
+    background = _in_ranges(hls, key.ranges(HUE_CONVERSION_TOLERANCE))
+    edge = cv2.bitwise_and(background, cv2.bitwise_not(_in_ranges(hls, key.ranges(-HUE_CONVERSION_TOLERANCE))))
+    rows, cols = np.nonzero(edge)
+    if rows.size:
+        hue = exact_hue_deg(image_bgr[rows, cols])
+        distance = np.abs((hue - key.hue_deg + 180.0) % 360.0 - 180.0)
+        outside = ~(distance <= key.hue_tolerance_deg)
+        background[rows[outside], cols[outside]] = 0
     return cv2.bitwise_not(background)

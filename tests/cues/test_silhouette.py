@@ -85,9 +85,8 @@ def test_8bit_hue_conversion_stays_within_the_keys_tolerance():
 
 @pytest.mark.parametrize("key_hue_deg", [5.0, 355.0, 120.0, 240.0])
 def test_every_hue_inside_the_window_is_background(key_hue_deg):
-    """At the window's edge, in degrees: a colour whose exact hue is inside is keyed, whatever the 8-bit
-    conversion rounds it to; one outside by more than twice the conversion's tolerance (the window's
-    widening plus the conversion's own error) is not. The S and L
+    """At the window's edge, in degrees: a colour whose exact hue is inside is keyed and one outside is
+    not, whatever the 8-bit conversion rounds them to. The S and L
     ranges are wide open so that only the hue decides."""
     tolerance = 20.0
     key = ChromaKey(hue_deg=key_hue_deg, hue_tolerance_deg=tolerance, saturation_min=1,
@@ -99,10 +98,11 @@ def test_every_hue_inside_the_window_is_background(key_hue_deg):
     distance = np.abs((hue - key_hue_deg + 180.0) % 360.0 - 180.0)
     foreground = chroma_foreground(pixels[:, None, :], key)[:, 0] > 0
     inside = distance <= tolerance
-    far = distance > tolerance + 2.0 * HUE_CONVERSION_TOLERANCE * 360.0 / 256.0
-    assert inside.sum() > 1000 and far.sum() > 1000
+    outside = distance > tolerance
+    near = outside & (distance < tolerance + 2.0 * HUE_CONVERSION_TOLERANCE * 360.0 / 256.0)
+    assert inside.sum() > 1000 and outside.sum() > 1000 and near.sum() > 100
     assert not foreground[inside].any(), np.sort(distance[inside & foreground])[-5:]
-    assert foreground[far].all()
+    assert foreground[outside].all(), np.sort(distance[outside & ~foreground])[:5]  # exact: no widening
 
 
 def test_given_key_hue_and_wrap_around():
@@ -121,13 +121,18 @@ def test_given_key_hue_and_wrap_around():
     assert chroma_foreground(green, key).all()
 
 
-def test_a_window_wider_than_the_circle_keys_every_hue():
+def test_a_window_as_wide_as_the_circle_is_one_span_decided_exactly_at_its_gap():
+    """+-179 degrees about 90: the widened 8-bit bounds cover the whole circle (one span), and the exact
+    test still leaves the 2-degree gap about 270 degrees out."""
     key = ChromaKey(hue_deg=90.0, hue_tolerance_deg=179.0, saturation_min=1, lightness_min=1, lightness_max=254)
     assert len(key.ranges()) == 1
     pixels = _rgb_cube_slab(np.arange(0, 256, 17))
     hls = cv2.cvtColor(pixels[:, None, :], cv2.COLOR_BGR2HLS_FULL)[:, 0, :]
-    keyable = (hls[:, 2] >= 1) & (hls[:, 1] >= 1) & (hls[:, 1] <= 254)
-    assert not chroma_foreground(pixels[keyable][:, None, :], key).any()
+    pixels = pixels[(hls[:, 2] >= 1) & (hls[:, 1] >= 1) & (hls[:, 1] <= 254)]
+    distance = np.abs((_exact_hue_deg(pixels) - 90.0 + 180.0) % 360.0 - 180.0)
+    foreground = chroma_foreground(pixels[:, None, :], key)[:, 0] > 0
+    assert not foreground[distance <= 179.0].any() and foreground[distance > 179.0].all()
+    assert (distance > 179.0).sum() > 0
 
 
 def test_estimation_fails_cleanly_on_grey_image():
