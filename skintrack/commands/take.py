@@ -1,4 +1,4 @@
-"""`skintrack take info TAKE` and `skintrack take check TAKE`."""
+"""`skintrack take info|check|sync TAKE`."""
 
 from __future__ import annotations
 
@@ -28,15 +28,21 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     sync = sub.add_parser(
         "sync", help="find each camera's frame offset from the images (unsynchronised cameras)",
-        description="Estimate each camera's integer frame offset (take.json's frame_offset) from body keypoints "
-                    "detected in every camera and the calibration: the offset at which a camera's keypoints "
-                    "agree best with those triangulated from the others. Needs pip install 'skintrack[person]'. "
-                    "Offsets are relative to the camera that started last (all >= 0).")
+        description="Estimate each camera's integer frame offset (take.json's frame_offset) from the images "
+                    "and the calibration: every pair of cameras is scored over candidate shifts by how well its "
+                    "views agree epipolarly (body keypoints, or the silhouettes' epipolar tangents on keyed "
+                    "takes), and the offsets that satisfy all pairs are kept. Offsets are relative to the "
+                    "camera that started last (all >= 0).")
     sync.add_argument("take", metavar="TAKE", help="take folder (take.json, EasyMocap layout or Pose2Sim project)")
     sync.add_argument("--max-offset", type=int, default=8, metavar="N",
                       help="largest offset change tried either way, in frames (default %(default)s)")
     sync.add_argument("--window", type=int, default=None, metavar="FRAMES",
                       help="frames looked at from the start (default: the whole take, at most 240)")
+    sync.add_argument("--cues", choices=("auto", "keypoints", "silhouettes"), default="auto",
+                      help="what the views are compared on: body keypoints (the person model, pip install "
+                           "'skintrack[person]'), the silhouettes' epipolar tangents (chroma key, plate or masks, "
+                           "outlines clear of the image's edge), or auto: tangents where the take's silhouettes "
+                           "are keyed, keypoints where they come from the person model (default %(default)s)")
     sync.add_argument("--write", action="store_true",
                       help="write the offsets into the take's take.json (created for an EasyMocap or Pose2Sim folder)")
     sync.add_argument("--json", action="store_true",
@@ -55,7 +61,7 @@ def _sync(args: argparse.Namespace) -> int:
     from skintrack.take.sync import synchronise, write_offsets
 
     take = open_take(args.take, truncate=True)
-    results = synchronise(take, max_offset=args.max_offset, window=args.window)
+    results = synchronise(take, max_offset=args.max_offset, window=args.window, cues=args.cues)
     offsets = {r.camera: r.offset for r in results}
     if args.json:
         print(json.dumps(offsets))

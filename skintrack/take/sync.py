@@ -90,9 +90,7 @@ def pair_errors(cam_a, cam_b, kp_a: np.ndarray, kp_b: np.ndarray, vis_a: np.ndar
     Args:
         kp_a, kp_b: (F, K, 2) float64 keypoints, pixels; vis_a, vis_b: (F, K) float64 visibility.
     """
-    R = cam_b.R @ cam_a.R.T
-    t = cam_b.T - R @ cam_a.T
-    E = np.array([[0.0, -t[2], t[1]], [t[2], 0.0, -t[0]], [-t[1], t[0], 0.0]]) @ R
+    E = _essential(cam_a, cam_b)
     pa, pb = _normalised(cam_a, kp_a), _normalised(cam_b, kp_b)
     focal = 0.25 * (sum(cam_a.focal) + sum(cam_b.focal))
     F = kp_a.shape[0]
@@ -113,6 +111,135 @@ def pair_errors(cam_a, cam_b, kp_a: np.ndarray, kp_b: np.ndarray, vis_a: np.ndar
         if dist.size >= MIN_OVERLAP:
             errors[s] = float(np.median(dist))
     return errors
+
+
+def silhouette_outline(mask: np.ndarray) -> np.ndarray | None:
+    """(M, 2) float64 pixels of the largest outer outline of a silhouette, or None where it has none or
+    touches the image's edge (there its extremes may lie outside the image).
+
+    Args:
+        mask: (H, W) uint8 or bool silhouette.
+    """
+    import cv2
+
+    mask = np.asarray(mask)
+    if mask[[0, -1], :].any() or mask[:, [0, -1]].any():
+        return None
+    contours, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    if not contours:
+        return None
+    outline = max(contours, key=cv2.contourArea).reshape(-1, 2).astype(np.float64)
+    return outline if len(outline) >= 3 else None
+
+
+def epipolar_tangents(camera, other_center_world: np.ndarray, outline_px: np.ndarray | None) -> np.ndarray:
+    """(2, 3) float64 the two points of a silhouette's outline whose epipolar lines towards another
+    camera bound it (undistorted normalised coordinates (x, y, 1) in `camera`'s frame), NaN where they
+    do not exist: no outline (`silhouette_outline`), or the other camera's epipole inside (or beside)
+    the silhouette.
+
+    These are the silhouette's frontier points: when the two images are of one instant, both cameras
+    see them on their outlines, so the epipolar line of one camera's tangent point touches the other
+    camera's silhouette there too (Sinha and Pollefeys, "Synchronization and calibration of a camera
+    network for 3D event reconstruction from live video", CVPR 2005).
+
+    Args:
+        camera: the outline's camera; other_center_world: (3,) float64 the other camera's centre, world.
+        outline_px: (M, 2) float64 outline pixels, or None.
+    """
+    out = np.full((2, 3), np.nan)
+    if outline_px is None:
+        return out
+    x = _normalised(camera, outline_px)[:, :2]
+    e = camera.to_cam(np.asarray(other_center_world, dtype=np.float64)[None])[0]
+    if abs(e[2]) < 1e-9 * np.linalg.norm(e):
+        return out  # the epipole at infinity: a pencil of parallel lines, rare enough to skip
+    d = x - e[:2] / e[2]
+    centre = d.mean(axis=0)
+    angle = np.arctan2(d[:, 1], d[:, 0]) - np.arctan2(centre[1], centre[0])
+    angle = (angle + np.pi) % (2 * np.pi) - np.pi
+    lo, hi = int(np.argmin(angle)), int(np.argmax(angle))
+    if angle[hi] - angle[lo] > 0.9 * np.pi:
+        return out  # the epipole lies in (or next to) the silhouette: no tangent lines
+    out[:, :2] = x[[lo, hi]]
+    out[:, 2] = 1.0
+    return out
+
+
+def silhouette_tangents(cameras: Sequence, masks: Sequence[np.ndarray]) -> np.ndarray:
+    """(C, C, 2, 3) float64 one frame's `epipolar_tangents`: [a, b] camera a's tangent points towards
+    camera b (NaN on the diagonal and where there are none).
+
+    Args:
+        cameras: C cameras; masks: their C (H, W) uint8 silhouettes at one instant.
+    """
+    C = len(cameras)
+    out = np.full((C, C, 2, 3), np.nan)
+    centres = [c.center_world for c in cameras]
+    for a in range(C):
+        outline = silhouette_outline(masks[a])
+        for b in range(C):
+            if b != a:
+                out[a, b] = epipolar_tangents(cameras[a], centres[b], outline)
+    return out
+
+
+def _essential(cam_a, cam_b) -> np.ndarray:
+    """(3, 3) E with x_b^T E x_a = 0 for normalised points of one world point in cameras a and b."""
+    R = cam_b.R @ cam_a.R.T
+    t = cam_b.T - R @ cam_a.T
+    return np.array([[0.0, -t[2], t[1]], [t[2], 0.0, -t[0]], [-t[1], t[0], 0.0]]) @ R
+
+
+def tangent_pair_errors(cam_a, cam_b, tangents_a: np.ndarray, tangents_b: np.ndarray,
+                        shifts: np.ndarray) -> np.ndarray:
+    """(S,) median distance, pixels, between each camera's silhouette tangent points and the epipolar
+    lines of the other's (`epipolar_tangents`), camera a's frame f against camera b's f + d, for each
+    shift d of `shifts` (NaN where too few frames have tangents in both).
+
+    Args:
+        tangents_a: (F, 2, 3) float64 a's tangent points towards b per frame; tangents_b: (F, 2, 3)
+            b's towards a.
+    """
+    E = _essential(cam_a, cam_b)
+    focal = 0.25 * (sum(cam_a.focal) + sum(cam_b.focal))
+    F = tangents_a.shape[0]
+    errors = np.full(len(shifts), np.nan)
+
+    def distances(points, lines):  # (F', 2, 3) points, (F', 2, 3) lines -> (F', 2, 2) |p_j . l_k| / |l_k|
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.abs(np.einsum("fji,fki->fjk", points, lines)) / np.hypot(lines[..., 0], lines[..., 1])[:, None, :]
+
+    for s, d in enumerate(shifts):
+        lo, hi = max(0, -d), min(F, F - d)
+        if hi - lo < MIN_OVERLAP:
+            continue
+        ta, tb = tangents_a[lo:hi], tangents_b[lo + d:hi + d]
+        in_b = distances(tb, ta @ E.T)  # b's tangent points against a's tangents' lines in b
+        in_a = distances(ta, tb @ E)
+        both = in_b + in_a.transpose(0, 2, 1)  # [j, k]: b's point j with a's point k
+        # The two tangents pair up one way or the other (which side is which depends on the cameras).
+        per_frame = 0.25 * np.minimum(both[:, 0, 0] + both[:, 1, 1], both[:, 0, 1] + both[:, 1, 0])
+        per_frame = per_frame[np.isfinite(per_frame)]
+        if per_frame.size >= MIN_OVERLAP:
+            errors[s] = focal * float(np.median(per_frame))
+    return errors
+
+
+def estimate_offsets_from_tangents(cameras: Sequence, names: Sequence[str], current: Sequence[int],
+                                   tangents: np.ndarray, max_offset: int) -> tuple[CameraSync, ...]:
+    """Each camera's frame offset from its silhouettes over a window of frames: every pair scored by
+    its epipolar tangents (`tangent_pair_errors`), then solved as for keypoints (`offsets_from_curves`).
+
+    Args:
+        tangents: (F, C, C, 2, 3) float64 each window frame's `silhouette_tangents`.
+    """
+    F, C = tangents.shape[:2]
+    _check_window(C, F, max_offset)
+    shifts = _shifts(max_offset)
+    curves = {(a, b): tangent_pair_errors(cameras[a], cameras[b], tangents[:, a, b], tangents[:, b, a], shifts)
+              for a in range(C) for b in range(a + 1, C)}
+    return offsets_from_curves(names, current, curves, max_offset)
 
 
 def _refine(shifts: np.ndarray, errors: np.ndarray, best: int) -> float:
@@ -147,15 +274,38 @@ def estimate_offsets(cameras: Sequence, names: Sequence[str], current: Sequence[
         max_offset: largest change tried for each camera, either way (frames).
     """
     C, F = keypoints.shape[:2]
-    if C < 2:
-        raise InputError(f"synchronising needs at least 2 cameras, got {C}")
-    if F < MIN_OVERLAP + 4 * max_offset:
-        raise InputError(f"a window of {F} frames is too short for offsets up to {max_offset} "
-                         f"(need {MIN_OVERLAP + 4 * max_offset})")
-    shifts = np.arange(-2 * max_offset, 2 * max_offset + 1)  # differences of two changes in [-max, max]
+    _check_window(C, F, max_offset)
+    shifts = _shifts(max_offset)
     curves = {(a, b): pair_errors(cameras[a], cameras[b], keypoints[a], keypoints[b], confidence[a],
                                   confidence[b], shifts)
               for a in range(C) for b in range(a + 1, C)}
+    return offsets_from_curves(names, current, curves, max_offset)
+
+
+def _check_window(n_cameras: int, n_frames: int, max_offset: int) -> None:
+    if n_cameras < 2:
+        raise InputError(f"synchronising needs at least 2 cameras, got {n_cameras}")
+    if n_frames < MIN_OVERLAP + 4 * max_offset:
+        raise InputError(f"a window of {n_frames} frames is too short for offsets up to {max_offset} "
+                         f"(need {MIN_OVERLAP + 4 * max_offset})")
+
+
+def _shifts(max_offset: int) -> np.ndarray:
+    """(S,) int the pair shifts scored: differences of two changes in [-max_offset, max_offset]."""
+    return np.arange(-2 * max_offset, 2 * max_offset + 1)
+
+
+def offsets_from_curves(names: Sequence[str], current: Sequence[int], curves: dict,
+                        max_offset: int) -> tuple[CameraSync, ...]:
+    """Each camera's frame offset from its pairs' error curves (see the module docstring).
+
+    Args:
+        names: (C,) the cameras' names; current: (C,) the offsets the frames were read with.
+        curves: {(a, b): (S,) float64} for camera pairs a < b, the pair's error (pixels, NaN where not
+            scored) at each shift of `_shifts(max_offset)`: b's frame f + d against a's frame f.
+    """
+    C = len(names)
+    shifts = _shifts(max_offset)
     # Least squares on the pairs' best shifts, weighted by how clearly each wins; camera 0 held at 0.
     rows, rhs, weights = [], [], []
     for (a, b), errors in curves.items():
@@ -171,7 +321,8 @@ def estimate_offsets(cameras: Sequence, names: Sequence[str], current: Sequence[
         rhs.append(_refine(shifts, errors, best))
         weights.append(contrast - 1.0)
     if not any(np.isfinite(e).any() for e in curves.values()):
-        raise InputError("no two cameras saw the subject's keypoints together: cannot synchronise")
+        raise InputError("no two cameras saw the subject together (keypoints or silhouette outlines clear of "
+                         "the image's edge): cannot synchronise")
     w = np.sqrt(np.append(weights, 100.0))
     A = np.vstack([np.array(rows).reshape(-1, C), np.eye(C)[:1]]) * w[:, None]
     fractional = np.linalg.lstsq(A, np.append(rhs, 0.0) * w, rcond=None)[0]
@@ -230,29 +381,75 @@ def take_keypoints(take, start: int, stop: int, person_config=None) -> tuple[np.
     return np.asarray(kp).transpose(1, 0, 2, 3), np.asarray(vis).transpose(1, 0, 2)
 
 
-def synchronise(take, max_offset: int = 8, window: int | None = None, start: int = 0) -> tuple[CameraSync, ...]:
-    """Every camera's frame offset (`CameraSync`), from the keypoints of a window of the take.
+def take_tangents(take, start: int, stop: int, cue_config) -> np.ndarray:
+    """(F, C, C, 2, 3) `silhouette_tangents` of take frames [start, stop), from the take's silhouettes as
+    `cue_config` (a chroma key, plate or the take's masks; no flow) makes them."""
+    import dataclasses
+
+    from skintrack.cues.from_take import extractor_for_take, masks_are_silhouettes
+
+    config = dataclasses.replace(cue_config, flow=False)
+    out = []
+    with extractor_for_take(take, config) as extractor:
+        for frame in take.frames(start, stop, masks=masks_are_silhouettes(take, config)):
+            cues = extractor.process(frame.index, frame.images, frame.masks)
+            out.append(silhouette_tangents(take.cameras, [c.mask for c in cues.cameras]))
+    return np.asarray(out)
+
+
+#: `synchronise`'s cues: body keypoints (the person model), the silhouettes' epipolar tangents, or auto
+#: (tangents where the take's silhouettes come from a chroma key, plate or masks, else keypoints).
+SYNC_CUES = ("auto", "keypoints", "silhouettes")
+
+
+def sync_cues_for_take(take, cues: str = "auto", cue_config=None) -> tuple[str, object]:
+    """The cues `synchronise` uses and the resolved cue configuration: "silhouettes" where the take's
+    silhouettes are keyed (exact outlines: on renders the pairs' tangents agree within 0.5 px at the
+    right shift), "keypoints" with person silhouettes (a learned mask's outline is too loose for it:
+    2-16 px on the shared real take)."""
+    from skintrack.cues.extract import CueConfig
+    from skintrack.cues.from_take import resolve_silhouettes
+
+    if cues not in SYNC_CUES:
+        raise InputError(f"sync cues must be one of {', '.join(SYNC_CUES)}, got {cues!r}")
+    config = resolve_silhouettes(take, cue_config or CueConfig())
+    if cues == "auto":
+        cues = "keypoints" if config.silhouette.method == "person" else "silhouettes"
+    return cues, config
+
+
+def synchronise(take, max_offset: int = 8, window: int | None = None, start: int = 0,
+                cues: str = "auto") -> tuple[CameraSync, ...]:
+    """Every camera's frame offset (`CameraSync`), from a window of the take.
 
     Args:
         take: an opened take (its current offsets are the starting point).
         max_offset: largest offset change tried either way, frames.
         window: frames looked at (default: the whole take, at most 240).
         start: first take frame of the window.
+        cues: "keypoints", "silhouettes" or "auto" (`sync_cues_for_take`).
     """
-    from skintrack.track.keypoint_start import KEYPOINT_BONES
-    from skintrack.cues.person import KEYPOINT_NAMES
-
     if max_offset < 1:
         raise InputError(f"max_offset must be >= 1, got {max_offset}")
     n = min(take.n_frames - start, 240 if window is None else window)
     if n < MIN_OVERLAP + 4 * max_offset:
         raise InputError(f"{n} frames from frame {start} are too few to find offsets up to {max_offset} "
                          f"(need {MIN_OVERLAP + 4 * max_offset}; lower --max-offset)", take.path)
-    keypoints, visibility = take_keypoints(take, start, start + n)
-    limbs = [KEYPOINT_NAMES.index(name) for name in KEYPOINT_BONES]
+    cues, cue_config = sync_cues_for_take(take, cues)
     current = [f.frame_offset for f in take.layout.cameras]
-    results = estimate_offsets(take.cameras, take.camera_names, current, keypoints[:, :, limbs],
-                               visibility[:, :, limbs], max_offset)
+    log.info("synchronising %d cameras from %s over frames %d-%d", len(take.cameras),
+             "body keypoints" if cues == "keypoints" else "silhouette tangents", start, start + n - 1)
+    if cues == "keypoints":
+        from skintrack.cues.person import KEYPOINT_NAMES
+        from skintrack.track.keypoint_start import KEYPOINT_BONES
+
+        keypoints, visibility = take_keypoints(take, start, start + n)
+        limbs = [KEYPOINT_NAMES.index(name) for name in KEYPOINT_BONES]
+        results = estimate_offsets(take.cameras, take.camera_names, current, keypoints[:, :, limbs],
+                                   visibility[:, :, limbs], max_offset)
+    else:
+        results = estimate_offsets_from_tangents(take.cameras, take.camera_names, current,
+                                                 take_tangents(take, start, start + n, cue_config), max_offset)
     for r in results:
         log.info("camera %s: offset %d (shift %+d, %.2f frames), runner-up %+d at %.2f x the error%s", r.camera,
                  r.offset, r.shift, r.fractional, r.runner_up, r.ratio, "" if r.confident else " (not confident)")
@@ -298,59 +495,82 @@ def write_offsets(take, offsets: dict[str, int]):
     return path
 
 
-#: The tracking run's watch warns about a camera whose fractional offset from the earliest is at least
-#: this: the shared real take's cam03 gives 3.0 over its first 40 frames, its cam02 1.2 (its README:
-#: within about a frame), the shared walk's cameras (rendered in sync) up to 1.1.
+#: The tracking run's watch warns about a camera whose fractional offset differs from the cameras'
+#: median by at least this many frames: the shared real take's cam03 is 3 frames late (its README; 3.0
+#: from the keypoints of its first 40 frames), its cam02 within about a frame, and the shared walk's
+#: cameras (rendered in sync) gave up to 1.1 against the earliest.
 SYNC_WARN_FRAMES = 1.5
 
 
 class SyncWatch:
     """Watches the first frames a run tracks for cameras out of sync, and warns once; it never changes
-    the offsets. Fed the frames' person keypoints (`CameraCues.person`), which the tracker's person
-    silhouettes compute anyway, so it costs one `estimate_offsets` (a fraction of a second).
+    the offsets. Fed the frames' cues: with person silhouettes their body keypoints
+    (`CameraCues.person`, computed anyway), else the silhouettes' epipolar tangents (a contour a camera
+    a frame), so it costs a fraction of a second.
 
     Args:
         take_path: named in the warning's command; names: the tracked cameras; cameras: those cameras.
         window: frames collected before the check; max_offset: largest offset looked for.
+        cues: "keypoints" or "silhouettes".
     """
 
-    def __init__(self, take_path, names: Sequence[str], cameras: Sequence, window: int = 40, max_offset: int = 4):
+    def __init__(self, take_path, names: Sequence[str], cameras: Sequence, window: int = 40, max_offset: int = 4,
+                 cues: str = "keypoints"):
         from skintrack.cues.person import KEYPOINT_NAMES
         from skintrack.track.keypoint_start import KEYPOINT_BONES
 
         if window < MIN_OVERLAP + 4 * max_offset:
             raise InputError(f"a sync window of {window} frames is too short for offsets up to {max_offset}")
+        if cues not in ("keypoints", "silhouettes"):
+            raise InputError(f"sync watch cues must be keypoints or silhouettes, got {cues!r}")
         self.take_path, self.names, self.cameras = take_path, tuple(names), tuple(cameras)
-        self.window, self.max_offset = window, max_offset
+        self.window, self.max_offset, self.cues = window, max_offset, cues
         self._limbs = [KEYPOINT_NAMES.index(n) for n in KEYPOINT_BONES]
         self._keypoints: list[np.ndarray] = []
         self._visibility: list[np.ndarray] = []
+        self._tangents: list[np.ndarray] = []
         self.result: tuple[CameraSync, ...] | None = None
 
     def add(self, frame_cues) -> None:
         """One frame's `FrameCues` (consecutive frames); checks once the window is full."""
-        if self.result is not None or any(c.person is None for c in frame_cues.cameras):
+        if self.result is not None:
             return
-        self._keypoints.append(np.stack([c.person.keypoints_px[self._limbs] for c in frame_cues.cameras]))
-        self._visibility.append(np.stack([c.person.visibility[self._limbs] for c in frame_cues.cameras]))
-        if len(self._keypoints) == self.window:
+        if self.cues == "silhouettes":
+            self._tangents.append(silhouette_tangents(self.cameras, [c.mask for c in frame_cues.cameras]))
+            collected = len(self._tangents)
+        else:
+            if any(c.person is None for c in frame_cues.cameras):
+                return
+            self._keypoints.append(np.stack([c.person.keypoints_px[self._limbs] for c in frame_cues.cameras]))
+            self._visibility.append(np.stack([c.person.visibility[self._limbs] for c in frame_cues.cameras]))
+            collected = len(self._keypoints)
+        if collected == self.window:
             self.check()
 
     def check(self) -> None:
-        kp = np.stack(self._keypoints, axis=1)
-        vis = np.stack(self._visibility, axis=1)
+        current = [0] * len(self.names)
         try:
-            self.result = estimate_offsets(self.cameras, self.names, [0] * len(self.names), kp, vis,
-                                           self.max_offset)
+            if self.cues == "silhouettes":
+                self.result = estimate_offsets_from_tangents(self.cameras, self.names, current,
+                                                             np.stack(self._tangents), self.max_offset)
+            else:
+                self.result = estimate_offsets(self.cameras, self.names, current, np.stack(self._keypoints, axis=1),
+                                               np.stack(self._visibility, axis=1), self.max_offset)
         except InputError as e:
             log.info("synchronisation not checked: %s", e.problem)
             self.result = ()
             return
-        earliest = min(x.fractional for x in self.result)
-        off = [(r.camera, r.offset, r.fractional - earliest) for r in self.result]
-        if any(abs(f) >= SYNC_WARN_FRAMES for _, _, f in off):
-            listing = ", ".join(f"{name} {o:+d} ({f:+.1f})" for name, o, f in off if abs(f) >= SYNC_WARN_FRAMES)
-            log.warning("cameras look out of sync over the first %d frames: %s frames against the others; "
+        # Cameras in no pair that saw the subject move have no estimate (their curve is empty).
+        scored = [r for r in self.result if np.isfinite(r.contrast)]
+        if len(scored) < 2:
+            log.info("synchronisation not checked: fewer than 2 cameras scored over the first %d frames", self.window)
+            return
+        # Against the cameras' median: the camera that is off is named, not the ones in step with each other.
+        middle = float(np.median([x.fractional for x in scored]))
+        off = [(r.camera, r.fractional - middle) for r in scored]
+        if any(abs(f) >= SYNC_WARN_FRAMES for _, f in off):
+            listing = ", ".join(f"{name} {f:+.1f}" for name, f in off if abs(f) >= SYNC_WARN_FRAMES)
+            log.warning("cameras look out of sync over the first %d frames: %s frames against the others' median; "
                         "find the offsets with `skintrack take sync %s --write` (tracking goes on with the "
                         "take's own offsets)", self.window, listing, self.take_path)
         else:

@@ -159,8 +159,9 @@ def run_track(
         if config.fit_shape != "off":
             with opencv_threads(1):  # as in the tracker: the extractor runs the cameras in threads
                 model, start_pose, extractor = check_subject_shape(take, model, start_pose, config, start, out)
-        log.info("tracking %s (%d cameras, %d frames) with %s (%d DoF)", take.path, len(take.cameras),
-                 take.n_frames, model_path, model.n_dofs)
+        tracked = len(take.cameras) if not config.cameras else len(config.cameras)
+        log.info("tracking %s (%d of its %d cameras, %d frames) with %s (%d DoF)", take.path, tracked,
+                 len(take.cameras), take.n_frames, model_path, model.n_dofs)
         result = track(take, model, out_dir, start_pose.world_from_model, start_pose.theta, config, start, stop,
                        identity=identity, progress=progress, extractor=extractor)
     finally:

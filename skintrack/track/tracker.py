@@ -143,7 +143,7 @@ def solver_for_take(take, config: TrackConfig) -> SolverConfig:
     return dataclasses.replace(config.solver, silhouette=sil)
 
 
-#: Frames of a run's start the synchronisation watch looks at (person silhouettes, 2 cameras or more).
+#: Frames of a run's start the synchronisation watch looks at (2 cameras or more).
 SYNC_WATCH_FRAMES = 40
 
 
@@ -173,13 +173,14 @@ def _person_guides(model, theta: np.ndarray, world_from_model: np.ndarray, camer
 
 
 def _sync_watch(take, cameras, config: TrackConfig, start: int, first_todo: int, stop: int):
-    """A `SyncWatch` over the run's first frames where the person silhouettes give keypoints, else None."""
-    if (config.cues.silhouette.method != "person" or len(cameras) < 2 or first_todo != start
-            or stop - start < SYNC_WATCH_FRAMES):
+    """A `SyncWatch` over the run's first frames (2 cameras or more, a run long enough, not resumed), else
+    None: on the person silhouettes' keypoints, or on keyed silhouettes' epipolar tangents."""
+    if len(cameras) < 2 or first_todo != start or stop - start < SYNC_WATCH_FRAMES:
         return None
     from skintrack.take.sync import SyncWatch
 
-    return SyncWatch(take.path, [c.name for c in cameras], cameras, window=SYNC_WATCH_FRAMES)
+    cues = "keypoints" if config.cues.silhouette.method == "person" else "silhouettes"
+    return SyncWatch(take.path, [c.name for c in cameras], cameras, window=SYNC_WATCH_FRAMES, cues=cues)
 
 
 def camera_indices(take, names: Sequence[str]) -> list[int]:

@@ -135,3 +135,84 @@ def test_the_tracking_runs_watch_warns_once_about_a_late_camera(rng, caplog):
             watch.add(SimpleNamespace(cameras=people))
     assert [r.offset for r in watch.result] == [0, 0, 3, 0]
     assert caplog.text.count("look out of sync") == 1 and "skintrack take sync TAKE --write" in caplog.text
+
+
+def _hull_masks(cams, joints, early):
+    """Silhouettes (C, F) of the moving joints' convex hull, as each camera's file holds them (as
+    `_observed`): the hull's outline in a view is the convex hull of the joints' projections."""
+    import cv2
+
+    S = max(early)
+    F = joints.shape[0] - S
+    masks = []
+    for cam, e in zip(cams, early):
+        row = []
+        for i in range(F):
+            uv = cam.project(joints[i - e + S])
+            mask = np.zeros((cam.height, cam.width), np.uint8)
+            cv2.fillConvexPoly(mask, cv2.convexHull(np.round(uv).astype(np.int32)), 255)
+            row.append(mask)
+        masks.append(row)
+    return masks
+
+
+@pytest.mark.parametrize("early", [(0, 0, 0, 0), (0, 3, 0, 0), (2, 0, 5, 0), (1, 1, 1, 0)])
+def test_known_offsets_are_found_from_silhouettes(rng, early):
+    from skintrack.take.sync import estimate_offsets_from_tangents, silhouette_tangents
+
+    cams = _ring_cameras()
+    masks = _hull_masks(cams, _moving_joints(rng, frames=60), early)
+    tangents = np.stack([silhouette_tangents(cams, [m[f] for m in masks]) for f in range(len(masks[0]))])
+    assert np.isfinite(tangents[:, 0, 1]).all()  # the ring's epipoles lie outside the hull
+    result = estimate_offsets_from_tangents(cams, [c.name for c in cams], [0] * 4, tangents, max_offset=4)
+    assert [r.offset for r in result] == list(early)
+    assert all(r.confident for r in result)
+
+
+def test_silhouette_tangents_touch_the_other_views_outline(rng):
+    """At one instant each tangent point lies on the epipolar line of the other camera's (within the
+    masks' rasterisation), and a silhouette cut by the image's edge gives none."""
+    from skintrack.take.sync import _essential, silhouette_tangents
+
+    cams = _ring_cameras()
+    masks = [m[0] for m in _hull_masks(cams, _moving_joints(rng, frames=1), (0, 0, 0, 0))]
+    t = silhouette_tangents(cams, masks)
+    for a, b in [(0, 1), (0, 2), (1, 3)]:
+        lines = t[a, b] @ _essential(cams[a], cams[b]).T
+        d = np.abs(t[b, a] @ lines.T) / np.hypot(lines[:, 0], lines[:, 1]) * 900.0
+        assert min(d[0, 0] + d[1, 1], d[0, 1] + d[1, 0]) < 4.0  # px, two points
+    cut = masks[0].copy()
+    cut[-1, :] = 255
+    assert np.isnan(silhouette_tangents(cams, [cut] + masks[1:])[0]).all()
+
+
+def test_the_watch_warns_about_a_late_camera_from_keyed_silhouettes(rng, caplog):
+    import logging
+    from types import SimpleNamespace
+
+    from skintrack.take.sync import SyncWatch
+
+    cams = _ring_cameras()
+    masks = _hull_masks(cams, _moving_joints(rng, frames=60), (0, 0, 0, 3))
+    watch = SyncWatch("TAKE", [c.name for c in cams], cams, window=40, cues="silhouettes")
+    with caplog.at_level(logging.WARNING):
+        for f in range(len(masks[0])):
+            watch.add(SimpleNamespace(cameras=[SimpleNamespace(mask=m[f], person=None) for m in masks]))
+    assert [r.offset for r in watch.result] == [0, 0, 0, 3]
+    assert caplog.text.count("look out of sync") == 1 and "3 +3.0" in caplog.text
+
+
+def test_a_keyed_take_synchronises_from_its_silhouettes_without_the_person_model(tmp_path, capsys, monkeypatch):
+    """The shared walk (chroma room) read with camera 02 3 frames early and 04 one frame early
+    (take.json): `take sync` finds the offsets that undo it from the silhouettes alone (auto), with
+    the person model unavailable."""
+    from skintrack.cli import main
+
+    walk = shared_path("takes", "walk_131_01")
+    monkeypatch.setattr(blazepose, "available", lambda: False)
+    cams = {n: {"video": str(walk / "videos" / f"{n}.mp4"), "frame_offset": o}
+            for n, o in {"01": 0, "02": 3, "03": 0, "04": 1}.items()}
+    (tmp_path / "take.json").write_text(json.dumps({"format": "skintrack-take", "version": 1,
+                                                    "calibration": str(walk), "cameras": cams}))
+    assert main(["take", "sync", str(tmp_path), "--max-offset", "4", "--window", "60", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out) == {"01": 0, "02": 0, "03": 0, "04": 0}
