@@ -89,6 +89,12 @@ def main(argv: list[str] | None = None) -> int:
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
         return 141
+    except OSError as e:
+        # The file system refused (a disk full, permissions changed during the run): one line, as for
+        # bad input; the outputs are written atomically, so nothing already written is half-written.
+        where = f"{e.filename}: " if e.filename else ""
+        print(f"skintrack: error: {where}{e.strerror or e}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

@@ -7,8 +7,10 @@ over the target only once the content is complete (`os.replace` is atomic on POS
 from __future__ import annotations
 
 import contextlib
+import glob
 import json
 import os
+import shutil
 import tempfile
 from pathlib import Path
 from typing import Any, Iterator
@@ -16,17 +18,56 @@ from typing import Any, Iterator
 import numpy as np
 
 
+def temp_prefix(target: Path) -> str:
+    """The name prefix of this process's temporary files for `target`: ``.<name>.tmp<pid>.``."""
+    return f".{target.name}.tmp{os.getpid()}."
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True  # another user's process
+    return True
+
+
+def remove_stale_temps(target: str | Path) -> list[Path]:
+    """Delete the temporary files (and folders) left beside `target` by writers that were killed: those
+    named by `temp_prefix` whose process no longer runs. Returns what was removed."""
+    target = Path(target)
+    removed = []
+    try:
+        entries = list(target.parent.glob(f".{glob.escape(target.name)}.tmp*"))
+    except OSError:
+        return removed
+    for entry in entries:
+        pid = entry.name[len(target.name) + 5:].split(".", 1)[0]
+        if not pid.isdigit() or int(pid) == os.getpid() or _alive(int(pid)):
+            continue
+        with contextlib.suppress(OSError):
+            if entry.is_dir() and not entry.is_symlink():
+                shutil.rmtree(entry)
+            else:
+                entry.unlink()
+            removed.append(entry)
+    return removed
+
+
 @contextlib.contextmanager
 def atomic_path(target: str | Path, suffix: str | None = None) -> Iterator[Path]:
     """Yield a temporary path beside `target`; on success rename it to `target`, on error delete it.
 
     The temporary name keeps `target`'s suffix (or `suffix`) so that writers choosing a format by
-    extension (OpenCV, PyAV, numpy) behave as for the target.
+    extension (OpenCV, PyAV, numpy) behave as for the target. It carries the process id
+    (`temp_prefix`), so that what a killed writer left is removed by the next writer of `target`.
     """
     target = Path(target)
     target.parent.mkdir(parents=True, exist_ok=True)
+    remove_stale_temps(target)
     fd, tmp = tempfile.mkstemp(
-        prefix=f".{target.name}.", suffix=suffix if suffix is not None else target.suffix, dir=target.parent
+        prefix=temp_prefix(target), suffix=suffix if suffix is not None else target.suffix, dir=target.parent
     )
     os.close(fd)
     tmp_path = Path(tmp)
@@ -41,6 +82,38 @@ def atomic_path(target: str | Path, suffix: str | None = None) -> Iterator[Path]
         with contextlib.suppress(FileNotFoundError):
             tmp_path.unlink()
         raise
+
+
+def prepare_output_dir(path: str | Path, what: str = "output folder") -> Path:
+    """Create the folder `path` (and its parents) if needed and check that files can be written in it,
+    before any work is done; InputError (one line naming it) where it exists as a file, cannot be
+    created, or is not writable (permissions, a read-only file system)."""
+    from skintrack.errors import InputError
+
+    p = Path(path)
+    try:
+        if p.exists() and not p.is_dir():
+            raise InputError(f"{what} exists and is not a folder", p)
+        p.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(prefix=temp_prefix(p / "write-check"), dir=p)
+        os.close(fd)
+        os.unlink(probe)
+    except InputError:
+        raise
+    except OSError as e:
+        raise InputError(f"{what} cannot be created or written in ({e.strerror or e})", p) from None
+    return p
+
+
+def prepare_output_file(path: str | Path, what: str = "output file") -> Path:
+    """`prepare_output_dir` for the folder of the file `path`; InputError where `path` is a folder."""
+    from skintrack.errors import InputError
+
+    p = Path(path)
+    if p.is_dir():
+        raise InputError(f"{what} is a folder", p)
+    prepare_output_dir(p.parent if str(p.parent) else Path("."), f"folder of the {what}")
+    return p
 
 
 def write_text_atomic(target: str | Path, text: str) -> None:
@@ -69,6 +142,36 @@ def save_npz_atomic(target: str | Path, **arrays: Any) -> None:
     with atomic_path(target, suffix=".npz") as tmp:
         with open(tmp, "wb") as f:
             np.savez(f, **arrays)
+
+
+def add_npz_array_streamed(target: str | Path, name: str, shape: tuple[int, ...], dtype,
+                           chunks: Iterator[np.ndarray]) -> None:
+    """Rewrite the .npz `target` atomically with one more array, `name` of `shape` and `dtype`, written
+    from `chunks` (consecutive slices along its first axis) as they come: the array is never whole in
+    memory. The archive's other members are copied as they are."""
+    import zipfile
+
+    dtype = np.dtype(dtype)
+    target = Path(target)
+    with atomic_path(target, suffix=".npz") as tmp:
+        with zipfile.ZipFile(target) as zin, zipfile.ZipFile(tmp, "w", allowZip64=True) as zout:
+            for info in zin.infolist():
+                if info.filename == f"{name}.npy":
+                    continue
+                with zin.open(info) as src, zout.open(info.filename, "w", force_zip64=True) as dst:
+                    shutil.copyfileobj(src, dst, 1 << 20)
+            with zout.open(f"{name}.npy", "w", force_zip64=True) as dst:
+                header = {"descr": np.lib.format.dtype_to_descr(dtype), "fortran_order": False, "shape": tuple(shape)}
+                np.lib.format.write_array_header_2_0(dst, header)
+                rows = 0
+                for chunk in chunks:
+                    chunk = np.ascontiguousarray(chunk, dtype=dtype)
+                    if chunk.shape[1:] != tuple(shape[1:]):
+                        raise ValueError(f"chunk of shape {chunk.shape} for an array of shape {shape}")
+                    dst.write(chunk.tobytes())
+                    rows += chunk.shape[0]
+                if rows != shape[0]:
+                    raise ValueError(f"{rows} rows written for an array of {shape[0]}")
 
 
 def dataclass_from_dict(cls, data: Any):

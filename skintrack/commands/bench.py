@@ -57,6 +57,9 @@ def _bench(args: argparse.Namespace) -> int:
     from skintrack.bench.runner import run_bench
     from skintrack.bench.table import BENCH_MD, check_targets
 
+    from skintrack.io_utils import prepare_output_dir
+
+    prepare_output_dir(args.out)
     config = BenchConfig(
         motions=Path(args.motions), model=args.model, out=Path(args.out), quick=args.quick, seconds=args.seconds,
         mismatched_model=args.mismatched_model, ablations=args.ablations, robustness=args.robustness,

@@ -41,6 +41,9 @@ def run(args: argparse.Namespace) -> int:
 
     chroma = ChromaConfig(key_hue_deg=args.key_hue, hue_tolerance_deg=args.hue_tolerance)
     config = replace(CueConfig(), silhouette=SilhouetteConfig(method=args.method, chroma=chroma))
+    from skintrack.io_utils import prepare_output_dir
+
+    prepare_output_dir(args.output)
     written = write_cue_pictures(args.take, args.frame, args.output, config)
     log.info("wrote %d pictures to %s", len(written), args.output)
     return 0

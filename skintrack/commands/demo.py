@@ -27,6 +27,9 @@ def _demo(args: argparse.Namespace) -> int:
 
     if not args.seconds > 0 or not args.image_scale > 0:
         raise InputError("--seconds and --image-scale must be > 0")
+    from skintrack.io_utils import prepare_output_dir
+
+    prepare_output_dir(args.out, "demo folder")
     r = run_demo(args.out, args.seconds, args.image_scale, progress=not args.no_progress)
     print(f"skintrack demo: {r.frames} frames tracked")
     print(f"  mean PDE {r.pde_mean:.2f}%   MPJPE {r.mpjpe_mm:.1f} mm   lost frames {r.lost_frames}")

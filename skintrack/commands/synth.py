@@ -39,6 +39,9 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from skintrack.io_utils import prepare_output_dir
+
+    prepare_output_dir(args.output, "take folder to write")
     config = SynthConfig(
         model=args.model,
         motion=args.motion,

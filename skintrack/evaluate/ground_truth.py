@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from skintrack.documents import open_npz
 from skintrack.errors import InputError, require_file
 
 
@@ -42,11 +43,7 @@ class GroundTruth:
 def read_ground_truth(path: str | Path) -> GroundTruth:
     """Read and validate a ground-truth .npz (InputError on missing arrays or bad shapes)."""
     path = require_file(path, "ground-truth file")
-    try:
-        z = np.load(path, allow_pickle=False)
-    except (OSError, ValueError) as e:
-        raise InputError(f"cannot read as .npz: {e}", path) from None
-    with z:
+    with open_npz(path, "ground-truth file") as z:
         for key in ("bone_names", "bone_heads_world"):
             if key not in z.files:
                 raise InputError(f"missing array {key!r}", path)

@@ -382,6 +382,10 @@ def report_html(ev: Evaluation) -> str:
 
 def run_eval(out: str | Path, **options) -> Evaluation:
     """Evaluate (see `evaluate_output` for the options) and write OUT/metrics.json and OUT/report.html."""
+    from skintrack.export.motion import motion_path
+    from skintrack.io_utils import prepare_output_dir
+
+    prepare_output_dir(motion_path(out).parent, "run folder")  # before the work, not after it
     ev = evaluate_output(out, **options)
     out_dir = ev.motion.path.parent
     write_json_atomic(out_dir / METRICS_FILE, metrics_dict(ev))

@@ -11,6 +11,7 @@ from pathlib import Path
 
 from skintrack.errors import InputError
 from skintrack.export.motion import Motion, read_motion
+from skintrack.io_utils import prepare_output_file
 
 log = logging.getLogger(__name__)
 
@@ -55,6 +56,7 @@ def export_motion(
         raise InputError(f"unknown export format {fmt!r} (choose from {', '.join(FORMATS)})")
     motion = motion if motion is not None else read_motion(out)
     target = Path(path) if path is not None else motion.path.parent / FORMATS[fmt]
+    prepare_output_file(target, f"{fmt} export")
     if fmt == "csv":
         from skintrack.export.tables import write_csv
 

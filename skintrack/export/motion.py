@@ -84,11 +84,10 @@ def read_motion(out: str | Path) -> Motion:
     Raises:
         InputError: missing file or array, wrong shapes, non-finite joints, bad fps or placement.
     """
+    from skintrack.documents import open_npz
+
     path = require_file(motion_path(out), "motion file")
-    try:
-        z = np.load(path, allow_pickle=False)
-    except (OSError, ValueError) as e:
-        raise InputError(f"cannot read as .npz: {e}", path) from None
+    z = open_npz(path, "motion file")
     with z:
         for key in ("bone_names", "bone_heads_world", "theta", "dof_names", "fps", "world_from_model"):
             if key not in z.files:

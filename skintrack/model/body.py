@@ -288,6 +288,16 @@ class BodyModel:
         """(..., B, 3, 4) = (model_from_bone @ inv(model_from_bone_rest))[..., :3, :]."""
         return (model_from_bone @ self._consts.bone_rest_from_model)[..., :3, :]
 
+    def joints(self, theta: np.ndarray, chunk: int = 4096) -> np.ndarray:
+        """Bone heads without skinning the mesh: theta (D,) or (F, D) -> (..., B, 3) float64, model frame
+        (memory linear in F, a chunk of `chunk` frames at a time)."""
+        theta = self._check_theta(theta)
+        flat = theta.reshape(-1, theta.shape[-1])
+        out = np.empty((flat.shape[0], self.n_bones, 3))
+        for s in range(0, flat.shape[0], chunk):
+            out[s:s + chunk] = self.bone_transforms(flat[s:s + chunk])[0][..., :3, 3]
+        return out.reshape(theta.shape[:-1] + (self.n_bones, 3))
+
     def pose(self, theta: np.ndarray) -> Pose:
         """Pose the whole mesh: theta (D,) or (F, D) -> Pose(vertices (..., V, 3), model_from_bone (..., B, 4, 4))."""
         theta = self._check_theta(theta)

@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 import pygltflib
 
+from skintrack.documents import read_bytes
 from skintrack.errors import InputError, require_file
 from skintrack.model.rig import Rig
 
@@ -81,11 +82,129 @@ def _load(path: str | Path) -> _Source:
             except (IndexError, ValueError):
                 raise InputError(f"buffer {i} has a malformed data URI", p) from None
         else:
+            if not isinstance(buf.uri, str):
+                raise InputError(f"buffer {i}'s uri is not a string", p)
             f = p.parent / urllib.parse.unquote(buf.uri)
             if not f.is_file():
                 raise InputError(f"buffer {i} refers to missing file '{buf.uri}'", p)
-            buffers.append(f.read_bytes())
+            buffers.append(read_bytes(f, f"buffer {i} of {p.name}", MAX_BUFFER_BYTES))
+    _validate(doc, p, buffers)
     return _Source(path=p, doc=doc, buffers=tuple(buffers))
+
+
+#: Largest external buffer read, and largest array an accessor may declare (a scanned body of a million
+#: vertices needs about 100 MB).
+MAX_BUFFER_BYTES = 1 << 30
+
+
+def _index(value, n: int) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool) and 0 <= value < n
+
+
+def _count(value) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool) and value >= 0
+
+
+def _numbers(value, length: int) -> bool:
+    return (isinstance(value, (list, tuple)) and len(value) == length
+            and all(isinstance(x, (int, float)) and not isinstance(x, bool) and np.isfinite(x) for x in value))
+
+
+def _validate(doc: pygltflib.GLTF2, p: Path, buffers: list[bytes]) -> None:
+    """Check the document's structure where skintrack reads it, before anything is computed or
+    allocated from it: indices in range and of the right type, sizes within the file's buffers, the
+    node hierarchy a forest (one parent each, no cycle), node transforms finite."""
+    lists = {"nodes": doc.nodes, "meshes": doc.meshes, "skins": doc.skins, "accessors": doc.accessors,
+             "bufferViews": doc.bufferViews, "scenes": doc.scenes}
+    for key, value in lists.items():
+        if not isinstance(value, list):
+            raise InputError(f"'{key}' is not a list", p)
+    n_nodes, n_acc, n_views = len(doc.nodes), len(doc.accessors), len(doc.bufferViews)
+    for i, view in enumerate(doc.bufferViews):
+        if not _index(view.buffer, len(buffers)):
+            raise InputError(f"bufferView {i} refers to buffer {view.buffer!r}, which does not exist", p)
+        if not _count(view.byteLength) or not (view.byteOffset is None or _count(view.byteOffset)):
+            raise InputError(f"bufferView {i} has a bad byteOffset or byteLength", p)
+        if view.byteStride is not None and not (_count(view.byteStride) and 1 <= view.byteStride <= 252):
+            raise InputError(f"bufferView {i} has a bad byteStride {view.byteStride!r}", p)
+    total_bytes = sum(len(b) for b in buffers)
+    for i, acc in enumerate(doc.accessors):
+        if acc.componentType not in _COMPONENT_DTYPES or acc.type not in _TYPE_SIZES:
+            raise InputError(f"accessor {i} has an unsupported componentType {acc.componentType!r} or type "
+                             f"{acc.type!r}", p)
+        if not _count(acc.count) or not (acc.byteOffset is None or _count(acc.byteOffset)):
+            raise InputError(f"accessor {i} has a bad count or byteOffset", p)
+        if acc.bufferView is not None and not _index(acc.bufferView, n_views):
+            raise InputError(f"accessor {i} refers to bufferView {acc.bufferView!r}, which does not exist", p)
+        nbytes = acc.count * _TYPE_SIZES[acc.type] * np.dtype(_COMPONENT_DTYPES[acc.componentType]).itemsize
+        if nbytes > MAX_BUFFER_BYTES or (acc.bufferView is None and nbytes > 16 * total_bytes + (1 << 20)):
+            raise InputError(f"accessor {i} declares {acc.count} elements ({nbytes / 1e6:.0f} MB), more than "
+                             f"the file's buffers can hold", p)
+        if acc.normalized is not None and not isinstance(acc.normalized, bool):
+            raise InputError(f"accessor {i}: 'normalized' is not true or false", p)
+        sp = acc.sparse
+        if sp is not None:
+            ok = (_count(sp.count) and sp.count <= acc.count and sp.indices is not None and sp.values is not None
+                  and _index(sp.indices.bufferView, n_views) and _index(sp.values.bufferView, n_views)
+                  and sp.indices.componentType in (5121, 5123, 5125)
+                  and all(o is None or _count(o) for o in (sp.indices.byteOffset, sp.values.byteOffset)))
+            if not ok:
+                raise InputError(f"accessor {i} has a malformed sparse part", p)
+    parent = [-1] * n_nodes
+    for i, node in enumerate(doc.nodes):
+        children = node.children or []
+        if not isinstance(children, list) or not all(_index(c, n_nodes) for c in children):
+            raise InputError(f"node {i} has a child that is not a node index", p)
+        for c in children:
+            if parent[c] != -1 or c == i:
+                raise InputError(f"node {c} has more than one parent (the nodes must form trees)", p)
+            parent[c] = i
+        if node.mesh is not None and not _index(node.mesh, len(doc.meshes)):
+            raise InputError(f"node {i} refers to mesh {node.mesh!r}, which does not exist", p)
+        if node.skin is not None and not _index(node.skin, len(doc.skins)):
+            raise InputError(f"node {i} refers to skin {node.skin!r}, which does not exist", p)
+        if node.name is not None and not isinstance(node.name, str):
+            raise InputError(f"node {i}'s name is not a string", p)
+        for key, length in (("matrix", 16), ("translation", 3), ("rotation", 4), ("scale", 3)):
+            value = getattr(node, key)
+            if value is not None and not _numbers(value, length):
+                raise InputError(f"node {i}: '{key}' must be {length} finite numbers", p)
+        if node.rotation is not None and not np.linalg.norm(node.rotation) > 0:
+            raise InputError(f"node {i}: 'rotation' is a zero quaternion", p)
+    for i in range(n_nodes):  # one parent each: a cycle is a chain that comes back
+        seen, k = 0, i
+        while k >= 0:
+            k = parent[k]
+            seen += 1
+            if seen > n_nodes:
+                raise InputError(f"the node hierarchy has a cycle (through node {i})", p)
+    for i, scene in enumerate(doc.scenes):
+        if scene.nodes is not None and (not isinstance(scene.nodes, list)
+                                        or not all(_index(n, n_nodes) for n in scene.nodes)):
+            raise InputError(f"scene {i} lists a node that does not exist", p)
+    if doc.scene is not None and not isinstance(doc.scene, int):
+        raise InputError("'scene' is not a scene index", p)
+    for i, skin in enumerate(doc.skins):
+        if not isinstance(skin.joints, list) or not all(_index(j, n_nodes) for j in skin.joints):
+            raise InputError(f"skin {i} names a joint that is not a node index", p)
+        if skin.inverseBindMatrices is not None and not _index(skin.inverseBindMatrices, n_acc):
+            raise InputError(f"skin {i}'s inverseBindMatrices is not an accessor index", p)
+    for i, mesh in enumerate(doc.meshes):
+        if not isinstance(mesh.primitives, list):
+            raise InputError(f"mesh {i} has no list of primitives", p)
+        for k, prim in enumerate(mesh.primitives):
+            attrs = prim.attributes
+            values = dict(vars(attrs)) if attrs is not None and hasattr(attrs, "__dict__") else None
+            if values is None:
+                raise InputError(f"mesh {i} primitive {k} has no attributes", p)
+            for name, value in values.items():
+                if value is not None and not _index(value, n_acc):
+                    raise InputError(f"mesh {i} primitive {k}: attribute {str(name)[:40]} is not an accessor "
+                                     f"index", p)
+            if prim.indices is not None and not _index(prim.indices, n_acc):
+                raise InputError(f"mesh {i} primitive {k}: 'indices' is not an accessor index", p)
+            if prim.mode is not None and not _index(prim.mode, 7):
+                raise InputError(f"mesh {i} primitive {k}: 'mode' must be 0-6", p)
 
 
 def _read_accessor(src: _Source, index: int, what: str) -> np.ndarray:
@@ -192,9 +311,10 @@ def node_world_transforms(doc: pygltflib.GLTF2) -> np.ndarray:
             done[j] = True
         return base
 
-    for i in range(len(doc.nodes)):
-        if not done[i]:
-            resolve(i)
+    with np.errstate(over="ignore", invalid="ignore"):  # huge transforms: read_gltf refuses the non-finite
+        for i in range(len(doc.nodes)):
+            if not done[i]:
+                resolve(i)
     return world
 
 
@@ -208,7 +328,12 @@ def _inverse_binds(src: _Source, skin_index: int) -> np.ndarray:
         raise InputError(f"skin {skin_index}: inverseBindMatrices has {m.shape[0]} matrices for {n} joints", src.path)
     if not np.all(np.isfinite(m)):
         raise InputError(f"skin {skin_index}: inverseBindMatrices contain NaN or inf", src.path)
-    return m.reshape(n, 4, 4).transpose(0, 2, 1).astype(np.float64)
+    m = m.reshape(n, 4, 4).transpose(0, 2, 1).astype(np.float64)
+    scale = np.abs(np.linalg.det(m[:, :3, :3]))
+    if not np.all((scale > 1e-12) & (scale < 1e12)):
+        bad = int(np.flatnonzero(~((scale > 1e-12) & (scale < 1e12)))[0])
+        raise InputError(f"skin {skin_index}: inverse bind matrix {bad} is singular or degenerate", src.path)
+    return m
 
 
 def bind_pose_error(path: str | Path) -> float:
@@ -291,6 +416,8 @@ def read_gltf(path: str | Path) -> Rig:
             log.warning("%s: mesh node %d ('%s') has no skin and is ignored", p, i, doc.nodes[i].name)
 
     world = node_world_transforms(doc)
+    if not np.all(np.isfinite(world)):
+        raise InputError("the node transforms overflow (NaN or inf when composed)", p)
     node_parent = node_parents(doc)
     skins_used = sorted({int(doc.nodes[i].skin) for i in mesh_nodes})
     for s in skins_used:

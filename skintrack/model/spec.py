@@ -49,7 +49,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from skintrack.errors import InputError, require_file
 
@@ -139,16 +138,10 @@ class DofSpec:
 
 def read_spec(path: str | Path) -> DofSpec:
     """Read and validate a DoF spec YAML file; bad content raises a one-line InputError naming `path`."""
+    from skintrack.documents import load_yaml
+
     p = require_file(path, "DoF spec")
-    try:
-        data = yaml.safe_load(p.read_text(encoding="utf-8"))
-    except yaml.YAMLError as e:
-        mark = getattr(e, "problem_mark", None)
-        where = f" at line {mark.line + 1}" if mark is not None else ""
-        raise InputError(f"not valid YAML{where}: {getattr(e, 'problem', None) or e}", p) from None
-    except UnicodeDecodeError:
-        raise InputError("not a UTF-8 text file", p) from None
-    return parse_spec(data, p)
+    return parse_spec(load_yaml(p, "DoF spec"), p)
 
 
 def parse_spec(data: object, source: str | Path) -> DofSpec:

@@ -91,6 +91,11 @@ class BvhPose:
     end_positions: np.ndarray
 
 
+#: Frame times accepted (seconds): motion capture runs at 24-480 frames/s, keyframed clips at a few.
+#: A clip is resampled to the take's rate over its duration, so an absurd frame time is refused here.
+MIN_FRAME_TIME, MAX_FRAME_TIME = 1e-4, 10.0
+
+
 def _tokens(lines: list[str], path: Path):
     """Yield (line_number, token) over header lines (1-based line numbers)."""
     for number, line in enumerate(lines, start=1):
@@ -223,8 +228,9 @@ def read_bvh(path: str | Path) -> BvhMotion:
         dt = float(frame_time)
     except ValueError:
         raise InputError(f"bad BVH header at line {frames_line + 2}: bad frame time '{frame_time}'", p) from None
-    if not np.isfinite(dt) or dt <= 0:
-        raise InputError(f"bad BVH header at line {frames_line + 2}: frame time must be > 0", p)
+    if not np.isfinite(dt) or not MIN_FRAME_TIME <= dt <= MAX_FRAME_TIME:
+        raise InputError(f"bad BVH header at line {frames_line + 2}: frame time must be {MIN_FRAME_TIME:g}-"
+                         f"{MAX_FRAME_TIME:g} s, got {frame_time}", p)
 
     n_channels = sum(len(c) for c in channels)
     rows: list[np.ndarray] = []

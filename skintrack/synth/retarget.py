@@ -29,12 +29,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import yaml
 from scipy.optimize import least_squares
 
 from skintrack.errors import InputError, require_file
 from skintrack.model.body import BodyModel
-from skintrack.synth.bvh import BvhMotion, BvhPose, forward_kinematics
+from skintrack.synth.bvh import BvhMotion, BvhPose
 
 log = logging.getLogger(__name__)
 
@@ -116,11 +115,10 @@ class JointMap:
 
 def read_mapping(path: str | Path) -> dict[str, str]:
     """Read a YAML mapping file ``{bvh_joint: model_bone}``."""
+    from skintrack.documents import load_yaml
+
     p = require_file(path, "joint mapping file")
-    try:
-        data = yaml.safe_load(p.read_text(encoding="utf-8"))
-    except yaml.YAMLError as e:
-        raise InputError(f"bad YAML: {' '.join(str(e).split())}", p) from None
+    data = load_yaml(p, "joint mapping file")
     if not isinstance(data, dict) or not data or not all(isinstance(k, str) and isinstance(v, str) for k, v in data.items()):
         raise InputError("a joint mapping must be a YAML mapping of BVH joint names to model bone names", p)
     return dict(data)

@@ -181,7 +181,7 @@ def place_in_room(model: BodyModel, theta: np.ndarray, half_x: float, half_y: fl
         half_x, half_y: the room's half extents (metres).
         margin: space kept between the subject's path and the walls (metres).
     """
-    joints = model.pose(theta[:: max(1, theta.shape[0] // 200)]).joints
+    joints = model.joints(theta[:: max(1, theta.shape[0] // 200)])
     path_model = joints.reshape(-1, 3)
     floor = float((model.rig.vertices_rest @ model.up_axis).min())
     best = None
@@ -296,7 +296,7 @@ def render_take(
     up = model.up_axis
     world_from_model = place_in_room(model, theta, room.half_x, room.half_y)
 
-    heads_model = model.pose(theta).joints
+    heads_model = model.joints(theta)
     heads_world = heads_model @ world_from_model[:3, :3].T + world_from_model[:3, 3]
     lost = frames_out_of_view(cameras, heads_world)
     if lost.size:

@@ -11,12 +11,12 @@ pose at frame 0. Other keys (e.g. "note") are ignored.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from skintrack.documents import load_json
 from skintrack.errors import InputError, require_file
 from skintrack.io_utils import write_json_atomic
 
@@ -42,10 +42,7 @@ class Placement:
 def read_init(path: str | Path) -> Placement:
     """Read and validate init.json (rotation orthonormal with det +1, finite translation)."""
     path = require_file(path, "init file")
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise InputError(f"not valid JSON ({e})", path) from None
+    data = load_json(path, "init file")
     if not isinstance(data, dict) or not isinstance(data.get("world_from_model"), dict):
         raise InputError("missing 'world_from_model' object", path)
     wfm = data["world_from_model"]

@@ -25,13 +25,13 @@ Every camera of the calibration must have files and every camera with files a ca
 
 from __future__ import annotations
 
-import json
 import logging
 from dataclasses import dataclass
 from pathlib import Path
 
 from skintrack.camera.calibration import is_qualisys, read_calibration, read_easymocap_names
 from skintrack.camera.formats.qualisys import natural_key
+from skintrack.documents import load_json
 from skintrack.errors import InputError, require_dir
 from skintrack.take.video import VIDEO_EXTENSIONS
 
@@ -151,9 +151,25 @@ def _unexpected_files(root: Path, names: list[str], where: Path) -> None:
                 raise InputError(f"image folder has no camera in the calibration {where.name} ({', '.join(names)})", d)
 
 
+#: Longest path and path component a take.json may name (Linux's PATH_MAX and NAME_MAX).
+MAX_PATH, MAX_NAME = 4096, 255
+
+
+def _optional_init(init: Path) -> Path | None:
+    """The take's init.json if it has one; one that exists but is not a regular file (a link to a device,
+    a folder) is refused rather than silently ignored."""
+    if not init.exists() and not init.is_symlink():
+        return None
+    if not init.is_file():
+        raise InputError("init.json is not a regular file", init)
+    return init
+
+
 def _rel(root: Path, value, key: str, manifest: Path) -> Path:
     if not isinstance(value, str) or not value:
         raise InputError(f"'{key}' must be a relative path string", manifest)
+    if "\0" in value or len(value) > MAX_PATH or any(len(part) > MAX_NAME for part in value.split("/")):
+        raise InputError(f"'{key}' is not a usable path (too long, or a NUL character)", manifest)
     return root / value
 
 
@@ -167,18 +183,15 @@ def read_layout(root: str | Path) -> TakeLayout:
             raise InputError(f"no {MANIFEST}, no intri.yml and no calibration/ folder: not a take folder", root)
         cameras = _pose2sim_cameras(root, calibration_names(calib), calib)
         init = root / "init.json"
-        return TakeLayout(root, calib, cameras, None, init if init.is_file() else None, None)
+        return TakeLayout(root, calib, cameras, None, _optional_init(init), None)
     if not manifest.is_file():
         calib = root
         names = calibration_names(calib)
         cameras = tuple(_find_files(root, n, root / "intri.yml") for n in names)
         _unexpected_files(root, names, root / "intri.yml")
         init = root / "init.json"
-        return TakeLayout(root, calib, cameras, None, init if init.is_file() else None, None)
-    try:
-        data = json.loads(manifest.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise InputError(f"not valid JSON ({e})", manifest) from None
+        return TakeLayout(root, calib, cameras, None, _optional_init(init), None)
+    data = load_json(manifest, "take manifest")
     if not isinstance(data, dict) or data.get("format") != FORMAT:
         raise InputError(f"not a take manifest (expected \"format\": \"{FORMAT}\")", manifest)
     if data.get("version") != VERSION:
@@ -223,7 +236,7 @@ def read_layout(root: str | Path) -> TakeLayout:
     if "init" in data:
         init = _rel(root, data["init"], "init", manifest)
         if not init.is_file():
-            raise InputError(f"init file {data['init']} does not exist", manifest)
+            raise InputError(f"init file {data['init']} does not exist or is not a regular file", manifest)
     else:
-        init = root / "init.json" if (root / "init.json").is_file() else None
+        init = _optional_init(root / "init.json")
     return TakeLayout(root, calib, cameras, None if fps is None else float(fps), init, manifest)

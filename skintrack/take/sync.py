@@ -462,7 +462,6 @@ def write_offsets(take, offsets: dict[str, int]):
     An existing take.json keeps everything else it says; an EasyMocap or Pose2Sim folder gets a new
     one naming its calibration and every camera's files as they were found. Returns its path.
     """
-    import json
     import os
 
     from skintrack.io_utils import write_json_atomic
@@ -473,7 +472,9 @@ def write_offsets(take, offsets: dict[str, int]):
         raise InputError("offsets must give every camera of the take an integer >= 0", take.path)
     root = layout.root
     if layout.manifest is not None:
-        data = json.loads(layout.manifest.read_text(encoding="utf-8"))
+        from skintrack.documents import load_json
+
+        data = load_json(layout.manifest, "take manifest")
     else:
         data = {"format": FORMAT, "version": VERSION}
         if layout.calibration != root:

@@ -23,7 +23,8 @@ import av
 import cv2
 import numpy as np
 
-from skintrack.errors import InputError
+from skintrack.errors import InputError, require_file
+from skintrack.io_utils import remove_stale_temps, temp_prefix
 
 log = logging.getLogger(__name__)
 
@@ -58,17 +59,18 @@ class VideoInfo:
 
 
 def _open(path: Path) -> av.container.InputContainer:
-    if not path.exists():
-        raise InputError("video does not exist", path)
-    if not path.is_file():
-        raise InputError("video is not a file", path)
+    require_file(path, "video")
     try:
         container = av.open(str(path))
-    except (av.error.FFmpegError, OSError) as e:
+    except (av.error.FFmpegError, OSError, UnicodeDecodeError, ValueError) as e:
+        # UnicodeDecodeError: FFmpeg's message (or the file's metadata) in another encoding.
         raise InputError(f"unreadable video ({_av_message(e)})", path) from None
     if not container.streams.video:
         container.close()
         raise InputError("no video stream", path)
+    if container.streams.video[0].codec_context is None:
+        container.close()
+        raise InputError("no decoder for the video stream", path)
     return container
 
 
@@ -397,12 +399,13 @@ class VideoWriter:
 
     def __enter__(self) -> "VideoWriter":
         self.path.parent.mkdir(parents=True, exist_ok=True)
+        remove_stale_temps(self.path)  # what a killed writer of this video left
         if self.codec == "h264":
-            fd, tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=self.path.suffix, dir=self.path.parent)
+            fd, tmp = tempfile.mkstemp(prefix=temp_prefix(self.path), suffix=self.path.suffix, dir=self.path.parent)
             os.close(fd)
             self._tmp = Path(tmp)
         else:
-            self._tmp = Path(tempfile.mkdtemp(prefix=f".{self.path.name}.", dir=self.path.parent))
+            self._tmp = Path(tempfile.mkdtemp(prefix=temp_prefix(self.path), dir=self.path.parent))
         return self
 
     def write(self, image: np.ndarray) -> None:
@@ -469,7 +472,7 @@ class VideoWriter:
     def _replace_dir(self) -> None:
         old = None
         if self.path.exists():
-            old = Path(tempfile.mkdtemp(prefix=f".{self.path.name}.old.", dir=self.path.parent))
+            old = Path(tempfile.mkdtemp(prefix=temp_prefix(self.path) + "old.", dir=self.path.parent))
             os.replace(self.path, old / "dir")
         os.replace(self._tmp, self.path)
         if old is not None:

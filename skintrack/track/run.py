@@ -17,7 +17,7 @@ import numpy as np
 from skintrack.cues.from_take import resolve_silhouettes
 from skintrack.errors import InputError, require_file
 from skintrack.evaluate.silhouette import pde_from_counts
-from skintrack.io_utils import save_npz_atomic, write_json_atomic
+from skintrack.io_utils import write_json_atomic
 from skintrack.take.init import read_init
 from skintrack.threads import opencv_threads
 from skintrack.track.tracker import (TrackConfig, TrackResult, camera_indices, silhouette_counts, silhouette_pde,
@@ -103,13 +103,17 @@ def read_start(path: str | Path | None, take, model, frame: int = 0, cue_config=
         return StartPose(placement.world_from_model, np.zeros(model.n_dofs), str(p))
     if p.suffix.lower() != ".npz":
         raise InputError("init file must be init.json or a pose .npz", p)
+    from skintrack.documents import open_npz
+
     try:
-        with np.load(p, allow_pickle=False) as z:
+        with open_npz(p, "pose file") as z:
             theta = np.asarray(z["theta"], dtype=np.float64)
             wfm = np.asarray(z["world_from_model"], dtype=np.float64)
             names = tuple(str(n) for n in z["dof_names"]) if "dof_names" in z.files else None
     except KeyError as e:
         raise InputError(f"pose file lacks {e}", p) from None
+    except InputError:
+        raise
     except (OSError, ValueError) as e:
         raise InputError(f"unreadable pose file ({e})", p) from None
     if theta.ndim == 2:
@@ -138,8 +142,11 @@ def run_track(
     truncate: bool = False,
 ) -> TrackResult:
     """Track a take end to end and write OUT/motion.npz, diagnostics.json, config.json and exports."""
+    from skintrack.io_utils import prepare_output_dir
     from skintrack.model.load import load_model
     from skintrack.take.take import open_take
+
+    prepare_output_dir(out_dir)
 
     take = open_take(take_path, truncate=truncate, max_image_side=config.max_image_side)
     if not take.fps:
@@ -171,10 +178,12 @@ def run_track(
     if hint is not None:
         log.warning("%s", hint)
     if save_vertices:
-        with np.load(out / "motion.npz", allow_pickle=False) as z:
-            arrays = {k: z[k] for k in z.files}
-        arrays["vertices"] = model.pose(result.frames.theta).vertices.astype(np.float32)
-        save_npz_atomic(out / "motion.npz", **arrays)
+        from skintrack.io_utils import add_npz_array_streamed
+
+        theta = result.frames.theta
+        chunk = 64  # frames skinned at a time: memory flat in the take's length
+        add_npz_array_streamed(out / "motion.npz", "vertices", (len(theta), model.n_vertices, 3), np.float32,
+                               (model.pose(theta[s:s + chunk]).vertices for s in range(0, len(theta), chunk)))
     if exports:
         from skintrack.export import export_all
 

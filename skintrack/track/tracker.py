@@ -462,8 +462,8 @@ def _valid(flow):
 def _finish(take, model, out_dir: Path, world_from_model, ck: Checkpoint, cameras, identity: dict,
             seconds: float) -> TrackResult:
     """Write motion.npz and diagnostics.json from the finished frames."""
-    poses = model.pose(ck.theta) if len(ck) else None
-    joints_model = poses.joints if poses is not None else np.zeros((0, model.n_bones, 3))
+    # The joints alone: skinning every frame's mesh here held F x V vertices at once.
+    joints_model = model.joints(ck.theta) if len(ck) else np.zeros((0, model.n_bones, 3))
     R, t = world_from_model[:3, :3], world_from_model[:3, 3]
     heads_world = joints_model @ R.T + t
     fps = float(take.fps) if take.fps else 0.0

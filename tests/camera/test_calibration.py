@@ -99,6 +99,32 @@ def test_easymocap_errors(rng, tmp_path):
         read_calibration(tmp_path / "nothing" / "intri.yml")
 
 
+@pytest.mark.parametrize("edit, match", [
+    # Without its cols line OpenCV's FileStorage corrupted the heap (malloc(): invalid size, exit 134).
+    (lambda t: t.replace("   cols: 3\n", "", 1), "'K_01' is not an OpenCV matrix"),
+    (lambda t: t.replace("   rows: 3\n", "   rows: 300000\n", 1), "larger than a calibration matrix"),
+    (lambda t: t.replace("   rows: 3\n", "   rows: 2\n", 1), "data must list rows x cols = 6 numbers"),
+    (lambda t: t.replace("dt: d\n   data: [ ", "dt: d\n   data: [ x, ", 1), "'K_01'"),
+    (lambda t: t.replace("H_01: 10", "H_01: " + "9" * 40, 1), "'H_01' is out of range"),
+])
+def test_easymocap_files_are_parsed_without_opencv(rng, tmp_path, edit, match):
+    """skintrack reads FileStorage YAML itself (writing still goes through OpenCV)."""
+    import subprocess
+    import sys
+
+    cam = random_cameras(rng, 1)[0]
+    _write_yml(tmp_path / "intri.yml", {"names": ["01"], "K_01": cam.K, "H_01": 10, "W_01": 10})
+    _write_yml(tmp_path / "extri.yml", {"names": ["01"], "Rot_01": cam.R, "T_01": cam.T.reshape(3, 1)})
+    intri = tmp_path / "intri.yml"
+    intri.write_text(edit(intri.read_text()))
+    # In a child process: a heap corruption would kill it (exit 134) rather than the test run.
+    code = ("import sys; from skintrack.camera.calibration import read_calibration; from skintrack.errors import InputError\n"
+            "try:\n    read_calibration(sys.argv[1])\nexcept InputError as e:\n    print(e)\n")
+    run = subprocess.run([sys.executable, "-c", code, str(intri)], capture_output=True, text=True, timeout=60)
+    assert run.returncode == 0, run.stderr[-500:]
+    assert match in run.stdout and run.stdout.count("\n") == 1, run.stdout
+
+
 @pytest.mark.parametrize("take", ["walk_131_01", "cartwheel_49_08"])
 def test_reads_shared_takes(take):
     folder = shared_path("takes", take)

@@ -66,7 +66,7 @@ def test_missing_file_and_array(tmp_path):
     with pytest.raises(InputError, match="missing array 'theta'"):
         read_motion(tmp_path)
     (tmp_path / "bad.npz").write_text("not a zip")
-    with pytest.raises(InputError, match="cannot read"):
+    with pytest.raises(InputError, match="not a numpy .npz archive"):
         read_motion(tmp_path / "bad.npz")
 
 

@@ -294,3 +294,11 @@ def test_free_rotations_are_re_expressed_with_the_same_pose(synth_model):
     np.testing.assert_allclose(m.pose(back).vertices, m.pose(theta).vertices, atol=1e-9)
     zero = np.zeros(m.n_dofs)
     assert np.array_equal(m.canonical(zero), zero) and np.array_equal(m.nearest_equivalent(zero, theta), zero)
+
+
+def test_joints_without_skinning_equal_the_posed_joints(synth_model):
+    rng = np.random.default_rng(3)
+    theta = np.clip(rng.normal(0, 0.3, (7, synth_model.n_dofs)), synth_model.lower, synth_model.upper)
+    expected = synth_model.pose(theta).joints
+    assert np.allclose(synth_model.joints(theta, chunk=3), expected, atol=1e-12)
+    assert np.allclose(synth_model.joints(theta[2]), expected[2], atol=1e-12)

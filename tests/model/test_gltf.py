@@ -159,3 +159,62 @@ def test_garbage_file(tmp_path):
     with pytest.raises(InputError) as e:
         read_gltf(path)
     _one_line(e, path)
+
+
+def _edited(tmp_path, rng, edit):
+    """The two-bone glb with its document edited by `edit(doc)` (pygltflib), saved again."""
+    path = gf.write(gf.two_bone_scene(rng), tmp_path / "model.glb")
+    doc = pygltflib.GLTF2().load(str(path))
+    edit(doc)
+    out = tmp_path / "edited.glb"
+    doc.save_binary(str(out))
+    return out
+
+
+def _cycle(doc):
+    a, b = doc.skins[0].joints[:2]
+    doc.nodes[b].children = [a]  # a is b's parent already: a -> b -> a
+
+
+def _huge_accessor(doc):
+    acc = doc.accessors[doc.meshes[0].primitives[0].attributes.POSITION]
+    acc.bufferView, acc.count = None, 10**12  # 12 TB of zeros if allocated
+
+
+def _two_parents(doc):
+    doc.nodes.append(pygltflib.Node(name="extra", children=[doc.skins[0].joints[1]]))
+
+
+@pytest.mark.parametrize("edit, match", [
+    (_cycle, "cycle|more than one parent"),
+    (_huge_accessor, "declares 1000000000000 elements"),
+    (_two_parents, "more than one parent"),
+    (lambda d: setattr(d.nodes[d.skins[0].joints[0]], "matrix", [1.0] * 15), "16 finite numbers"),
+    (lambda d: [setattr(d.nodes[j], "matrix", [1e200] * 16) for j in d.skins[0].joints], "overflow"),
+    (lambda d: setattr(d.nodes[0], "children", [-1]), "not a node index"),
+    (lambda d: setattr(d.skins[0], "joints", [0, 10**9]), "not a node index"),
+    (lambda d: setattr(d.accessors[0], "componentType", 1), "unsupported componentType"),
+    (lambda d: setattr(d.bufferViews[0], "byteStride", -4), "byteStride"),
+])
+def test_malformed_documents_are_refused_before_use(tmp_path, rng, edit, match):
+    """The classes the fuzzer found: a cycle looped forever, a bad count allocated terabytes, bad
+    indices and types raised IndexError / TypeError deep in the reader."""
+    path = _edited(tmp_path, rng, edit)
+    with pytest.raises(InputError, match=match) as e:
+        read_gltf(path)
+    _one_line(e, path)
+
+
+def test_a_singular_inverse_bind_matrix_is_refused(tmp_path, rng):
+    scene = gf.two_bone_scene(rng)
+    path = gf.write(scene, tmp_path / "model.glb")
+    doc = pygltflib.GLTF2().load(str(path))
+    acc = doc.accessors[doc.skins[0].inverseBindMatrices]
+    view = doc.bufferViews[acc.bufferView]
+    blob = bytearray(doc.binary_blob())
+    start = (view.byteOffset or 0) + (acc.byteOffset or 0)
+    blob[start:start + 64] = np.zeros(16, np.float32).tobytes()  # the first joint's matrix all zero
+    doc.set_binary_blob(bytes(blob))
+    doc.save_binary(str(tmp_path / "singular.glb"))
+    with pytest.raises(InputError, match="inverse bind matrix 0 is singular"):
+        read_gltf(tmp_path / "singular.glb")

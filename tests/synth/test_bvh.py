@@ -115,6 +115,9 @@ def test_frame_line_with_wrong_count_names_the_line(tmp_path):
         (lambda s: s.replace("CHANNELS 3 Xrotation", "CHANNELS 3 Wrotation"), "unknown channel"),
         (lambda s: s.replace("OFFSET 1 0 0", "OFFSET 1 zero 0"), "not a number"),
         (lambda s: s.replace("Frame Time: 0.01", "Frame Time: 0"), "frame time"),
+        # 1e6 s a frame: resampled to a take's rate this reached 3.6 GB in a minute.
+        (lambda s: s.replace("Frame Time: 0.01", "Frame Time: 1e6"), "frame time must be 0.0001-10 s"),
+        (lambda s: s.replace("Frame Time: 0.01", "Frame Time: " + "9" * 5000), "frame time"),
         (lambda s: s.replace("      }\n    }\n  }\n}", "      }\n    }\n  }"), "unclosed"),
     ],
 )

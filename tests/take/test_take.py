@@ -206,6 +206,9 @@ def test_manifest_errors(tmp_path):
     fails({**base, "cameras": {"01": {"video": "videos/01.mp4", "frame_offset": 4},
                                "02": {"video": "videos/02.mp4"}}}, "frame_offset 4 of camera 01")
     fails({**base, "calibration": "nothing.toml"}, "calibration nothing.toml does not exist")
+    fails({**base, "calibration": "x" * 300}, "not a usable path")  # the name was too long for the system
+    fails({**base, "cameras": {"01": {"video": "v/" + "y" * 5000}, "02": {"video": "videos/02.mp4"}}},
+          "not a usable path")
     (tmp_path / "take.json").write_text(json.dumps({**base, "cameras": {"01": {"video": "videos/01.mp4"},
                                                                         "02": {"video": "videos/02.mp4"}}}))
     assert open_take(tmp_path).n_frames == 4

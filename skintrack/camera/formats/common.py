@@ -43,7 +43,7 @@ def make_camera(path: Path, name: str, width, height, K, dist, cam_from_world) -
     try:
         return Camera(str(name), int(width), int(height), np.asarray(K, dtype=np.float64),
                       np.asarray(dist, dtype=np.float64).reshape(-1), cam_from_world)
-    except (ValueError, TypeError) as e:
+    except (ValueError, TypeError, OverflowError) as e:  # OverflowError: int() of an infinite size
         raise InputError(str(e), path) from None
 
 

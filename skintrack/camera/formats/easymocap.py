@@ -25,65 +25,97 @@ from skintrack.io_utils import atomic_path
 log = logging.getLogger(__name__)
 
 
-def _open(path: Path) -> cv2.FileStorage:
-    try:
-        fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
-    except (cv2.error, SystemError) as e:
-        # OpenCV's Python binding reports YAML parse errors as SystemError chained to a cv2.error.
-        cause = e.__cause__ if isinstance(e, SystemError) and e.__cause__ is not None else e
-        detail = " ".join(str(cause).split())
-        raise InputError(f"unreadable OpenCV FileStorage file ({detail[-160:]})", path) from None
-    if not fs.isOpened():
-        raise InputError("unreadable OpenCV FileStorage file", path)
-    return fs
+#: Largest matrix a file may declare (rows x cols); calibration matrices are 3x3 at most.
+MAX_MATRIX_ELEMENTS = 4096
 
 
-def _names(fs: cv2.FileStorage, path: Path) -> list[str]:
-    node = fs.getNode("names")
-    if node.empty() or not node.isSeq():
+def _opencv_loader():
+    """A YAML loader that builds OpenCV's ``!!opencv-matrix`` mappings as plain dicts."""
+    from skintrack.documents import yaml_loader
+
+    class Loader(yaml_loader()):
+        pass
+
+    def matrix(loader, node):
+        import yaml
+
+        if not isinstance(node, yaml.MappingNode):
+            raise ValueError("an !!opencv-matrix must be a mapping (rows, cols, dt, data)")
+        return dict(loader.construct_mapping(node, deep=True))
+
+    Loader.add_constructor("tag:yaml.org,2002:opencv-matrix", matrix)
+    return Loader
+
+
+def _open(path: Path) -> dict:
+    """The top-level mapping of an OpenCV FileStorage YAML file, read by skintrack's own YAML reader
+    (OpenCV's parser can be made to corrupt memory by a malformed matrix: the file is never given to it)."""
+    from skintrack.documents import load_yaml, read_text
+
+    text = read_text(path, "OpenCV FileStorage file")
+    lines = text.split("\n", 1)
+    if lines[0].strip().startswith("%YAML"):  # "%YAML:1.0", OpenCV's own directive, is not YAML 1.1
+        text = "\n" + (lines[1] if len(lines) > 1 else "")
+    data = load_yaml(path, "OpenCV FileStorage file", text=text, loader=_opencv_loader())
+    if not isinstance(data, dict):
+        raise InputError("unreadable OpenCV FileStorage file (not a mapping of keys)", path)
+    return data
+
+
+def _names(fs: dict, path: Path) -> list[str]:
+    node = fs.get("names")
+    if not isinstance(node, list):
         raise InputError("missing 'names' list", path)
     out = []
-    for i in range(node.size()):
-        item = node.at(i)
-        if item.isString():
-            out.append(item.string())
-        elif item.isInt() or item.isReal():
-            out.append(str(int(item.real())))
+    for i, item in enumerate(node):
+        if isinstance(item, str):
+            out.append(item)
+        elif isinstance(item, int) and not isinstance(item, bool):
+            out.append(str(item))
+        elif isinstance(item, float) and np.isfinite(item) and item == int(item):
+            out.append(str(int(item)))
         else:
             raise InputError(f"entry {i} of 'names' is not a string", path)
     return out
 
 
-def _matrix(fs: cv2.FileStorage, key: str, path: Path, required: bool = True) -> np.ndarray | None:
-    node = fs.getNode(key)
-    if node.empty():
+def _matrix(fs: dict, key: str, path: Path, required: bool = True) -> np.ndarray | None:
+    node = fs.get(key)
+    if node is None:
         if required:
             raise InputError(f"missing '{key}'", path)
         return None
-    m = node.mat()
-    if m is None:
-        raise InputError(f"'{key}' is not an OpenCV matrix", path)
-    return np.asarray(m, dtype=np.float64)
+    if not isinstance(node, dict) or not {"rows", "cols", "data"} <= node.keys():
+        raise InputError(f"'{key}' is not an OpenCV matrix (rows, cols, dt, data)", path)
+    rows, cols, data = node["rows"], node["cols"], node["data"]
+    if not all(isinstance(v, int) and not isinstance(v, bool) for v in (rows, cols)) or rows < 1 or cols < 1:
+        raise InputError(f"'{key}': rows and cols must be positive integers", path)
+    if rows * cols > MAX_MATRIX_ELEMENTS:
+        raise InputError(f"'{key}': {rows}x{cols} is larger than a calibration matrix can be", path)
+    if not isinstance(data, list) or len(data) != rows * cols:
+        raise InputError(f"'{key}': data must list rows x cols = {rows * cols} numbers", path)
+    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in data):
+        raise InputError(f"'{key}': data must be numbers", path)
+    return np.asarray(data, dtype=np.float64).reshape(rows, cols)
 
 
-def _int(fs: cv2.FileStorage, key: str) -> int | None:
-    node = fs.getNode(key)
-    if node.empty():
+def _int(fs: dict, key: str, path: Path) -> int | None:
+    node = fs.get(key)
+    if node is None:
         return None
-    if node.isInt() or node.isReal():
-        return int(round(node.real()))
-    m = node.mat()
-    return None if m is None else int(round(float(np.asarray(m).reshape(-1)[0])))
+    if isinstance(node, dict):
+        node = _matrix(fs, key, path).reshape(-1)[0]
+    if isinstance(node, bool) or not isinstance(node, (int, float, np.floating)):
+        raise InputError(f"'{key}' must be an integer", path)
+    if not abs(node) <= 2**31:  # NaN and inf fail too; an int is compared exactly, however large
+        raise InputError(f"'{key}' is out of range", path)
+    return int(round(float(node)))
 
 
 def read_easymocap_names(intri_path: str | Path) -> list[str]:
     """Camera names listed in an EasyMocap intri.yml."""
     intri_path = require_file(intri_path, "intrinsics file")
-    fs = _open(intri_path)
-    try:
-        return _names(fs, intri_path)
-    finally:
-        fs.release()
+    return _names(_open(intri_path), intri_path)
 
 
 def read_easymocap_calibration(
@@ -106,49 +138,45 @@ def read_easymocap_calibration(
     extri_path = require_file(intri_path.with_name("extri.yml") if extri_path is None else extri_path,
                               "extrinsics file")
     fi, fe = _open(intri_path), _open(extri_path)
-    try:
-        names = _names(fi, intri_path)
-        extri_names = _names(fe, extri_path)
-        missing = [n for n in names if n not in extri_names]
-        if missing:
-            raise InputError(f"cameras {', '.join(missing)} of {intri_path.name} are not in 'names'", extri_path)
-        cameras = []
-        for name in names:
-            K = _matrix(fi, f"K_{name}", intri_path)
-            dist = _matrix(fi, f"dist_{name}", intri_path, required=False)
-            dist = np.zeros(5) if dist is None else dist.reshape(-1)
-            W, H = _int(fi, f"W_{name}"), _int(fi, f"H_{name}")
-            if W is None or H is None:
-                if image_sizes is None or name not in image_sizes:
-                    raise InputError(f"no image size for camera {name} (no H_/W_ and none given)", intri_path)
-                W, H = image_sizes[name]
-            Rot = _matrix(fe, f"Rot_{name}", extri_path, required=False)
-            Rvec = _matrix(fe, f"R_{name}", extri_path, required=False)
-            if Rvec is not None and Rvec.size == 9:  # some tools write R_ as a matrix
-                Rot = Rvec.reshape(3, 3) if Rot is None else Rot
-                Rvec = None
-            if Rot is None and Rvec is None:
-                raise InputError(f"missing 'Rot_{name}' and 'R_{name}'", extri_path)
-            if Rvec is not None and Rvec.size != 3:
-                raise InputError(f"'R_{name}' must be a 3-vector (Rodrigues) or 3x3", extri_path)
-            if Rot is None:
-                Rot = so3.exp(Rvec.reshape(3))
-            elif Rot.size != 9:
-                raise InputError(f"'Rot_{name}' must be 3x3", extri_path)
-            elif Rvec is not None:
-                gap = float(np.max(np.abs(so3.exp(Rvec.reshape(3)) - Rot.reshape(3, 3))))
-                if gap > 1e-6:
-                    log.warning("%s: R_%s and Rot_%s disagree by %.2e; using Rot_%s", extri_path, name, name, gap, name)
-            T = _matrix(fe, f"T_{name}", extri_path)
-            if T.size != 3:
-                raise InputError(f"'T_{name}' must be a 3-vector", extri_path)
-            if K.shape != (3, 3):
-                raise InputError(f"'K_{name}' must be 3x3", intri_path)
-            M = rigid_from_rt(Rot, T, f"camera {name}", extri_path)
-            cameras.append(make_camera(intri_path, name, W, H, K, dist, M))
-    finally:
-        fi.release()
-        fe.release()
+    names = _names(fi, intri_path)
+    extri_names = _names(fe, extri_path)
+    missing = [n for n in names if n not in extri_names]
+    if missing:
+        raise InputError(f"cameras {', '.join(missing)} of {intri_path.name} are not in 'names'", extri_path)
+    cameras = []
+    for name in names:
+        K = _matrix(fi, f"K_{name}", intri_path)
+        dist = _matrix(fi, f"dist_{name}", intri_path, required=False)
+        dist = np.zeros(5) if dist is None else dist.reshape(-1)
+        W, H = _int(fi, f"W_{name}", intri_path), _int(fi, f"H_{name}", intri_path)
+        if W is None or H is None:
+            if image_sizes is None or name not in image_sizes:
+                raise InputError(f"no image size for camera {name} (no H_/W_ and none given)", intri_path)
+            W, H = image_sizes[name]
+        Rot = _matrix(fe, f"Rot_{name}", extri_path, required=False)
+        Rvec = _matrix(fe, f"R_{name}", extri_path, required=False)
+        if Rvec is not None and Rvec.size == 9:  # some tools write R_ as a matrix
+            Rot = Rvec.reshape(3, 3) if Rot is None else Rot
+            Rvec = None
+        if Rot is None and Rvec is None:
+            raise InputError(f"missing 'Rot_{name}' and 'R_{name}'", extri_path)
+        if Rvec is not None and Rvec.size != 3:
+            raise InputError(f"'R_{name}' must be a 3-vector (Rodrigues) or 3x3", extri_path)
+        if Rot is None:
+            Rot = so3.exp(Rvec.reshape(3))
+        elif Rot.size != 9:
+            raise InputError(f"'Rot_{name}' must be 3x3", extri_path)
+        elif Rvec is not None:
+            gap = float(np.max(np.abs(so3.exp(Rvec.reshape(3)) - Rot.reshape(3, 3))))
+            if gap > 1e-6:
+                log.warning("%s: R_%s and Rot_%s disagree by %.2e; using Rot_%s", extri_path, name, name, gap, name)
+        T = _matrix(fe, f"T_{name}", extri_path)
+        if T.size != 3:
+            raise InputError(f"'T_{name}' must be a 3-vector", extri_path)
+        if K.shape != (3, 3):
+            raise InputError(f"'K_{name}' must be 3x3", intri_path)
+        M = rigid_from_rt(Rot, T, f"camera {name}", extri_path)
+        cameras.append(make_camera(intri_path, name, W, H, K, dist, M))
     check_unique_names(cameras, intri_path)
     return tuple(cameras)
 

@@ -27,6 +27,7 @@ import numpy as np
 
 from skintrack.camera.camera import Camera
 from skintrack.camera.formats.common import check_unique_names, make_camera, rigid_from_rt
+from skintrack.documents import parse_xml
 from skintrack.errors import InputError, require_file
 
 #: Qualisys sensor units per pixel.
@@ -109,10 +110,7 @@ def read_qualisys_calibration(path: str | Path, binning: int = 1) -> tuple[Camer
         raise InputError(f"binning must be a positive integer, got {binning!r}", path)
     if path.stat().st_size > MAX_BYTES:
         raise InputError(f"larger than {MAX_BYTES // (1024 * 1024)} MiB: not a Qualisys calibration", path)
-    try:
-        root = ET.fromstring(path.read_bytes())
-    except ET.ParseError as e:
-        raise InputError(f"not valid XML ({e})", path) from None
+    root = parse_xml(path, "Qualisys calibration")
     if root.tag != "calibration":
         raise InputError(f"not a Qualisys calibration (root element <{root.tag[:40]}>, expected <calibration>)", path)
     cameras = [_camera(element, float(binning), path) for element in root.findall("cameras/camera")]

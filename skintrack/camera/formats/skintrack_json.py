@@ -10,7 +10,6 @@ Matrices are row-major nested lists; cam_from_world maps world points (metres) t
 
 from __future__ import annotations
 
-import json
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -18,6 +17,7 @@ import numpy as np
 
 from skintrack.camera.camera import Camera
 from skintrack.camera.formats.common import check_unique_names, make_camera, rigid_from_rt
+from skintrack.documents import load_json
 from skintrack.errors import InputError, require_file
 from skintrack.io_utils import write_json_atomic
 
@@ -28,10 +28,7 @@ VERSION = 1
 def read_json_calibration(path: str | Path) -> tuple[Camera, ...]:
     """Read cameras from a skintrack calibration JSON file."""
     path = require_file(path, "calibration file")
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise InputError(f"not valid JSON ({e})", path) from None
+    data = load_json(path, "calibration file")
     if not isinstance(data, dict) or data.get("format") != FORMAT:
         raise InputError(f"not a skintrack calibration (expected \"format\": \"{FORMAT}\")", path)
     if data.get("version") != VERSION:

@@ -16,7 +16,6 @@ Cameras are always returned in metres.
 from __future__ import annotations
 
 import logging
-import tomllib
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -25,6 +24,7 @@ import tomli_w
 
 from skintrack.camera.camera import Camera
 from skintrack.camera.formats.common import check_unique_names, make_camera, rigid_from_rt
+from skintrack.documents import load_toml
 from skintrack.errors import InputError, require_file
 from skintrack.geometry import so3
 from skintrack.io_utils import write_text_atomic
@@ -64,10 +64,7 @@ def read_toml_calibration(path: str | Path, units: str | None = None) -> tuple[C
         Cameras in file order.
     """
     path = require_file(path, "calibration file")
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
-        raise InputError(f"not valid TOML ({' '.join(str(e).split())})", path) from None
+    data = load_toml(path, "calibration file")
     tables = [(key, value) for key, value in data.items() if isinstance(value, dict) and CAMERA_KEYS & value.keys()]
     skipped = [key for key, value in data.items() if isinstance(value, dict) and not CAMERA_KEYS & value.keys()]
     if skipped:
