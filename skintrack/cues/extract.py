@@ -61,12 +61,15 @@ class CameraCues:
             jump) or with flow off.
         person: the person segmentation's result (mask and body keypoints) with the "person" method,
             else None.
+        klt_points: (K, 2) float32 the KLT points live after this frame (the next frame's tracks start
+            there; a checkpoint keeps them), None with flow off.
     """
 
     mask: np.ndarray
     border: BorderMap
     flow: FlowTracks | None
     person: PersonView | None = None
+    klt_points: np.ndarray | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -123,6 +126,15 @@ class CueExtractor:
         ]
         self.backgrounds = tuple(j.result() for j in jobs)
         return self.backgrounds
+
+    def restore_flow(self, points: Sequence[np.ndarray]) -> None:
+        """Give every camera's KLT tracker the points it had after the frame just processed
+        (`CameraCues.klt_points` of an earlier run at that frame): a resumed run then tracks the next
+        frame exactly as the uninterrupted run did."""
+        if len(points) != self.n_cameras:
+            raise InputError(f"got KLT points for {len(points)} cameras, expected {self.n_cameras}")
+        for tracker, p in zip(self._trackers, points):
+            tracker.restore(p)
 
     def close(self) -> None:
         self._pool.shutdown(wait=True)
@@ -183,7 +195,8 @@ class CueExtractor:
         else:
             mask = silhouette(image_bgr, background, cfg.silhouette, given)
         border = BorderMap.from_mask(mask, cfg.normal_sigma_px, cfg.lookup_margin_px)
-        flow = None
+        flow = points = None
         if cfg.flow:
             flow = self._trackers[c].step(cv2.cvtColor(image_bgr, cv2.COLOR_BGR2GRAY), mask)
-        return CameraCues(mask=mask, border=border, flow=flow, person=person)
+            points = self._trackers[c].points
+        return CameraCues(mask=mask, border=border, flow=flow, person=person, klt_points=points)

@@ -202,6 +202,13 @@ class KltTracker:
         """(K, 2) float32 live points in the last frame fed."""
         return self._points.copy()
 
+    def restore(self, points: np.ndarray) -> None:
+        """Replace the live points in the last frame fed by `points` (K, 2) float32, pixels: a resumed
+        run's tracks as the interrupted run had them (`points` after that frame's `step`)."""
+        if self._prev_gray is None:
+            raise InputError("KLT tracks can be restored only after a frame was fed")
+        self._points = np.asarray(points, dtype=np.float32).reshape(-1, 2).copy()
+
     def reset(self) -> None:
         """Forget the previous frame and all tracks (e.g. after a jump in the frame index)."""
         self._prev_gray = None

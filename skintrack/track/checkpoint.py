@@ -45,6 +45,9 @@ class Checkpoint:
         iterations: (k,) int64; cost: (k,) float64; n_flow, n_silhouette: (k, C) int64.
         seconds: (k,) float64 wall time per frame.
         recovered: (k,) bool, the frame looked lost and the recovery search replaced its estimate.
+        flow_points: per camera, (K_c, 2) float32 the KLT points live after the last finished frame, or
+            None (flow off, or a checkpoint written before they were kept): with them a resumed run
+            tracks the next frame as the uninterrupted run did.
     """
 
     fingerprint: str
@@ -57,6 +60,7 @@ class Checkpoint:
     n_silhouette: np.ndarray
     seconds: np.ndarray
     recovered: np.ndarray
+    flow_points: tuple[np.ndarray, ...] | None = None
 
     @staticmethod
     def empty(fp: str, n_dofs: int, n_cameras: int) -> "Checkpoint":
@@ -68,8 +72,8 @@ class Checkpoint:
         return int(self.frame_indices.shape[0])
 
     def appended(self, frame_index: int, theta, pde, iterations, cost, n_flow, n_silhouette, seconds,
-                 recovered: bool = False):
-        """A new checkpoint with one more finished frame."""
+                 recovered: bool = False, flow_points=None):
+        """A new checkpoint with one more finished frame (`flow_points`: its cameras' KLT points after it)."""
         return Checkpoint(
             self.fingerprint,
             np.append(self.frame_indices, frame_index),
@@ -81,15 +85,24 @@ class Checkpoint:
             np.vstack([self.n_silhouette, np.asarray(n_silhouette, dtype=np.int64)[None]]),
             np.append(self.seconds, seconds),
             np.append(self.recovered, bool(recovered)),
+            None if flow_points is None else tuple(np.asarray(p, np.float32).reshape(-1, 2) for p in flow_points),
         )
 
     def first(self, n: int) -> "Checkpoint":
         """The checkpoint of the first `n` finished frames."""
         return Checkpoint(self.fingerprint, self.frame_indices[:n], self.theta[:n], self.pde[:n],
                           self.iterations[:n], self.cost[:n], self.n_flow[:n], self.n_silhouette[:n],
-                          self.seconds[:n], self.recovered[:n])
+                          self.seconds[:n], self.recovered[:n],
+                          self.flow_points if n >= len(self) else None)  # the points of frame n-1 are gone
 
     def save(self, out_dir: Path) -> None:
+        flow = {}
+        if self.flow_points is not None:
+            k = max((len(p) for p in self.flow_points), default=0)
+            padded = np.full((len(self.flow_points), k, 2), np.nan, np.float32)
+            for c, p in enumerate(self.flow_points):
+                padded[c, :len(p)] = p
+            flow = {"flow_points": padded, "flow_counts": np.array([len(p) for p in self.flow_points], np.int64)}
         save_npz_atomic(
             Path(out_dir) / CHECKPOINT_NAME,
             fingerprint=np.array(self.fingerprint),
@@ -102,6 +115,7 @@ class Checkpoint:
             n_silhouette=self.n_silhouette,
             seconds=self.seconds,
             recovered=self.recovered,
+            **flow,
         )
 
 
@@ -115,8 +129,12 @@ def load_checkpoint(out_dir: Path, fp: str) -> Checkpoint | None:
         return None
     try:
         with np.load(path, allow_pickle=False) as z:
+            flow = None
+            if "flow_points" in z.files:
+                points, counts = z["flow_points"], z["flow_counts"]
+                flow = tuple(points[c, :int(n)] for c, n in enumerate(counts))
             ck = Checkpoint(str(z["fingerprint"]), z["frame_indices"], z["theta"], z["pde"], z["iterations"],
-                            z["cost"], z["n_flow"], z["n_silhouette"], z["seconds"], z["recovered"])
+                            z["cost"], z["n_flow"], z["n_silhouette"], z["seconds"], z["recovered"], flow)
     except (OSError, KeyError, ValueError) as e:
         raise InputError(f"unreadable checkpoint ({e}); delete it to start over", path) from None
     if ck.fingerprint != fp:

@@ -317,12 +317,19 @@ def track(
             # velocity gave the same on bench_distractor.py: 13.5 / 16.0 mm against 13.8 / 12.1).
             last_theta = [ck.theta[-1] if len(ck) else theta0]
             guided = config.cues.silhouette.method == "person"
+            # A resumed run's KLT tracks as the interrupted run had them after its last finished frame
+            # (the frame before the first to do is decoded again for its image).
+            resume_points = ck.flow_points if len(ck) and config.cues.flow else None
+            if len(ck) and config.cues.flow and resume_points is None:
+                log.info("the checkpoint has no KLT tracks (an older run): flow restarts at frame %d", first_todo)
 
             def cue_stream():
                 for tf in take.frames(decode_from, stop, masks=use_masks):
                     masks = None if tf.masks is None else [tf.masks[i] for i in cam_idx]
                     guides = _person_guides(model, last_theta[0], world_from_model, cameras) if guided else None
                     cues = extractor.process(tf.index, [tf.images[i] for i in cam_idx], masks, guides)
+                    if tf.index == first_todo - 1 and resume_points is not None:
+                        extractor.restore_flow(resume_points)
                     if watch is not None:
                         watch.add(cues)
                     if config.consistent_silhouettes:
@@ -354,6 +361,9 @@ def track(
                     theta_start = predict_start(ck, config.prediction, model)
                     sol = solve_frame(model, cameras, world_from_model, theta_start, flow, borders, solver_cfg,
                                       theta_prior=theta_start, mesh=solve_mesh, floor=floor)
+                # The same pose with its free rotations' angles at most pi, before it is rendered: the
+                # next frame starts from it, and a resumed run renders the canonical pose it saved.
+                sol = dataclasses.replace(sol, theta=model.canonical(sol.theta))
                 if not np.array_equal(sol.theta, views_theta):  # (the first frame may stay at theta_init)
                     views_prev = views_at(sol.theta)
                 views_theta = sol.theta
@@ -367,6 +377,7 @@ def track(
                     rec = recover(model, cameras, world_from_model, sol.theta, borders, masks_t,
                                   config.recovery_search, mesh=solve_mesh, solver=solver_cfg,
                                   theta_last=ck.theta[-1] if len(ck) else None, floor=floor)
+                    rec = dataclasses.replace(rec, theta=model.canonical(rec.theta))
                     views_rec = views_at(rec.theta)
                     pde_rec = silhouette_pde(views_rec, masks_t)
                     log.info("frame %d looked lost (PDE %.1f%%); recovery (%s): PDE %.1f%%", tf.index,
@@ -374,11 +385,11 @@ def track(
                     if np.nanmean(pde_rec) < np.nanmean(frame_pde):
                         sol = dataclasses.replace(sol, theta=rec.theta)
                         views_prev, views_theta, frame_pde, recovered = views_rec, rec.theta, pde_rec, True
-                # The same pose with its free rotations' angles at most pi (the next frame starts there).
-                sol = dataclasses.replace(sol, theta=model.canonical(sol.theta))
                 seconds = time.perf_counter() - t0
+                points = [c.klt_points for c in cues.cameras]
                 ck = ck.appended(tf.index, sol.theta, frame_pde, sol.iterations, sol.cost, sol.n_flow,
-                                 sol.n_silhouette, seconds, recovered)
+                                 sol.n_silhouette, seconds, recovered,
+                                 flow_points=None if any(p is None for p in points) else points)
                 if config.consistent_silhouettes:
                     last_box[0] = _box(model, sol.theta, world_from_model)
                 last_theta[0] = sol.theta

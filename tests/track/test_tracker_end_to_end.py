@@ -233,3 +233,45 @@ def test_a_fitted_shape_must_beat_the_model_as_loaded_by_a_third():
     ref = 6.0
     assert shape_fit_accepted([ref, np.nan], [9.0, np.nan], [SHAPE_FIT_GAIN * ref, 1.0 * np.nan])
     assert not shape_fit_accepted([ref], [9.0], [SHAPE_FIT_GAIN * ref + 1e-6])
+
+
+def _checkpoint_frames(out) -> int:
+    try:
+        with np.load(out / CHECKPOINT_NAME) as z:
+            return int(len(z["frame_indices"]))
+    except (OSError, ValueError, KeyError, EOFError):
+        return 0  # not written yet
+
+
+def test_a_run_killed_three_times_and_resumed_equals_the_uninterrupted_run(small_take, tmp_path):
+    """SIGKILL at three random frames (and random moments within them), resumed each time: the motion
+    is the uninterrupted run's, to 1e-9 (the checkpoint holds the KLT tracks; prediction and recovery
+    read only finished frames)."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    whole = run_track(small_take.take, "builtin", tmp_path / "whole", progress=False, exports=())
+    n = len(whole.frames)
+    rng = np.random.default_rng(11)
+    kill_after = sorted(rng.choice(np.arange(2, n - 1), size=3, replace=False).tolist())
+    out = tmp_path / "resumed"
+    code = ("import sys; from skintrack.track.run import run_track\n"
+            "run_track(sys.argv[1], 'builtin', sys.argv[2], progress=False, exports=())\n")
+    done_before = 0
+    for k in kill_after:
+        proc = subprocess.Popen([sys.executable, "-c", code, str(small_take.take), str(out)])
+        t0 = time.monotonic()
+        while _checkpoint_frames(out) < k and proc.poll() is None and time.monotonic() - t0 < 300:
+            time.sleep(0.005)
+        time.sleep(float(rng.uniform(0.0, 0.05)))  # somewhere inside the next frame
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+        reached = _checkpoint_frames(out)
+        assert proc.returncode == -signal.SIGKILL and done_before < reached < n, (k, reached)
+        done_before = reached
+    resumed = run_track(small_take.take, "builtin", out, progress=False, exports=())
+    assert len(resumed.frames) == n
+    assert np.max(np.abs(resumed.frames.theta - whole.frames.theta)) <= 1e-9
+    np.testing.assert_array_equal(resumed.frames.frame_indices, whole.frames.frame_indices)
