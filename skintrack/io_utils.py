@@ -18,6 +18,14 @@ from typing import Any, Iterator
 import numpy as np
 
 
+def public_permissions(path: Path, directory: bool = False) -> None:
+    """Give a file made by mkstemp (0600) or a folder made by mkdtemp (0700) the permissions of a
+    normal new one (0666 or 0777 less the umask)."""
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(path, (0o777 if directory else 0o666) & ~umask)
+
+
 def temp_prefix(target: Path) -> str:
     """The name prefix of this process's temporary files for `target`: ``.<name>.tmp<pid>.``."""
     return f".{target.name}.tmp{os.getpid()}."
@@ -73,10 +81,7 @@ def atomic_path(target: str | Path, suffix: str | None = None) -> Iterator[Path]
     tmp_path = Path(tmp)
     try:
         yield tmp_path
-        # mkstemp creates the file private (0600); give it the permissions of a normal new file.
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp_path, 0o666 & ~umask)
+        public_permissions(tmp_path)
         os.replace(tmp_path, target)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):

@@ -92,3 +92,20 @@ def test_an_array_added_in_chunks_equals_the_whole(tmp_path):
         add_npz_array_streamed(tmp_path / "m.npz", "w", (11, 7, 3), np.float32, iter([big]))
     with np.load(tmp_path / "m.npz") as z:  # the failed rewrite left the archive as it was
         assert sorted(z.files) == ["a", "b", "v"]
+
+
+def test_written_files_and_videos_get_a_new_files_permissions(tmp_path):
+    from skintrack.take import VideoWriter
+
+    umask = os.umask(0o022)
+    try:
+        write_text_atomic(tmp_path / "a.txt", "x")
+        with VideoWriter(tmp_path / "v.mp4", 25.0, preset="ultrafast") as w:
+            w.write(np.zeros((16, 16, 3), np.uint8))
+        with VideoWriter(tmp_path / "frames", 25.0, codec="png") as w:
+            w.write(np.zeros((16, 16, 3), np.uint8))
+    finally:
+        os.umask(umask)
+    assert oct((tmp_path / "a.txt").stat().st_mode & 0o777) == oct(0o644)
+    assert oct((tmp_path / "v.mp4").stat().st_mode & 0o777) == oct(0o644)  # was 0600 (mkstemp's)
+    assert oct((tmp_path / "frames").stat().st_mode & 0o777) == oct(0o755)

@@ -24,7 +24,7 @@ import cv2
 import numpy as np
 
 from skintrack.errors import InputError, require_file
-from skintrack.io_utils import remove_stale_temps, temp_prefix
+from skintrack.io_utils import public_permissions, remove_stale_temps, temp_prefix
 
 log = logging.getLogger(__name__)
 
@@ -457,6 +457,7 @@ class VideoWriter:
                 if self.n_written == 0:
                     raise ValueError(f"{self.path}: no frames written")
                 if self.codec == "h264":
+                    public_permissions(self._tmp)
                     os.replace(self._tmp, self.path)
                 else:
                     self._replace_dir()
@@ -470,6 +471,7 @@ class VideoWriter:
                     shutil.rmtree(self._tmp, ignore_errors=True)
 
     def _replace_dir(self) -> None:
+        public_permissions(self._tmp, directory=True)
         old = None
         if self.path.exists():
             old = Path(tempfile.mkdtemp(prefix=temp_prefix(self.path) + "old.", dir=self.path.parent))
