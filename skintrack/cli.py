@@ -75,8 +75,11 @@ def main(argv: list[str] | None = None) -> int:
     if not hasattr(args, "func"):
         parser.print_help()
         return 2
+    from tqdm.contrib.logging import logging_redirect_tqdm
+
     try:
-        return int(args.func(args) or 0)
+        with logging_redirect_tqdm():  # log lines printed above a progress bar, not through it
+            return int(args.func(args) or 0)
     except InputError as e:
         print(f"skintrack: error: {e}", file=sys.stderr)
         return 2

@@ -1,4 +1,4 @@
-"""`skintrack export OUT --format bvh|glb|csv|trc [-o FILE]`: the tracked motion for other tools."""
+"""`skintrack export OUT --format bvh|glb|csv|trc|c3d [-o FILE]`: the tracked motion for other tools."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ def register(subparsers) -> None:
 
     p = subparsers.add_parser(
         "export",
-        help="export a tracked motion as BVH, glTF (.glb), CSV or TRC",
+        help="export a tracked motion as BVH, glTF (.glb), CSV, TRC or C3D",
         description="Write the tracked motion of OUT/motion.npz for animation or biomechanics tools "
         "(units and axes: docs/exports.md).",
     )

@@ -1,4 +1,4 @@
-"""Exports of a tracked motion: BVH, glTF 2.0 (.glb), CSV and TRC (see docs/exports.md).
+"""Exports of a tracked motion: BVH, glTF 2.0 (.glb), CSV, TRC and C3D (see docs/exports.md).
 
 `export_motion(out, fmt, path)` writes one format; `export_all(out_dir)` writes the defaults the
 tracker leaves beside motion.npz (BVH and CSV).
@@ -16,7 +16,7 @@ from skintrack.io_utils import prepare_output_file
 log = logging.getLogger(__name__)
 
 #: Formats and their default file names in the output directory.
-FORMATS = {"bvh": "motion.bvh", "glb": "motion.glb", "csv": "joints.csv", "trc": "joints.trc"}
+FORMATS = {"bvh": "motion.bvh", "glb": "motion.glb", "csv": "joints.csv", "trc": "joints.trc", "c3d": "joints.c3d"}
 #: Written by `export_all` (what `skintrack track` leaves by default).
 DEFAULT_FORMATS = ("bvh", "csv")
 
@@ -42,7 +42,7 @@ def export_motion(
 
     Args:
         out: the output directory (or its motion.npz).
-        fmt: "bvh", "glb", "csv" or "trc".
+        fmt: "bvh", "glb", "csv", "trc" or "c3d".
         path: the file to write; default the format's name in FORMATS, beside motion.npz.
         scale: BVH units per metre (1 metres, 100 centimetres).
         order: BVH rotation channel order.
@@ -65,6 +65,10 @@ def export_motion(
         from skintrack.export.tables import write_trc
 
         return write_trc(target, motion, up)
+    if fmt == "c3d":
+        from skintrack.export.c3d_export import write_c3d
+
+        return write_c3d(target, motion)
     model = model if model is not None else load_motion_model(motion)
     if fmt == "bvh":
         from skintrack.export.bvh import write_bvh

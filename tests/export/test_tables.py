@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 
 import numpy as np
+import pytest
 
 from skintrack.export.axes import yup_from_world
 from skintrack.export.tables import write_csv, write_trc
@@ -66,3 +67,34 @@ def test_trc_round_trip(tmp_path):
     assert np.allclose(trc["data"], expected_mm, atol=1e-3)
     # Y is up: the world's z (height) is the file's Y.
     assert np.allclose(trc["data"][..., 1], motion.bone_heads_world[..., 2] * 1000.0, atol=1e-3)
+
+
+def test_c3d_read_back_by_the_c3d_package_equals_joints_csv(tmp_path):
+    """Written with the `c3d` package and read back with its own Reader: labels, rate, units and every
+    point equal joints.csv within 0.1 mm."""
+    c3d = pytest.importorskip("c3d", reason="the c3d package (the 'c3d' extra) is not installed")
+    from skintrack.export import export_motion
+
+    motion = _motion(tmp_path, n=11, fps=21.0)
+    path = export_motion(tmp_path, "c3d", motion=motion)
+    assert path == tmp_path / "joints.c3d"
+    csv_path = write_csv(tmp_path / "joints.csv", motion)
+    with open(csv_path, newline="") as f:
+        rows = list(csv.reader(f))
+    from_csv = np.array(rows[1:], dtype=np.float64)[:, 2:].reshape(11, -1, 3) * 1000.0
+    with open(path, "rb") as handle:
+        reader = c3d.Reader(handle)
+        labels = [str(x).strip() for x in reader.point_labels]
+        assert labels == list(motion.bone_names)
+        assert reader.point_rate == 21.0 and reader.get("POINT:UNITS").string_value.strip() == "mm"
+        assert reader.first_frame == 1 and reader.last_frame == 11
+        points = np.stack([p[:, :3] for _, p, _ in reader.read_frames()])
+    assert points.shape == from_csv.shape
+    assert np.max(np.abs(points - from_csv)) < 0.1  # mm
+
+
+def test_c3d_labels_are_short_and_unique():
+    from skintrack.export.c3d_export import MAX_LABEL, c3d_labels
+
+    labels = c3d_labels(["a" * 40, "a" * 40 + "b", "short"])
+    assert labels[2] == "short" and len(set(labels)) == 3 and all(len(x) <= MAX_LABEL for x in labels)
