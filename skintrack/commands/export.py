@@ -22,6 +22,8 @@ def register(subparsers) -> None:
                    help="file to write (default: OUT/" + ", OUT/".join(FORMATS.values()) + " by format)")
     p.add_argument("--cm", action="store_true", help="BVH in centimetres instead of metres")
     p.add_argument("--order", default="ZYX", choices=ORDERS, help="BVH rotation channel order (default ZYX)")
+    p.add_argument("--units", default="mm", choices=("mm", "m"),
+                   help="TRC units: mm (default) or m, as Pose2Sim's own TRC files have them")
     p.add_argument("--up", default="z", choices=UP_AXES,
                    help="the take's world up axis, turned to +Y in BVH/glTF/TRC (default z, skintrack's takes)")
     p.set_defaults(func=run)
@@ -33,6 +35,6 @@ def run(args: argparse.Namespace) -> int:
     from skintrack.export import export_motion
 
     path = export_motion(args.out, args.format, args.output, scale=100.0 if args.cm else 1.0, order=args.order,
-                         up=args.up)
+                         up=args.up, units=args.units)
     logging.getLogger("skintrack.export").info("wrote %s", path)
     return 0

@@ -36,7 +36,7 @@ def load_motion_model(motion: Motion):
 
 def export_motion(
     out: str | Path, fmt: str, path: str | Path | None = None, *, scale: float = 1.0, order: str = "ZYX",
-    up: str = "z", motion: Motion | None = None, model=None,
+    up: str = "z", motion: Motion | None = None, model=None, units: str = "mm",
 ) -> Path:
     """Write one export of a tracker output.
 
@@ -47,6 +47,7 @@ def export_motion(
         scale: BVH units per metre (1 metres, 100 centimetres).
         order: BVH rotation channel order.
         up: the world's up axis ("z" for skintrack's takes).
+        units: TRC units, "mm" (default) or "m" (Pose2Sim's).
         motion, model: already loaded motion and `BodyModel`, to skip reading them again.
 
     Returns:
@@ -64,7 +65,7 @@ def export_motion(
     if fmt == "trc":
         from skintrack.export.tables import write_trc
 
-        return write_trc(target, motion, up)
+        return write_trc(target, motion, up, units)
     if fmt == "c3d":
         from skintrack.export.c3d_export import write_c3d
 

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from skintrack.errors import InputError
 from skintrack.export.axes import yup_from_world
 from skintrack.io_utils import write_text_atomic
 
@@ -31,23 +32,29 @@ def csv_text(bone_names: tuple[str, ...], bone_heads_world: np.ndarray, fps: flo
     return "\n".join(lines) + "\n"
 
 
+#: TRC units and their factor from metres: OpenSim's tools take either; Pose2Sim's write metres.
+TRC_UNITS = {"mm": 1000.0, "m": 1.0}
+
+
 def trc_text(bone_names: tuple[str, ...], bone_heads_world: np.ndarray, fps: float, file_name: str,
-             up: str = "z") -> str:
-    """TRC of joint centres: bone_heads_world (F, B, 3) float64, world frame, metres -> mm, Y up."""
+             up: str = "z", units: str = "mm") -> str:
+    """TRC of joint centres: bone_heads_world (F, B, 3) float64, world frame, metres -> `units`, Y up."""
+    if units not in TRC_UNITS:
+        raise InputError(f"TRC units must be one of {', '.join(TRC_UNITS)}, got {units!r}")
     heads = np.asarray(bone_heads_world, dtype=np.float64)
     R = yup_from_world(up)[:3, :3]
-    mm = (heads @ R.T) * 1000.0
+    mm = (heads @ R.T) * TRC_UNITS[units]
     n_frames, n_markers = heads.shape[0], heads.shape[1]
     lines = [
         f"PathFileType\t4\t(X/Y/Z)\t{file_name}",
         "DataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\tOrigDataRate\tOrigDataStartFrame\tOrigNumFrames",
-        f"{fps:.6g}\t{fps:.6g}\t{n_frames}\t{n_markers}\tmm\t{fps:.6g}\t1\t{n_frames}",
+        f"{fps:.6g}\t{fps:.6g}\t{n_frames}\t{n_markers}\t{units}\t{fps:.6g}\t1\t{n_frames}",
         "\t".join(["Frame#", "Time"] + [f"{n}\t\t" for n in bone_names]).rstrip("\t"),
         "\t".join(["", ""] + [f"{a}{i + 1}" for i in range(n_markers) for a in "XYZ"]),
         "",
     ]
     for f in range(n_frames):
-        values = "\t".join(f"{x:.4f}" for x in mm[f].reshape(-1))
+        values = "\t".join(f"{x:.{4 if units == 'mm' else 7}f}" for x in mm[f].reshape(-1))
         lines.append(f"{f + 1}\t{f / fps:.6f}\t{values}")
     return "\n".join(lines) + "\n"
 
@@ -58,7 +65,8 @@ def write_csv(path: str | Path, motion) -> Path:
     return Path(path)
 
 
-def write_trc(path: str | Path, motion, up: str = "z") -> Path:
-    """Write the TRC of `motion` (a `Motion`) to `path`, atomically."""
-    write_text_atomic(path, trc_text(motion.bone_names, motion.bone_heads_world, motion.fps, Path(path).name, up))
+def write_trc(path: str | Path, motion, up: str = "z", units: str = "mm") -> Path:
+    """Write the TRC of `motion` (a `Motion`) to `path`, atomically, in `units` ("mm" or "m")."""
+    write_text_atomic(path, trc_text(motion.bone_names, motion.bone_heads_world, motion.fps, Path(path).name, up,
+                                     units))
     return Path(path)

@@ -98,3 +98,15 @@ def test_c3d_labels_are_short_and_unique():
 
     labels = c3d_labels(["a" * 40, "a" * 40 + "b", "short"])
     assert labels[2] == "short" and len(set(labels)) == 3 and all(len(x) <= MAX_LABEL for x in labels)
+
+
+def test_trc_in_metres_for_pose2sim(tmp_path):
+    motion = _motion(tmp_path, n=5, fps=30.0)
+    mm = read_trc(write_trc(tmp_path / "mm.trc", motion))
+    m = read_trc(write_trc(tmp_path / "m.trc", motion, units="m"))
+    assert m["meta"]["Units"] == "m" and mm["meta"]["Units"] == "mm"
+    assert np.allclose(m["data"] * 1000.0, mm["data"], atol=1e-3)
+    from skintrack.errors import InputError
+
+    with pytest.raises(InputError, match="TRC units"):
+        write_trc(tmp_path / "x.trc", motion, units="cm")
