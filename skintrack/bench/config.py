@@ -185,6 +185,8 @@ class BenchConfig:
         rest_frames, blend_frames: frames in the rest pose, then blending into the clip (not scored).
         seed: seed of the synthetic takes.
         progress: show progress bars.
+        independent: a manifest CSV of takes skintrack did not make (`bench.independent`), tracked with
+            `track` and reported in a section of their own; None: none.
     """
 
     motions: Path
@@ -205,6 +207,7 @@ class BenchConfig:
     blend_frames: int = 15
     seed: int = 0
     progress: bool = True
+    independent: Path | None = None
 
     def __post_init__(self) -> None:
         if self.seconds is not None and not self.seconds > 0:

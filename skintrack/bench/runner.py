@@ -252,17 +252,21 @@ class WarmUp:
         self.seconds = float("nan")
 
     def __call__(self, take: PreparedTake, model_path: Path, track_cfg: TrackConfig) -> None:
+        self.track(take.path, model_path, track_cfg)
+
+    def track(self, take_path: Path, model_path: Path, track_cfg: TrackConfig) -> None:
+        """The warm-up on the take at `take_path` (its first frames), once."""
         from skintrack.track.run import run_track
 
         if math.isfinite(self.seconds):
             return
         shutil.rmtree(self.scratch, ignore_errors=True)
         t0 = time.perf_counter()
-        run_track(take.path, model_path, self.scratch, config=track_cfg, stop=min(WARMUP_FRAMES, take.n_frames),
-                  exports=(), progress=False)
+        run_track(take_path, model_path, self.scratch, config=track_cfg, stop=WARMUP_FRAMES, exports=(),
+                  progress=False)
         self.seconds = time.perf_counter() - t0
         shutil.rmtree(self.scratch, ignore_errors=True)
-        log.info("warm-up: %d frames of %s tracked untimed in %.1f s", WARMUP_FRAMES, take.path, self.seconds)
+        log.info("warm-up: %d frames of %s tracked untimed in %.1f s", WARMUP_FRAMES, take_path, self.seconds)
 
 
 def track_variant(config: BenchConfig, motion: BenchMotion, variant: Variant, take: PreparedTake,
@@ -372,6 +376,20 @@ def run_bench(config: BenchConfig) -> BenchResult:
                      k, n_runs, motion.name, variant.name, row.pde_mean, row.pde_std, row.mpjpe_mean_mm,
                      row.mpjpe_p95_mm, row.lost_frames, row.frames, row.fps_end_to_end)
             rows.append(row)
+    if config.independent is not None:
+        from skintrack.bench.independent import INDEPENDENT, read_independent, track_independent
+
+        for item in read_independent(config.independent):
+            log.info("independent take %s (%s, model %s): tracking", item.name, item.take, item.model.name)
+            try:
+                row = track_independent(item, config.out, config.track, config.progress, warm_up)
+            except InputError as e:
+                log.error("independent take %s failed: %s", item.name, e)
+                failures.append(RunFailure(item.name, INDEPENDENT, str(e)))
+                continue
+            log.info("independent take %s: PDE %.2f%%, MPJPE %.1f mm, lost %d of %d, %.2f fps", item.name,
+                     row.pde_mean, row.mpjpe_mean_mm, row.lost_frames, row.frames, row.fps_end_to_end)
+            rows.append(row)
     settings = {
         "motions": str(config.motions), "model": str(config.model),
         "mismatched_model": None if config.mismatched_model is None else str(config.mismatched_model),
@@ -379,6 +397,7 @@ def run_bench(config: BenchConfig) -> BenchResult:
         "blend_frames": config.blend_frames, "seed": config.seed, "quick": config.quick,
         "seconds": config.seconds, "ablations": config.ablations, "robustness": config.robustness,
         "beyond": config.beyond,
+        "independent": None if config.independent is None else str(config.independent),
         "clips": {m.name: {"motion_type": m.motion_type, "start": m.start, "seconds": m.seconds} for m in motions},
         "track": config_dict(config.track),
     }

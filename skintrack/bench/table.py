@@ -201,6 +201,12 @@ def bench_markdown(result: BenchResult) -> str:
         lines += ["", "## Every run", ""]
         lines += _table(["motion", "variant", *_METRIC_HEAD], [[r.motion, r.variant, *_row_cells(r)]
                                                               for r in result.results])
+    independent = result.rows("independent")
+    if independent:
+        lines += ["", "## Takes skintrack did not make (an independent generator; default settings)", "",
+                  "Listed by the manifest " + str(s.get("independent")) + "; every frame scored (their own "
+                  "rest and blend frames too), each with the model the manifest names.", ""]
+        lines += _table(["take", *_METRIC_HEAD], [[r.motion, *_row_cells(r)] for r in independent])
     if result.failures:
         lines += ["", "## Failed runs", ""]
         lines += [f"- {f.motion} / {f.variant}: {f.message}" for f in result.failures]

@@ -47,6 +47,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="rest-pose frames at the start of each take, not scored (default %(default)s)")
     p.add_argument("--blend-frames", type=int, default=15,
                    help="frames blending into the clip, not scored (default %(default)s)")
+    p.add_argument("--independent", default=None, metavar="CSV",
+                   help="also track the takes a manifest lists (columns take,model[,gt,name], paths relative to "
+                        "it; e.g. benchmarks/independent_takes.csv for ../shared/data/takes) and report them in "
+                        "a section of their own")
     p.add_argument("--no-progress", action="store_true", help="no progress bars (the log lines stay)")
     add_tracking_options(p)
     p.set_defaults(func=_bench)
@@ -66,10 +70,13 @@ def _bench(args: argparse.Namespace) -> int:
         beyond=args.beyond, only=tuple(n.strip() for n in args.only.split(",") if n.strip()),
         variants=tuple(n.strip() for n in args.variants.split(",") if n.strip()), track=tracking_config(args),
         image_scale=args.image_scale, rest_frames=args.rest_frames, blend_frames=args.blend_frames,
-        progress=not args.no_progress,
+        progress=not args.no_progress, independent=None if args.independent is None else Path(args.independent),
     )
     result = run_bench(config)
     for t in check_targets(result):
         print(f"{t.status:>12}: {t.target} ({t.figure})")
+    for r in result.rows("independent"):
+        print(f" independent: {r.motion}: PDE {r.pde_mean:.2f}%, MPJPE {r.mpjpe_mean_mm:.1f} mm, {r.lost_frames} lost "
+              f"frames, {r.fps_end_to_end:.2f} frames/s")
     print(f"{len(result.results)} runs in {result.seconds_total / 60:.1f} min; tables in {Path(args.out) / BENCH_MD}")
     return 0

@@ -24,18 +24,33 @@ def packaged_spec_path(path_or_builtin: str | Path) -> Path:
     return builtin_spec_path() if str(path_or_builtin) == BUILTIN else default_spec_path()
 
 
+#: DoF specs that ship with skintrack, by name (``--rig NAME``): the default reductions and the finer one.
+PACKAGED_SPECS = ("anny_46dof", "anny_57dof", "builtin_46dof")
+
+
+def resolve_spec_path(spec: str | Path | None) -> Path | None:
+    """`spec` as a path: a packaged spec's name (`PACKAGED_SPECS`, e.g. "anny_57dof") where no file of
+    that name exists, else the path itself."""
+    if spec is None:
+        return None
+    if str(spec) in PACKAGED_SPECS and not Path(spec).exists():
+        return Path(__file__).resolve().parents[1] / "data" / f"{spec}.yaml"
+    return Path(spec)
+
+
 def load_model(path_or_builtin: str | Path, spec_path: str | Path | None = None) -> BodyModel:
     """Load a body model.
 
     Args:
         path_or_builtin: a .glb/.gltf file, or ``"builtin"`` for the procedural built-in subject.
-        spec_path: DoF spec YAML; default: the packaged ``anny_46dof.yaml`` for a file,
-            ``builtin_46dof.yaml`` for the built-in subject.
+        spec_path: DoF spec YAML, or a packaged spec's name (`PACKAGED_SPECS`); default: the packaged
+            ``anny_46dof.yaml`` for a file, ``builtin_46dof.yaml`` for the built-in subject.
     Returns:
         The BodyModel (rig reduced to the spec's tracked bones).
     Raises:
         InputError: bad model file or spec, or the built-in subject is not available.
     """
+    spec_path = resolve_spec_path(spec_path)
     if str(path_or_builtin) == BUILTIN:
         try:
             builtin = importlib.import_module("skintrack.model.builtin")

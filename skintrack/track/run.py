@@ -143,7 +143,7 @@ def run_track(
 ) -> TrackResult:
     """Track a take end to end and write OUT/motion.npz, diagnostics.json, config.json and exports."""
     from skintrack.io_utils import prepare_output_dir
-    from skintrack.model.load import load_model
+    from skintrack.model.load import load_model, resolve_spec_path
     from skintrack.take.take import open_take
 
     prepare_output_dir(out_dir)
@@ -157,7 +157,7 @@ def run_track(
     identity = {
         "take": str(Path(take_path).resolve()),
         "model": str(model_path) if str(model_path) == "builtin" else str(Path(model_path).resolve()),
-        "spec": "" if spec_path is None else str(Path(spec_path).resolve()),
+        "spec": "" if spec_path is None else str(resolve_spec_path(spec_path).resolve()),
         "init": start_pose.source,
     }
     out = Path(out_dir)

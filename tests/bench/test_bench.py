@@ -307,3 +307,39 @@ def test_the_rig_spec_is_part_of_the_take_fingerprint(tmp_path, monkeypatch):
     assert rig_digest("builtin") != digest
     assert take_fingerprint(synth) != before
     assert rig_digest("builtin") != rig_digest(str(tmp_path / "any.glb"))  # a file: the Anny spec
+
+
+def test_independent_takes_get_a_section_of_their_own(tmp_path, capsys):
+    """A manifest's takes are tracked with the default settings and scored on every frame against their
+    own ground truth: the row equals `skintrack eval` of the same run; bad manifests are one-line errors."""
+    from skintrack.bench.independent import read_independent
+
+    motions = tmp_path / "motions"
+    motions.mkdir()
+    _tiny_bvh(motions / "tiny_steps.bvh")
+    out = tmp_path / "out"
+    argv = ["-q", "bench", "--motions", str(motions), "--model", "builtin", "-o", str(out), "--image-scale", "0.25",
+            "--seconds", "0.15", "--rest-frames", "2", "--blend-frames", "2", "--no-progress", "--rounds", "2",
+            "--iterations", "3"]
+    assert main(argv) == 0
+    manifest = tmp_path / "independent.csv"
+    manifest.write_text("take,model,gt,name\nout/takes/tiny_steps/exact,builtin,out/takes/tiny_steps/exact/gt.npz,"
+                        "other_steps\n")
+    assert main(argv + ["--independent", str(manifest)]) == 0
+    data = json.loads((out / "bench.json").read_text())
+    rows = [r for r in data["results"] if r["variant"] == "independent"]
+    assert len(rows) == 1 and rows[0]["motion"] == "other_steps" and rows[0]["frames"] == 8  # every frame
+    assert data["settings"]["independent"] == str(manifest)
+    md = (out / "bench.md").read_text()
+    assert "## Takes skintrack did not make" in md and "| other_steps |" in md
+    assert "other_steps: PDE" in capsys.readouterr().out
+    assert main(["-q", "eval", str(out / "independent" / "other_steps"), "--gt",
+                 str(out / "takes" / "tiny_steps" / "exact" / "gt.npz"), "--no-measure"]) == 0
+    metrics = json.loads((out / "independent" / "other_steps" / "metrics.json").read_text())
+    assert abs(metrics["joints"]["mpjpe_mm"] - rows[0]["mpjpe_mean_mm"]) < 0.006  # metrics.json: 2 decimals
+    manifest.write_text("take\nout/takes/tiny_steps/exact\n")
+    with pytest.raises(InputError, match="take,model"):
+        read_independent(manifest)
+    manifest.write_text("take,model\nout/takes/nothing,builtin\n")
+    with pytest.raises(InputError, match="take of line 2"):
+        read_independent(manifest)

@@ -85,3 +85,20 @@ def test_spec_naming_missing_bone_lists_closest(tmp_path):
     msg = str(e.value)
     assert "\n" not in msg and str(path) in msg
     assert "'lowerleg1.L' is not in the rig" in msg and "lowerleg01.L" in msg
+
+
+def test_the_finer_packaged_spec_tracks_the_whole_trunk_and_neck():
+    """`--rig anny_57dof`: five spine bones and two neck bones with 3 DoF each; the limbs as in the default."""
+    from skintrack.model.load import load_model, resolve_spec_path
+
+    path = shared_path("models", "anny_neutral.glb")
+    fine, default = load_model(path, "anny_57dof"), load_model(path)
+    assert (fine.n_dofs, fine.n_bones, default.n_dofs, default.n_bones) == (57, 25, 46, 22)
+    trunk = ("spine05", "spine04", "spine03", "spine02", "spine01", "neck01", "neck02")
+    assert set(trunk) <= set(fine.bone_names) and not {"spine04", "spine02", "neck02"} & set(default.bone_names)
+    for bone in trunk:
+        assert [d for d in fine.dof_names if d.startswith(bone + ".")] == [f"{bone}.flex", f"{bone}.lbend",
+                                                                           f"{bone}.twist"]
+    limbs = [d for d in default.dof_names if not d.startswith(("spine", "neck"))]
+    assert [d for d in fine.dof_names if not d.startswith(("spine", "neck"))] == limbs
+    assert resolve_spec_path("anny_57dof").name == "anny_57dof.yaml"
