@@ -12,6 +12,7 @@ State is checkpointed after each frame (`checkpoint.py`); outputs are written at
 from __future__ import annotations
 
 import dataclasses
+import json
 import logging
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -183,6 +184,21 @@ def _sync_watch(take, cameras, config: TrackConfig, start: int, first_todo: int,
     return SyncWatch(take.path, [c.name for c in cameras], cameras, window=SYNC_WATCH_FRAMES, cues=cues)
 
 
+def _previous_resolved(out_dir: Path) -> dict | None:
+    """What the last run in `out_dir` was started with (its config.json, less `stop`), or None."""
+    path = out_dir / "config.json"
+    if not path.is_file():
+        return None
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    if not isinstance(data, dict):
+        return None
+    data.pop("stop", None)
+    return data
+
+
 def camera_indices(take, names: Sequence[str]) -> list[int]:
     """Indices into take.cameras of the cameras named (all of them when `names` is empty)."""
     have = take.camera_names
@@ -256,13 +272,25 @@ def track(
         "start": start,
         "world_from_model": np.asarray(world_from_model).round(12).tolist(),
         "theta_init": theta0.round(12).tolist(),
+        # The model's shape (a fit at the start may reshape it) and the code: a resumed run must go on
+        # with the same model and the same version, or its frames would not be one run's.
+        "bone_scales": model.scales.round(12).tolist(),
+        "skintrack_version": __version__,
         **(identity or {}),
     }
     # `stop` is not part of the fingerprint: a finished frame does not depend on it, so a run can be
     # extended by rerunning it with a later stop.
     fp = fingerprint(resolved)
-    write_json_atomic(out_dir / "config.json", {"skintrack_version": __version__, "stop": stop, **resolved})
-    ck = load_checkpoint(out_dir, fp)
+    try:
+        ck = load_checkpoint(out_dir, fp)
+    except InputError as e:
+        previous = _previous_resolved(out_dir)  # config.json: what the checkpoint's run was started with
+        changed = sorted(k for k in set(resolved) | set(previous or {})
+                         if previous is not None and previous.get(k) != json.loads(json.dumps(resolved.get(k))))
+        if changed:
+            raise InputError(f"{e.problem} (changed: {', '.join(changed)})", e.path) from None
+        raise
+    write_json_atomic(out_dir / "config.json", {"stop": stop, **resolved})
     if ck is None:
         ck = Checkpoint.empty(fp, model.n_dofs, len(cameras))
     elif len(ck):

@@ -58,9 +58,20 @@ def test_resume_continues_after_the_last_finished_frame(small_take, tmp_path):
     from skintrack.errors import InputError
     from skintrack.track.tracker import TrackConfig
 
-    with pytest.raises(InputError, match="other arguments"):
+    with pytest.raises(InputError, match=r"other arguments.*\(changed: config\)"):
         run_track(small_take.take, "builtin", out, stop=8, config=TrackConfig(prediction="previous"),
                   progress=False, exports=())
+    # Another version of skintrack would not go on with this run's frames either.
+    import skintrack.track.tracker as tracker_module
+
+    assert json.loads((out / "config.json").read_text())["config"]["prediction"] != "previous"  # not clobbered
+    original = tracker_module.__version__
+    tracker_module.__version__ = original + ".other"
+    try:
+        with pytest.raises(InputError, match=r"\(changed: skintrack_version\)"):
+            run_track(small_take.take, "builtin", out, stop=8, progress=False, exports=())
+    finally:
+        tracker_module.__version__ = original
 
 
 def test_camera_subset(small_take, tmp_path):
