@@ -5,7 +5,7 @@ from __future__ import annotations
 import datetime
 import os
 import platform
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -33,6 +33,8 @@ class VariantResult:
         host_steal_percent: share of the machine's CPU time the hypervisor stole during the track step
             (percent, `bench.host`; NaN where unknown). With the CPU time, it tells a slow hour of a
             shared machine from slower code.
+        stage_ms: milliseconds a frame per tracker stage (diagnostics.json `stage_ms_mean`,
+            `skintrack.track.checkpoint.STAGES`), None where not measured.
     """
 
     motion: str
@@ -54,6 +56,7 @@ class VariantResult:
     run_dir: str
     cpu_seconds_per_frame: float = float("nan")
     host_steal_percent: float = float("nan")
+    stage_ms: dict = field(default_factory=dict)
 
 
 @dataclass(frozen=True)

@@ -237,6 +237,7 @@ def score(ev: Evaluation, first_scored: int, diagnostics: dict, wall_seconds: fl
         cpu_seconds_per_frame=(usage.cpu_seconds / timed_frames if usage is not None and timed_frames
                                else float("nan")),
         host_steal_percent=usage.steal_percent if usage is not None else float("nan"),
+        stage_ms=dict(diagnostics.get("stage_ms_mean") or {}),
     )
 
 

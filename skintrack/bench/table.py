@@ -201,6 +201,16 @@ def bench_markdown(result: BenchResult) -> str:
         lines += ["", "## Every run", ""]
         lines += _table(["motion", "variant", *_METRIC_HEAD], [[r.motion, r.variant, *_row_cells(r)]
                                                               for r in result.results])
+    timed = [r for r in default if r.stage_ms]
+    if timed:
+        from skintrack.track.checkpoint import STAGES
+
+        lines += ["", "## Where a frame's time goes (default variant, ms a frame)", "",
+                  "Means over the tracked frames (diagnostics.json `stage_ms_mean`). decode and cues run in "
+                  "the prefetch thread, a frame ahead, beside the rest: wait is the solving thread's wait "
+                  "for them, so a frame costs about wait + flow_match + solve + render + recovery.", ""]
+        lines += _table(["motion", *STAGES], [[r.motion, *(_f(r.stage_ms.get(s), 1) if r.stage_ms.get(s) is not None
+                                                            else "–" for s in STAGES)] for r in timed])
     independent = result.rows("independent")
     if independent:
         lines += ["", "## Takes skintrack did not make (an independent generator; default settings)", "",

@@ -20,6 +20,9 @@ from skintrack.errors import InputError
 from skintrack.io_utils import save_npz_atomic
 
 CHECKPOINT_NAME = "checkpoint.npz"
+#: Where a frame's time goes (`Checkpoint.stage_seconds`' columns). decode and cues run in the prefetch
+#: thread, a frame ahead of the rest, on the other core; wait is the solving thread's wait for them.
+STAGES = ("decode", "cues", "wait", "flow_match", "solve", "render", "recovery")
 
 
 def frames_per_second(seconds: np.ndarray, skip: int = 0) -> float:
@@ -45,6 +48,8 @@ class Checkpoint:
         iterations: (k,) int64; cost: (k,) float64; n_flow, n_silhouette: (k, C) int64.
         seconds: (k,) float64 wall time per frame.
         recovered: (k,) bool, the frame looked lost and the recovery search replaced its estimate.
+        stage_seconds: (k, len(STAGES)) float64 each frame's seconds per stage (`STAGES`), NaN where not
+            measured (a checkpoint written before they were).
         flow_points: per camera, (K_c, 2) float32 the KLT points live after the last finished frame, or
             None (flow off, or a checkpoint written before they were kept): with them a resumed run
             tracks the next frame as the uninterrupted run did.
@@ -61,6 +66,11 @@ class Checkpoint:
     seconds: np.ndarray
     recovered: np.ndarray
     flow_points: tuple[np.ndarray, ...] | None = None
+    stage_seconds: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        if self.stage_seconds is None:
+            object.__setattr__(self, "stage_seconds", np.full((len(self.frame_indices), len(STAGES)), np.nan))
 
     @staticmethod
     def empty(fp: str, n_dofs: int, n_cameras: int) -> "Checkpoint":
@@ -72,8 +82,10 @@ class Checkpoint:
         return int(self.frame_indices.shape[0])
 
     def appended(self, frame_index: int, theta, pde, iterations, cost, n_flow, n_silhouette, seconds,
-                 recovered: bool = False, flow_points=None):
-        """A new checkpoint with one more finished frame (`flow_points`: its cameras' KLT points after it)."""
+                 recovered: bool = False, flow_points=None, stages: dict | None = None):
+        """A new checkpoint with one more finished frame (`flow_points`: its cameras' KLT points after it;
+        `stages`: its seconds by stage name, `STAGES`)."""
+        row = np.array([np.nan if stages is None else float(stages.get(name, 0.0)) for name in STAGES])
         return Checkpoint(
             self.fingerprint,
             np.append(self.frame_indices, frame_index),
@@ -86,6 +98,7 @@ class Checkpoint:
             np.append(self.seconds, seconds),
             np.append(self.recovered, bool(recovered)),
             None if flow_points is None else tuple(np.asarray(p, np.float32).reshape(-1, 2) for p in flow_points),
+            np.vstack([self.stage_seconds, row[None]]),
         )
 
     def first(self, n: int) -> "Checkpoint":
@@ -93,7 +106,8 @@ class Checkpoint:
         return Checkpoint(self.fingerprint, self.frame_indices[:n], self.theta[:n], self.pde[:n],
                           self.iterations[:n], self.cost[:n], self.n_flow[:n], self.n_silhouette[:n],
                           self.seconds[:n], self.recovered[:n],
-                          self.flow_points if n >= len(self) else None)  # the points of frame n-1 are gone
+                          self.flow_points if n >= len(self) else None,  # the points of frame n-1 are gone
+                          self.stage_seconds[:n])
 
     def save(self, out_dir: Path) -> None:
         flow = {}
@@ -115,6 +129,7 @@ class Checkpoint:
             n_silhouette=self.n_silhouette,
             seconds=self.seconds,
             recovered=self.recovered,
+            stage_seconds=self.stage_seconds,
             **flow,
         )
 
@@ -133,8 +148,11 @@ def load_checkpoint(out_dir: Path, fp: str) -> Checkpoint | None:
             if "flow_points" in z.files:
                 points, counts = z["flow_points"], z["flow_counts"]
                 flow = tuple(points[c, :int(n)] for c, n in enumerate(counts))
+            stages = z["stage_seconds"] if "stage_seconds" in z.files else None
+            if stages is not None and stages.shape != (len(z["frame_indices"]), len(STAGES)):
+                stages = None  # another version's stages
             ck = Checkpoint(str(z["fingerprint"]), z["frame_indices"], z["theta"], z["pde"], z["iterations"],
-                            z["cost"], z["n_flow"], z["n_silhouette"], z["seconds"], z["recovered"], flow)
+                            z["cost"], z["n_flow"], z["n_silhouette"], z["seconds"], z["recovered"], flow, stages)
     except (OSError, KeyError, ValueError) as e:
         raise InputError(f"unreadable checkpoint ({e}); delete it to start over", path) from None
     if ck.fingerprint != fp:

@@ -32,7 +32,7 @@ from skintrack.errors import InputError
 from skintrack.evaluate.silhouette import pde_from_counts
 from skintrack.io_utils import save_npz_atomic, write_json_atomic
 from skintrack.threads import lower_priority, opencv_threads
-from skintrack.track.checkpoint import Checkpoint, fingerprint, frames_per_second, load_checkpoint
+from skintrack.track.checkpoint import STAGES, Checkpoint, fingerprint, frames_per_second, load_checkpoint
 from skintrack.track.correspondence import Correspondences
 from skintrack.track.floor import FloorOccluder
 from skintrack.track.matching import FlowMatchConfig, flow_correspondences
@@ -352,7 +352,13 @@ def track(
                 log.info("the checkpoint has no KLT tracks (an older run): flow restarts at frame %d", first_todo)
 
             def cue_stream():
-                for tf in take.frames(decode_from, stop, masks=use_masks):
+                frames = iter(take.frames(decode_from, stop, masks=use_masks))
+                while True:
+                    t_decode = time.perf_counter()
+                    tf = next(frames, None)
+                    if tf is None:
+                        return
+                    t_cues = time.perf_counter()
                     masks = None if tf.masks is None else [tf.masks[i] for i in cam_idx]
                     guides = _person_guides(model, last_theta[0], world_from_model, cameras) if guided else None
                     cues = extractor.process(tf.index, [tf.images[i] for i in cam_idx], masks, guides)
@@ -363,12 +369,15 @@ def track(
                     if config.consistent_silhouettes:
                         box = last_box[0] if last_box[0] is not None else _box(model, theta0, world_from_model)
                         cues = _consistent(cues, cameras, box, config)
-                    yield tf, cues
+                    now = time.perf_counter()
+                    yield tf, cues, {"decode": t_cues - t_decode, "cues": now - t_cues}
 
             t0 = time.perf_counter()
-            for tf, cues in _one_ahead(cue_stream()):
+            for tf, cues, stages in _one_ahead(cue_stream()):
                 if tf.index < first_todo:
                     continue  # decoded only to start the flow from the last finished frame
+                stages["wait"] = time.perf_counter() - t0
+                stage = _stage_timer(stages)
                 borders = [c.border for c in cues.cameras] if config.use_silhouettes else [None] * len(cameras)
                 if tf.index == start and config.first_frame_rounds == 0:
                     sol = FrameSolution(theta=theta0.copy(), cost=0.0, iterations=0, rounds=0,
@@ -378,26 +387,31 @@ def track(
                     first = dataclasses.replace(
                         solver_cfg, outer_iterations=config.first_frame_rounds, prior_sigma_rotation=1.0,
                     )
-                    sol = solve_frame(model, cameras, world_from_model, theta0, Correspondences.empty(),
-                                      [c.border for c in cues.cameras], first, theta_prior=theta0,
-                                      mesh=solve_mesh, floor=floor)
+                    with stage("solve"):
+                        sol = solve_frame(model, cameras, world_from_model, theta0, Correspondences.empty(),
+                                          [c.border for c in cues.cameras], first, theta_prior=theta0,
+                                          mesh=solve_mesh, floor=floor)
                 else:
                     flow = Correspondences.empty()
                     if config.use_flow:
-                        flow = flow_correspondences(views_prev, [_valid(c.flow) for c in cues.cameras],
-                                                    config.flow_match)
+                        with stage("flow_match"):
+                            flow = flow_correspondences(views_prev, [_valid(c.flow) for c in cues.cameras],
+                                                        config.flow_match)
                     theta_start = predict_start(ck, config.prediction, model)
-                    sol = solve_frame(model, cameras, world_from_model, theta_start, flow, borders, solver_cfg,
-                                      theta_prior=theta_start, mesh=solve_mesh, floor=floor)
+                    with stage("solve"):
+                        sol = solve_frame(model, cameras, world_from_model, theta_start, flow, borders, solver_cfg,
+                                          theta_prior=theta_start, mesh=solve_mesh, floor=floor)
                 # The same pose with its free rotations' angles at most pi, before it is rendered: the
                 # next frame starts from it, and a resumed run renders the canonical pose it saved.
                 sol = dataclasses.replace(sol, theta=model.canonical(sol.theta))
-                if not np.array_equal(sol.theta, views_theta):  # (the first frame may stay at theta_init)
-                    views_prev = views_at(sol.theta)
-                views_theta = sol.theta
-                masks_t = [c.mask for c in cues.cameras]
-                frame_pde = silhouette_pde(views_prev, masks_t)
+                with stage("render"):
+                    if not np.array_equal(sol.theta, views_theta):  # (the first frame may stay at theta_init)
+                        views_prev = views_at(sol.theta)
+                    views_theta = sol.theta
+                    masks_t = [c.mask for c in cues.cameras]
+                    frame_pde = silhouette_pde(views_prev, masks_t)
                 recovered = False
+                t_recovery = time.perf_counter()
                 if config.recovery and tf.index != start and detect_loss(
                     np.vstack([ck.pde, frame_pde]), np.append(ck.n_silhouette.sum(1), sol.n_silhouette.sum()),
                     loss_cfg,
@@ -413,11 +427,12 @@ def track(
                     if np.nanmean(pde_rec) < np.nanmean(frame_pde):
                         sol = dataclasses.replace(sol, theta=rec.theta)
                         views_prev, views_theta, frame_pde, recovered = views_rec, rec.theta, pde_rec, True
+                stages["recovery"] = time.perf_counter() - t_recovery
                 seconds = time.perf_counter() - t0
                 points = [c.klt_points for c in cues.cameras]
                 ck = ck.appended(tf.index, sol.theta, frame_pde, sol.iterations, sol.cost, sol.n_flow,
                                  sol.n_silhouette, seconds, recovered,
-                                 flow_points=None if any(p is None for p in points) else points)
+                                 flow_points=None if any(p is None for p in points) else points, stages=stages)
                 if config.consistent_silhouettes:
                     last_box[0] = _box(model, sol.theta, world_from_model)
                 last_theta[0] = sol.theta
@@ -436,6 +451,20 @@ def track(
 
 
 _END = object()
+
+
+def _stage_timer(stages: dict):
+    """A context manager factory adding the seconds of its blocks to `stages[name]`."""
+
+    @contextmanager
+    def stage(name: str):
+        t = time.perf_counter()
+        try:
+            yield
+        finally:
+            stages[name] = stages.get(name, 0.0) + time.perf_counter() - t
+
+    return stage
 
 
 @contextmanager
@@ -498,6 +527,17 @@ def _valid(flow):
     return None if flow is None else flow.valid()
 
 
+def stage_ms_mean(stage_seconds: np.ndarray) -> dict:
+    """{stage: mean milliseconds a frame} over the frames that measured it (`checkpoint.STAGES`; None
+    where none did), from (F, S) seconds."""
+    out = {}
+    for k, name in enumerate(STAGES):
+        column = stage_seconds[:, k] if len(stage_seconds) else np.zeros(0)
+        column = column[np.isfinite(column)]
+        out[name] = round(1000.0 * float(column.mean()), 3) if column.size else None
+    return out
+
+
 def _finish(take, model, out_dir: Path, world_from_model, ck: Checkpoint, cameras, identity: dict,
             seconds: float) -> TrackResult:
     """Write motion.npz and diagnostics.json from the finished frames."""
@@ -539,9 +579,14 @@ def _finish(take, model, out_dir: Path, world_from_model, ck: Checkpoint, camera
                 "n_flow": ck.n_flow[i].tolist(),
                 "n_silhouette": ck.n_silhouette[i].tolist(),
                 "recovered": bool(ck.recovered[i]),
+                "stages": {name: (None if not np.isfinite(ck.stage_seconds[i, k]) else round(float(ck.stage_seconds[i, k]), 6))
+                           for k, name in enumerate(STAGES)},
             }
             for i in range(len(ck))
         ],
+        # Milliseconds a frame per stage (`checkpoint.STAGES`), means over the frames that measured them:
+        # decode and cues run in the prefetch thread beside the rest; wait is the solve's wait for them.
+        "stage_ms_mean": stage_ms_mean(ck.stage_seconds),
         "camera_names": [c.name for c in cameras],
     }
     write_json_atomic(out_dir / "diagnostics.json", diagnostics)

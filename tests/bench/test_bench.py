@@ -241,6 +241,14 @@ def test_tiny_end_to_end_bench(tmp_path, capsys):
         assert 0.0 <= row["host_steal_percent"] <= 100.0
     assert 0 <= row["pde_mean"] < 100 and 0 <= row["mpjpe_mean_mm"] < 500
     assert (out / "bench.md").read_text().count("| other | tiny_steps |") == 1
+    # Where the time went, per stage, in the run's diagnostics and in bench.md.
+    from skintrack.track.checkpoint import STAGES
+
+    assert list(row["stage_ms"]) == list(STAGES) and row["stage_ms"]["solve"] > 0.0
+    assert all(v is not None and v >= 0.0 for v in row["stage_ms"].values())
+    per_frame = json.loads((out / "runs" / "tiny_steps" / "default" / "diagnostics.json").read_text())["per_frame"]
+    assert all(set(f["stages"]) == set(STAGES) for f in per_frame)
+    assert "## Where a frame's time goes" in (out / "bench.md").read_text()
     assert (out / "takes" / "tiny_steps" / "exact" / "gt.npz").exists()
     assert (out / "runs" / "tiny_steps" / "default" / "metrics.json").exists()
     assert data["machine"]["cpu_count"] >= 1
