@@ -1,4 +1,5 @@
-"""Resumable tracking state: the finished frames, saved atomically after every frame.
+"""Resumable tracking state: the finished frames, saved atomically after every frame (every second,
+once a run has more than `tracker.CHECKPOINT_EVERY_FRAME_UP_TO`).
 
 A run is identified by a fingerprint of everything that determines its finished frames (the resolved
 configuration, the take, model, spec, first frame and initial placement; not the last frame). Re-running with the same arguments

@@ -144,6 +144,11 @@ def solver_for_take(take, config: TrackConfig) -> SolverConfig:
     return dataclasses.replace(config.solver, silhouette=sil)
 
 
+#: The checkpoint is saved after every frame up to this many, then at most every CHECKPOINT_SECONDS (a
+#: run killed loses at most that much work; a resumed one gives the same motion either way).
+CHECKPOINT_EVERY_FRAME_UP_TO = 500
+CHECKPOINT_SECONDS = 1.0
+
 #: Frames of a run's start the synchronisation watch looks at (2 cameras or more).
 SYNC_WATCH_FRAMES = 40
 
@@ -373,6 +378,7 @@ def track(
                     yield tf, cues, {"decode": t_cues - t_decode, "cues": now - t_cues}
 
             t0 = time.perf_counter()
+            last_save = [t0]
             for tf, cues, stages in _one_ahead(cue_stream()):
                 if tf.index < first_todo:
                     continue  # decoded only to start the flow from the last finished frame
@@ -436,7 +442,12 @@ def track(
                 if config.consistent_silhouettes:
                     last_box[0] = _box(model, sol.theta, world_from_model)
                 last_theta[0] = sol.theta
-                ck.save(out_dir)
+                # Every frame while the checkpoint is small; then at most once a second, as rewriting it
+                # costs time in proportion to the frames done (25 ms at 12,600 frames).
+                if (len(ck) <= CHECKPOINT_EVERY_FRAME_UP_TO or tf.index == stop - 1
+                        or time.perf_counter() - last_save[0] >= CHECKPOINT_SECONDS):
+                    ck.save(out_dir)
+                    last_save[0] = time.perf_counter()
                 mean_pde = float(np.nanmean(frame_pde)) if np.any(np.isfinite(frame_pde)) else float("nan")
                 if bar is not None:
                     done_recent = ck.seconds[-10:]

@@ -286,3 +286,18 @@ def test_a_run_killed_three_times_and_resumed_equals_the_uninterrupted_run(small
     assert len(resumed.frames) == n
     assert np.max(np.abs(resumed.frames.theta - whole.frames.theta)) <= 1e-9
     np.testing.assert_array_equal(resumed.frames.frame_indices, whole.frames.frame_indices)
+
+
+def test_a_long_run_saves_its_checkpoint_at_most_once_a_second(small_take, tmp_path, monkeypatch):
+    """Rewriting the checkpoint costs time in proportion to the frames done: past the first frames it
+    is saved at most every CHECKPOINT_SECONDS, and always after the last frame."""
+    import skintrack.track.tracker as tracker_module
+    from skintrack.track.checkpoint import Checkpoint
+
+    saved = []
+    original = Checkpoint.save
+    monkeypatch.setattr(Checkpoint, "save", lambda self, out: (saved.append(len(self)), original(self, out)))
+    monkeypatch.setattr(tracker_module, "CHECKPOINT_EVERY_FRAME_UP_TO", 2)
+    monkeypatch.setattr(tracker_module, "CHECKPOINT_SECONDS", 1e9)
+    result = run_track(small_take.take, "builtin", tmp_path / "out", stop=8, progress=False, exports=())
+    assert saved == [1, 2, 8] and len(result.frames) == 8
