@@ -69,6 +69,7 @@ def test_trc_round_trip(tmp_path):
     assert np.allclose(trc["data"][..., 1], motion.bone_heads_world[..., 2] * 1000.0, atol=1e-3)
 
 
+@pytest.mark.filterwarnings("ignore:No analog data")
 def test_c3d_read_back_by_the_c3d_package_equals_joints_csv(tmp_path):
     """Written with the `c3d` package and read back with its own Reader: labels, rate, units and every
     point equal joints.csv within 0.1 mm."""
