@@ -9,7 +9,7 @@ from importlib import metadata
 #: Distributions named in the line, in this order: the core dependencies, then the test and optional ones.
 DISTRIBUTIONS: tuple[str, ...] = (
     "numpy", "scipy", "opencv-python-headless", "numba", "llvmlite", "pygltflib", "av", "PyYAML", "tqdm",
-    "tomli-w", "ai-edge-litert", "pytest", "hypothesis", "bvh", "moderngl",
+    "tomli-w", "ai-edge-litert", "c3d", "pytest", "hypothesis", "bvh", "moderngl",
 )
 
 
