@@ -94,6 +94,8 @@ class BvhPose:
 #: Frame times accepted (seconds): motion capture runs at 24-480 frames/s, keyframed clips at a few.
 #: A clip is resampled to the take's rate over its duration, so an absurd frame time is refused here.
 MIN_FRAME_TIME, MAX_FRAME_TIME = 1e-4, 10.0
+#: Largest BVH file read (the shared CMU clips are 0.1-2 MB; an hour at 120 frames/s is about 250 MB).
+MAX_BVH_BYTES = 512 * 1024 * 1024
 
 
 def _tokens(lines: list[str], path: Path):
@@ -110,11 +112,10 @@ def read_bvh(path: str | Path) -> BvhMotion:
         InputError: missing file, bad header, a frame line whose number of values does not match
             the channels (names the line), non-finite values.
     """
+    from skintrack.documents import read_bytes
+
     p = require_file(path, "BVH file")
-    try:
-        text = p.read_bytes().decode("utf-8", errors="replace")
-    except OSError as e:
-        raise InputError(f"cannot read BVH file: {e}", p) from e
+    text = read_bytes(p, "BVH file", MAX_BVH_BYTES).decode("utf-8", errors="replace")
     lines = text.splitlines()
     motion_line = next((i for i, s in enumerate(lines) if s.strip().upper() == "MOTION"), None)
     if not lines or lines[0].strip().upper() != "HIERARCHY":
