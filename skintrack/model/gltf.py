@@ -63,6 +63,9 @@ def _load(path: str | Path) -> _Source:
     p = require_file(path, "glTF model")
     if p.suffix.lower() not in (".glb", ".gltf"):
         raise InputError("not a glTF model: expected a .glb or .gltf file", p)
+    if p.stat().st_size > MAX_BUFFER_BYTES:
+        raise InputError(f"is {p.stat().st_size / 1e9:.1f} GB, more than a body model can need "
+                         f"({MAX_BUFFER_BYTES / 1e9:.1f} GB)", p)
     try:
         doc = pygltflib.GLTF2().load(str(p))
     except Exception as e:  # pygltflib raises assorted exceptions on malformed files
