@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import csv
 import logging
-import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -69,7 +68,7 @@ def track_independent(item: IndependentTake, out: Path, track_cfg, progress: boo
     """Track `item` into `out`/independent/<name> (resumed when its settings did not change), score it
     against its ground truth and return its row."""
     from skintrack.bench.host import host_times, usage_between
-    from skintrack.bench.runner import RUN_RECORD, _checkpoint_frames, _digest, _hash, _read_json, score
+    from skintrack.bench.runner import RUN_RECORD, _checkpoint_frames, _digest, _hash, _read_json, run_record, score
     from skintrack.evaluate.report import run_eval
     from skintrack.io_utils import write_json_atomic
     from skintrack.track.run import run_track
@@ -78,11 +77,7 @@ def track_independent(item: IndependentTake, out: Path, track_cfg, progress: boo
     run_dir = Path(out) / "independent" / item.name
     fp = _hash({"take": str(item.take.resolve()), "gt": _digest(str(item.gt)), "model": _digest(str(item.model)),
                 "track": config_dict(track_cfg)})
-    record = _read_json(run_dir / RUN_RECORD)
-    if run_dir.exists() and record.get("fingerprint") != fp:
-        log.info("%s: settings or take changed; tracking again", run_dir)
-        shutil.rmtree(run_dir)
-        record = {}
+    record = run_record(run_dir, fp)
     wall, timed = float(record.get("wall_seconds", 0.0)), int(record.get("timed_frames", 0))
     run_dir.mkdir(parents=True, exist_ok=True)
     before = _checkpoint_frames(run_dir)

@@ -285,11 +285,7 @@ def track_variant(config: BenchConfig, motion: BenchMotion, variant: Variant, ta
     stop = tracked_stop(take, config.fps, variant_seconds(config, motion, variant))
     fp = _hash({"take": take.fingerprint, "track": config_dict(track_cfg), "model": _digest(config.model),
                 "rig": rig_digest(config.model), "stop": stop})
-    record = _read_json(run_dir / RUN_RECORD)
-    if run_dir.exists() and record.get("fingerprint") != fp:
-        log.info("%s: settings or take changed; tracking again", run_dir)
-        shutil.rmtree(run_dir)
-        record = {}
+    record = run_record(run_dir, fp)
     wall, timed = float(record.get("wall_seconds", 0.0)), int(record.get("timed_frames", 0))
     # A record written before the CPU time was measured has none: the run's figure is then unknown.
     usage = _usage_of(record) if timed == 0 or "cpu_seconds" in record else None
@@ -319,6 +315,17 @@ def track_variant(config: BenchConfig, motion: BenchMotion, variant: Variant, ta
     diagnostics = _read_json(run_dir / "diagnostics.json")
     return score(ev, take.first_scored, diagnostics, wall, timed, motion.name, motion.motion_type, variant.name,
                  str(run_dir), usage)
+
+
+def run_record(run_dir: Path, fp: str) -> dict:
+    """The run record (RUN_RECORD) of `run_dir` if it was made with fingerprint `fp`; otherwise the
+    folder is removed (its run had other settings or another take) and the record is empty."""
+    record = _read_json(run_dir / RUN_RECORD)
+    if run_dir.exists() and record.get("fingerprint") != fp:
+        log.info("%s: settings or take changed; tracking again", run_dir)
+        shutil.rmtree(run_dir)
+        record = {}
+    return record
 
 
 def _usage_of(record: dict) -> HostUsage:
