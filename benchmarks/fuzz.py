@@ -436,15 +436,15 @@ def mutate(data: bytes, rng: random.Random, text: bool, yaml: bool) -> bytes:
         elif op == "alias":
             out[0:0] = _alias_bomb(rng)
         elif op == "alias_in_value":
-            # An alias bomb as a value: anchors defined first, the value replaced by the last alias.
+            # An alias bomb as a value: its anchors defined at the top of the document (key aN: &aN
+            # [...]), a number of the document replaced by an alias of the last level.
             bomb = _alias_bomb(rng)
-            last = bomb.rsplit(b"\n", 2)[-2].split(b":")[0]
+            last = bomb.rstrip(b"\n").rsplit(b"\n", 1)[-1].split(b":")[0]  # b"aN"
             numbers = list(_NUMBER.finditer(bytes(out)))
             if numbers:
                 m = rng.choice(numbers)
-                out[m.start():m.end()] = b"*" + last.replace(b"a", b"a", 1)
-                out[0:0] = b"_bomb: &" + last + b" " + bomb.rsplit(b"\n", 2)[-2].split(b" ", 2)[2] + b"\n"
-                out[0:0] = b"\n".join(bomb.split(b"\n")[:-2]) + b"\n"
+                out[m.start():m.end()] = b"*" + last
+                out[0:0] = bomb
     return bytes(out)
 
 
