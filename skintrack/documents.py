@@ -70,36 +70,34 @@ def check_depth(value: Any, path: str | Path, limit: int = MAX_DEPTH) -> Any:
     return value
 
 
+def _parsed(path: str | Path, what: str, kind: str, parse, decode_error: type, where) -> Any:
+    """`parse(text)` of the file, its syntax errors (`decode_error`, described by `where(e)`), deep
+    nesting and values Python cannot convert (an integer of thousands of digits) as InputErrors."""
+    text = read_text(path, what)
+    try:
+        data = parse(text)
+    except decode_error as e:
+        raise InputError(f"not valid {kind} ({where(e)})", path) from None
+    except RecursionError:
+        raise InputError(f"not valid {kind} here: nested too deeply", path) from None
+    except ValueError as e:
+        raise InputError(f"not valid {kind} here ({_short(e)})", path) from None
+    return check_depth(data, path)
+
+
 def load_json(path: str | Path, what: str = "JSON file") -> Any:
     """The parsed JSON document (see the module docstring for the limits)."""
     import json
 
-    text = read_text(path, what)
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as e:
-        raise InputError(f"not valid JSON ({e.msg} at line {e.lineno}, column {e.colno})", path) from None
-    except RecursionError:
-        raise InputError("not valid JSON here: nested too deeply", path) from None
-    except ValueError as e:  # an integer of more digits than Python converts
-        raise InputError(f"not valid JSON here ({_short(e)})", path) from None
-    return check_depth(data, path)
+    return _parsed(path, what, "JSON", json.loads, json.JSONDecodeError,
+                   lambda e: f"{e.msg} at line {e.lineno}, column {e.colno}")
 
 
 def load_toml(path: str | Path, what: str = "TOML file") -> dict:
     """The parsed TOML document (see the module docstring for the limits)."""
     import tomllib
 
-    text = read_text(path, what)
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise InputError(f"not valid TOML ({_short(e)})", path) from None
-    except RecursionError:
-        raise InputError("not valid TOML here: nested too deeply", path) from None
-    except ValueError as e:
-        raise InputError(f"not valid TOML here ({_short(e)})", path) from None
-    return check_depth(data, path)
+    return _parsed(path, what, "TOML", tomllib.loads, tomllib.TOMLDecodeError, _short)
 
 
 def yaml_loader():
