@@ -378,7 +378,7 @@ def track(
                     yield tf, cues, {"decode": t_cues - t_decode, "cues": now - t_cues}
 
             t0 = time.perf_counter()
-            last_save = [t0]
+            last_save = t0
             for tf, cues, stages in _one_ahead(cue_stream()):
                 if tf.index < first_todo:
                     continue  # decoded only to start the flow from the last finished frame
@@ -445,9 +445,9 @@ def track(
                 # Every frame while the checkpoint is small; then at most once a second, as rewriting it
                 # costs time in proportion to the frames done (25 ms at 12,600 frames).
                 if (len(ck) <= CHECKPOINT_EVERY_FRAME_UP_TO or tf.index == stop - 1
-                        or time.perf_counter() - last_save[0] >= CHECKPOINT_SECONDS):
+                        or time.perf_counter() - last_save >= CHECKPOINT_SECONDS):
                     ck.save(out_dir)
-                    last_save[0] = time.perf_counter()
+                    last_save = time.perf_counter()
                 mean_pde = float(np.nanmean(frame_pde)) if np.any(np.isfinite(frame_pde)) else float("nan")
                 if bar is not None:
                     done_recent = ck.seconds[-10:]
