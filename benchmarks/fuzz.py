@@ -14,8 +14,8 @@ restarted after a hang or crash. Each distinct failure (kind, exception, the inn
 is saved once with the file that caused it under ``OUT/PARSER/<id>/`` (the case folder, ``case.txt``
 with the traceback); ``python benchmarks/fuzz.py --replay OUT/PARSER/<id>`` runs it again in-process.
 
-Seeds are written by skintrack's own writers (a glb of the built-in model, EasyMocap, TOML and JSON
-calibrations, init.json, take.json, an H.264 video, a Qualisys file), and the real files of
+Seeds are written by skintrack's own writers (a glb and a BVH of the built-in model, EasyMocap, TOML and JSON
+calibrations of its ring rig, init.json, take.json, an H.264 video, a Qualisys file), and the real files of
 ``../shared/data`` are used beside them where present (the Anny models, a BVH clip, the real take's
 Qualisys calibration).
 
@@ -57,23 +57,10 @@ MAX_MESSAGE = 1200
 
 
 def _cameras(n: int = 2):
-    import numpy as np
+    """n cameras of skintrack's ring rig at 64 x 48 pixels (tiny videos are quick to decode)."""
+    from skintrack.synth.rigs import PAPER_SIZE, ring_rig
 
-    from skintrack.camera import Camera
-
-    out = []
-    for i in range(n):
-        a = 2 * np.pi * i / n
-        centre = np.array([3 * np.cos(a), 3 * np.sin(a), 1.5])
-        z = -centre / np.linalg.norm(centre)
-        x = np.cross(z, [0.0, 0.0, 1.0])
-        x /= np.linalg.norm(x)
-        M = np.eye(4)
-        M[:3, :3] = np.stack([x, np.cross(z, x), z])
-        M[:3, 3] = -M[:3, :3] @ centre
-        K = np.array([[60.0, 0, 31.5], [0, 60.0, 23.5], [0, 0, 1]])
-        out.append(Camera(f"{i + 1:02d}", 64, 48, K, np.array([-0.05, 0.01, 0.0, 0.0, 0.0]), M))
-    return tuple(out)
+    return ring_rig(n, scale=64 / PAPER_SIZE[0])
 
 
 def _videos(folder: Path, names, frames: int = 4) -> None:
@@ -110,59 +97,19 @@ def _qca_text(cams) -> str:
             + "".join(rows) + "</cameras>\n</calibration>\n")
 
 
-_BVH = """HIERARCHY
-ROOT Hips
-{
-  OFFSET 0.0 0.0 0.0
-  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
-  JOINT Spine
-  {
-    OFFSET 0.0 10.0 0.0
-    CHANNELS 3 Zrotation Xrotation Yrotation
-    JOINT Head
-    {
-      OFFSET 0.0 10.0 0.0
-      CHANNELS 3 Zrotation Xrotation Yrotation
-      End Site
-      {
-        OFFSET 0.0 5.0 0.0
-      }
-    }
-  }
-  JOINT LeftUpLeg
-  {
-    OFFSET 5.0 -2.0 0.0
-    CHANNELS 3 Zrotation Xrotation Yrotation
-    End Site
-    {
-      OFFSET 0.0 -20.0 0.0
-    }
-  }
-}
-MOTION
-Frames: 3
-Frame Time: 0.0333333
-0.0 90.0 0.0 0.0 0.0 0.0 1.0 2.0 3.0 -4.0 5.0 6.0 10.0 0.0 0.0
-0.5 90.1 0.2 1.0 0.0 0.0 2.0 2.0 3.0 -4.0 5.0 6.0 12.0 0.0 0.0
-1.0 90.2 0.4 2.0 0.0 0.0 3.0 2.0 3.0 -4.0 5.0 6.0 14.0 0.0 0.0
-"""
-
-
-def _glb_seed(path: Path) -> None:
-    """A glb of the built-in model (its mesh, skin and rest skeleton), as `skintrack export` writes it."""
+def _builtin_motion(path: Path):
+    """The built-in model and a two-frame motion of it (a `Motion` named `path`), for the writers."""
     import numpy as np
 
-    from skintrack.export.gltf import write_glb
     from skintrack.export.motion import Motion
     from skintrack.model.load import load_model
 
     model = load_model("builtin")
-    F = 2
-    theta = np.zeros((F, model.n_dofs))
-    heads = np.zeros((F, model.n_bones, 3))  # the glb holds the motion as rotations; joints are not read
-    motion = Motion(tuple(model.bone_names), heads, theta, tuple(model.dof_names), 25.0, np.full((F, 1), np.nan),
-                    np.eye(4), "builtin", "", "", None, ("cam0",), path)
-    write_glb(path, model, motion)
+    theta = np.zeros((2, model.n_dofs))
+    theta[1] = np.clip(0.2, model.lower, model.upper)  # a second pose, every DoF moved within its limits
+    motion = Motion(tuple(model.bone_names), model.joints(theta), theta, tuple(model.dof_names), 25.0,
+                    np.full((2, 1), np.nan), np.eye(4), "builtin", "", "", None, ("cam0",), path)
+    return model, motion
 
 
 def write_seeds(root: Path) -> dict[str, list[tuple[Path, str]]]:
@@ -170,6 +117,8 @@ def write_seeds(root: Path) -> dict[str, list[tuple[Path, str]]]:
     from skintrack.camera.formats.easymocap import write_easymocap_calibration
     from skintrack.camera.formats.skintrack_json import write_json_calibration
     from skintrack.camera.formats.toml_calibration import write_toml_calibration
+    from skintrack.export.bvh import write_bvh
+    from skintrack.export.gltf import write_glb
     from skintrack.take.init import write_init
 
     import numpy as np
@@ -184,12 +133,13 @@ def write_seeds(root: Path) -> dict[str, list[tuple[Path, str]]]:
         return p
 
     glb = folder("glb")
-    _glb_seed(glb / "model.glb")
+    model, motion = _builtin_motion(glb / "motion.npz")
+    write_glb(glb / "model.glb", model, motion)  # the built-in model's mesh, skin and skeleton
     seeds["glb"] = [(glb, "model.glb")]
-    for model in ("anny_neutral.glb", "anny_female_short.glb"):
-        if (SHARED / "models" / model).exists():
-            f = folder(f"glb_{model[:-4]}")
-            shutil.copy(SHARED / "models" / model, f / "model.glb")
+    for name in ("anny_neutral.glb", "anny_female_short.glb"):
+        if (SHARED / "models" / name).exists():
+            f = folder(f"glb_{name[:-4]}")
+            shutil.copy(SHARED / "models" / name, f / "model.glb")
             seeds["glb"].append((f, "model.glb"))
 
     spec = folder("spec")
@@ -197,7 +147,7 @@ def write_seeds(root: Path) -> dict[str, list[tuple[Path, str]]]:
     seeds["spec"] = [(spec, "spec.yaml")]
 
     bvh = folder("bvh")
-    (bvh / "motion.bvh").write_text(_BVH)
+    write_bvh(bvh / "motion.bvh", model, motion)
     seeds["bvh"] = [(bvh, "motion.bvh")]
     clip = SHARED / "motions" / "cmu_09_11_run.bvh"
     if clip.exists():
