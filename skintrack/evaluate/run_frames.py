@@ -1,0 +1,93 @@
+"""Which frames of a finished run were recovered and which still look lost, from its own records.
+
+A tracking run writes, per frame, its PDE, correspondence counts and whether the recovery search
+replaced the estimate (OUT/diagnostics.json), and the settings it ran with (OUT/config.json). A frame
+*looks lost* when the tracker's own loss test (`skintrack.track.recovery.loss_reason`, with the run's
+`LossConfig` for its silhouette method) still fires on its final estimate: the recovery did not find a
+better pose, or the frame was never re-searched. No ground truth is used; the report and the batch
+catalogue both read these flags.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+log = logging.getLogger(__name__)
+
+DIAGNOSTICS_FILE = "diagnostics.json"
+CONFIG_FILE = "config.json"
+
+
+@dataclass(frozen=True, eq=False)
+class RunFrames:
+    """Per-frame flags of a run.
+
+    Attributes:
+        frame_indices: (F,) int64 take frame index of each tracked frame.
+        recovered: (F,) bool, the recovery search replaced the frame's estimate.
+        lost: (F,) bool, the tracker's loss test still fires on the final estimate.
+        reasons: (F,) why each lost frame looks lost (None where it does not).
+        seconds: (F,) float64 wall time per frame.
+    """
+
+    frame_indices: np.ndarray
+    recovered: np.ndarray
+    lost: np.ndarray
+    reasons: tuple[str | None, ...]
+    seconds: np.ndarray
+
+    @property
+    def n_recovered(self) -> int:
+        return int(np.sum(self.recovered))
+
+    @property
+    def n_lost(self) -> int:
+        return int(np.sum(self.lost))
+
+
+def _loss_config(out_dir: Path):
+    """The run's `LossConfig` for its silhouette method (config.json), or the defaults."""
+    from skintrack.io_utils import dataclass_from_dict
+    from skintrack.track.recovery import LossConfig
+
+    try:
+        data = json.loads((out_dir / CONFIG_FILE).read_text(encoding="utf-8"))["config"]
+        config = dataclass_from_dict(LossConfig, data["loss"])
+        return config.for_silhouettes(str(data["cues"]["silhouette"]["method"]))
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        log.info("%s: no loss settings of the run (%s): judging lost frames with the defaults",
+                 out_dir / CONFIG_FILE, " ".join(str(e).split())[:120])
+        return LossConfig()
+
+
+def read_run_frames(out_dir: str | Path) -> RunFrames | None:
+    """The recovered and lost frames of the run in `out_dir`, or None when it has no readable
+    diagnostics.json (a run written by another tool, or not finished)."""
+    from skintrack.track.recovery import loss_reason
+
+    out_dir = Path(out_dir)
+    try:
+        per_frame = json.loads((out_dir / DIAGNOSTICS_FILE).read_text(encoding="utf-8"))["per_frame"]
+        frames = np.array([int(r["frame"]) for r in per_frame], dtype=np.int64)
+        pde = np.array([[np.nan if v is None else float(v) for v in r["pde"]] for r in per_frame], dtype=np.float64)
+        n_sil = np.array([np.sum(r["n_silhouette"]) for r in per_frame], dtype=np.float64)
+        recovered = np.array([bool(r.get("recovered", False)) for r in per_frame], dtype=bool)
+        seconds = np.array([float(r.get("seconds", np.nan)) for r in per_frame], dtype=np.float64)
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        log.info("%s: no per-frame diagnostics (%s)", out_dir / DIAGNOSTICS_FILE, " ".join(str(e).split())[:120])
+        return None
+    n = len(frames)
+    if n == 0:
+        return RunFrames(frames, recovered, np.zeros(0, bool), (), seconds)
+    if pde.ndim != 2:
+        pde = pde.reshape(n, -1)
+    config = _loss_config(out_dir)
+    # The tracker tests every frame after the first against the frames before it (run start excluded).
+    reasons = [None] + [loss_reason(pde[: i + 1], n_sil[: i + 1], config) for i in range(1, n)]
+    lost = np.array([r is not None for r in reasons], dtype=bool)
+    return RunFrames(frames, recovered, lost, tuple(reasons), seconds)
