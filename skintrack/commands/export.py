@@ -1,4 +1,5 @@
-"""`skintrack export OUT --format bvh|glb|csv|trc|c3d [-o FILE]`: the tracked motion for other tools."""
+"""`skintrack export OUT --format bvh|glb|csv|trc|c3d [-o FILE] [--markers bones|pose2sim]`: the tracked motion
+for other tools."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ def register(subparsers) -> None:
     from skintrack.export import FORMATS
     from skintrack.export.axes import UP_AXES
     from skintrack.export.euler import ORDERS
+    from skintrack.export.markers import MARKER_SETS
 
     p = subparsers.add_parser(
         "export",
@@ -24,6 +26,11 @@ def register(subparsers) -> None:
     p.add_argument("--order", default="ZYX", choices=ORDERS, help="BVH rotation channel order (default ZYX)")
     p.add_argument("--units", default="mm", choices=("mm", "m"),
                    help="TRC units: mm (default) or m, as Pose2Sim's own TRC files have them")
+    p.add_argument("--markers", default=None, choices=MARKER_SETS,
+                   help="TRC marker names (trc only): bones (default) names each joint centre after its bone "
+                   "(upperleg01.L, ...); pose2sim names hips, knees, ankles, shoulders, elbows, wrists and the "
+                   "neck base as Pose2Sim's and its OpenSim markers do (LHip, RKnee, Neck, ...), other bones "
+                   "keep their names (table: docs/exports.md)")
     p.add_argument("--up", default="z", choices=UP_AXES,
                    help="the take's world up axis, turned to +Y in BVH/glTF/TRC (default z, skintrack's takes)")
     p.set_defaults(func=run)
@@ -35,6 +42,6 @@ def run(args: argparse.Namespace) -> int:
     from skintrack.export import export_motion
 
     path = export_motion(args.out, args.format, args.output, scale=100.0 if args.cm else 1.0, order=args.order,
-                         up=args.up, units=args.units)
+                         up=args.up, units=args.units, markers=args.markers)
     logging.getLogger("skintrack.export").info("wrote %s", path)
     return 0

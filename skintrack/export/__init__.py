@@ -36,7 +36,7 @@ def load_motion_model(motion: Motion):
 
 def export_motion(
     out: str | Path, fmt: str, path: str | Path | None = None, *, scale: float = 1.0, order: str = "ZYX",
-    up: str = "z", motion: Motion | None = None, model=None, units: str = "mm",
+    up: str = "z", motion: Motion | None = None, model=None, units: str = "mm", markers: str | None = None,
 ) -> Path:
     """Write one export of a tracker output.
 
@@ -48,6 +48,8 @@ def export_motion(
         order: BVH rotation channel order.
         up: the world's up axis ("z" for skintrack's takes).
         units: TRC units, "mm" (default) or "m" (Pose2Sim's).
+        markers: TRC marker names, "bones" (default) or "pose2sim" (`skintrack.export.markers`); TRC only
+            (InputError with another format).
         motion, model: already loaded motion and `BodyModel`, to skip reading them again.
 
     Returns:
@@ -55,6 +57,8 @@ def export_motion(
     """
     if fmt not in FORMATS:
         raise InputError(f"unknown export format {fmt!r} (choose from {', '.join(FORMATS)})")
+    if markers is not None and fmt != "trc":
+        raise InputError(f"marker names (--markers) apply to the trc format only, not {fmt}")
     motion = motion if motion is not None else read_motion(out)
     target = Path(path) if path is not None else motion.path.parent / FORMATS[fmt]
     prepare_output_file(target, f"{fmt} export")
@@ -65,7 +69,7 @@ def export_motion(
     if fmt == "trc":
         from skintrack.export.tables import write_trc
 
-        return write_trc(target, motion, up, units)
+        return write_trc(target, motion, up, units, markers if markers is not None else "bones")
     if fmt == "c3d":
         from skintrack.export.c3d_export import write_c3d
 

@@ -7,7 +7,8 @@ TRC (OpenSim "PathFileType 4"): tab-separated; the header lines PathFileType, th
 NumFrames/NumMarkers/Units/OrigDataRate/OrigDataStartFrame/OrigNumFrames names and values, the marker
 names (each followed by two empty cells) and X1 Y1 Z1 ... labels, a blank line, then rows
 ``Frame# Time X1 Y1 Z1 ...`` with Frame# from 1. Joint centres in millimetres in the Y-up output
-frame (`skintrack.export.axes`), which is OpenSim's ground frame convention.
+frame (`skintrack.export.axes`), which is OpenSim's ground frame convention. Markers are named after
+their bones, or with markers="pose2sim" by Pose2Sim's joint-centre names (`skintrack.export.markers`).
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import numpy as np
 
 from skintrack.errors import InputError
 from skintrack.export.axes import yup_from_world
+from skintrack.export.markers import marker_names
 from skintrack.io_utils import write_text_atomic
 
 
@@ -37,10 +39,14 @@ TRC_UNITS = {"mm": 1000.0, "m": 1.0}
 
 
 def trc_text(bone_names: tuple[str, ...], bone_heads_world: np.ndarray, fps: float, file_name: str,
-             up: str = "z", units: str = "mm") -> str:
-    """TRC of joint centres: bone_heads_world (F, B, 3) float64, world frame, metres -> `units`, Y up."""
+             up: str = "z", units: str = "mm", markers: str = "bones") -> str:
+    """TRC of joint centres: bone_heads_world (F, B, 3) float64, world frame, metres -> `units`, Y up.
+
+    The markers are named by `markers`: "bones" (the bone names) or "pose2sim" (`skintrack.export.markers`).
+    """
     if units not in TRC_UNITS:
         raise InputError(f"TRC units must be one of {', '.join(TRC_UNITS)}, got {units!r}")
+    names = marker_names(bone_names, markers)
     heads = np.asarray(bone_heads_world, dtype=np.float64)
     R = yup_from_world(up)[:3, :3]
     mm = (heads @ R.T) * TRC_UNITS[units]
@@ -49,7 +55,7 @@ def trc_text(bone_names: tuple[str, ...], bone_heads_world: np.ndarray, fps: flo
         f"PathFileType\t4\t(X/Y/Z)\t{file_name}",
         "DataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\tOrigDataRate\tOrigDataStartFrame\tOrigNumFrames",
         f"{fps:.6g}\t{fps:.6g}\t{n_frames}\t{n_markers}\t{units}\t{fps:.6g}\t1\t{n_frames}",
-        "\t".join(["Frame#", "Time"] + [f"{n}\t\t" for n in bone_names]).rstrip("\t"),
+        "\t".join(["Frame#", "Time"] + [f"{n}\t\t" for n in names]).rstrip("\t"),
         "\t".join(["", ""] + [f"{a}{i + 1}" for i in range(n_markers) for a in "XYZ"]),
         "",
     ]
@@ -65,8 +71,9 @@ def write_csv(path: str | Path, motion) -> Path:
     return Path(path)
 
 
-def write_trc(path: str | Path, motion, up: str = "z", units: str = "mm") -> Path:
-    """Write the TRC of `motion` (a `Motion`) to `path`, atomically, in `units` ("mm" or "m")."""
+def write_trc(path: str | Path, motion, up: str = "z", units: str = "mm", markers: str = "bones") -> Path:
+    """Write the TRC of `motion` (a `Motion`) to `path`, atomically, in `units` ("mm" or "m"), its markers
+    named by `markers` ("bones" or "pose2sim")."""
     write_text_atomic(path, trc_text(motion.bone_names, motion.bone_heads_world, motion.fps, Path(path).name, up,
-                                     units))
+                                     units, markers))
     return Path(path)
