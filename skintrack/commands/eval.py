@@ -27,6 +27,7 @@ def register(subparsers) -> None:
                    help="check that camera CAM was left out of the tracking (track --cameras) and print its "
                         "score: the model's silhouette against silhouettes the tracker never saw. Every "
                         "camera the run did not use is reported as held out anyway")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar over the re-measured frames")
     p.set_defaults(func=run)
 
 
@@ -34,7 +35,7 @@ def run(args: argparse.Namespace) -> int:
     from skintrack.evaluate.report import run_eval, table_text
 
     ev = run_eval(args.out, gt=args.gt, take=args.take, stride=args.stride, measure=not args.no_measure,
-                  video=args.video, keypoints=args.keypoints)
+                  video=args.video, keypoints=args.keypoints, progress=not args.no_progress)
     print(table_text(ev))
     if args.held_out is not None:
         from skintrack.errors import InputError

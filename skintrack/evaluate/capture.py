@@ -12,9 +12,9 @@ from __future__ import annotations
 
 import contextlib
 import logging
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 
@@ -106,9 +106,17 @@ def _backgrounds(take, config, n: int) -> list:
     return [prepare_background(s, config, method=method) for s in samples]
 
 
-class _Observed:
+class ObservedSilhouettes:
     """Each camera's observed silhouettes, frame after frame: keyed against a background model, or
-    from a person segmentation that follows the subject through the frames it is given."""
+    from a person segmentation that follows the subject through the frames it is given.
+
+    What `measure_silhouettes` (and `skintrack view`) extract the observed silhouettes with.
+
+    Args:
+        take: the opened take.
+        config: `SilhouetteConfig` (the run's own: `report.run_silhouette_config`).
+        n: the background models are prepared from sample frames of take frames [0, n).
+    """
 
     def __init__(self, take, config, n: int):
         self.config = config
@@ -123,7 +131,8 @@ class _Observed:
             self.backgrounds = _backgrounds(take, config, n)
 
     def mask(self, c: int, image: np.ndarray, given: np.ndarray | None) -> np.ndarray:
-        """(H, W) bool observed silhouette of camera `c` in `image`."""
+        """(H, W) bool observed silhouette of camera `c` in `image` ((H, W, 3) uint8 BGR), with the
+        take's own mask of that frame `given` ((H, W), or None)."""
         from skintrack.cues.silhouette import silhouette
 
         if self.people is not None:
@@ -141,6 +150,7 @@ def measure_silhouettes(
     video_dir: Path | None = None,
     silhouette_config=None,
     on_person=None,
+    progress: bool = True,
 ) -> SilhouetteMeasurement:
     """Measure PDE/IoU of every `stride`-th frame of `motion` against `take` (motion frame f = take frame f).
 
@@ -155,7 +165,10 @@ def measure_silhouettes(
             `evaluate_output` gives the run's own, from its config.json).
         on_person: with person silhouettes, called with (frame index, the C `PersonView`s) for every
             measured frame (`keypoints.KeypointCollector.add`), or None.
+        progress: show a progress bar (tqdm, on stderr) over the frames of the pass.
     """
+    from tqdm import tqdm
+
     from skintrack.cues.silhouette import SilhouetteConfig
 
     config = silhouette_config if silhouette_config is not None else SilhouetteConfig()
@@ -165,7 +178,7 @@ def measure_silhouettes(
                     motion.n_frames, n)
     cams = take.cameras
     C = len(cams)
-    observed = _Observed(take, config, n)
+    observed = ObservedSilhouettes(take, config, n)
     tris = np.asarray(model.rig.triangles)
     wfm = motion.world_from_model
     parents = np.asarray(model.parents)
@@ -180,7 +193,9 @@ def measure_silhouettes(
             from skintrack.take.video import VideoWriter
 
             writers = [stack.enter_context(VideoWriter(v, motion.fps)) for v in videos]
-        for frame in take.frames(0, n):
+        frames = stack.enter_context(tqdm(take.frames(0, n), total=n, desc="eval", unit="frame",
+                                          disable=not progress, dynamic_ncols=True))
+        for frame in frames:
             f = frame.index
             measure = f % stride == 0 or f in keep
             if not (measure or writers):

@@ -1,9 +1,11 @@
 """`skintrack eval`: metrics of a tracker output, printed as a table, saved as metrics.json and as a
-self-contained report.html (SVG plots and base64 PNG images inline).
+self-contained report.html (matplotlib SVG plots and base64 PNG images inline).
 
 PDE comes from re-measuring the motion against its take (`capture.measure_silhouettes`) when the take
 can be opened, else from the tracker's own per-frame figures in motion.npz. Joint errors need ground
-truth (`--gt`).
+truth (`--gt`). The frames the tracker recovered and those it still flags as lost come from the run's
+own diagnostics.json (`run_frames.read_run_frames`). The page is the jinja2 template
+skintrack/data/report.html.j2 filled with a view model of already formatted text (`report_view`).
 """
 
 from __future__ import annotations
@@ -12,19 +14,19 @@ import dataclasses
 import datetime
 import logging
 from dataclasses import dataclass
-from html import escape
 from pathlib import Path
 
 import numpy as np
 
 from skintrack import __version__
 from skintrack.errors import InputError
+from skintrack.evaluate import images as report_images
 from skintrack.evaluate.capture import FrameImages, measure_silhouettes
 from skintrack.evaluate.ground_truth import read_ground_truth
 from skintrack.evaluate.images import fit_width, label, png_data_uri
 from skintrack.evaluate.joints import JointErrors, joint_errors
 from skintrack.evaluate.keypoints import KeypointCheck
-from skintrack.evaluate.plots import bar_plot_svg, line_plot_svg
+from skintrack.evaluate.run_frames import RunFrames, read_run_frames
 from skintrack.evaluate.silhouette import PdeSummary, summarize_pde
 from skintrack.export.motion import Motion, read_motion
 from skintrack.io_utils import write_json_atomic, write_text_atomic
@@ -33,6 +35,8 @@ log = logging.getLogger(__name__)
 
 METRICS_FILE = "metrics.json"
 REPORT_FILE = "report.html"
+#: The report's jinja2 template, in skintrack/data.
+TEMPLATE = "report.html.j2"
 #: Width (pixels) of the images embedded in the report.
 IMAGE_WIDTH = 480
 #: How the PDE was obtained, in words.
@@ -57,6 +61,10 @@ class Evaluation:
         keypoints: the tracked joints against triangulated body keypoints, or None.
         held_out: cameras of the take that the tracking did not use (its config.json `cameras`): their
             rows score the model against silhouettes it never saw, and "all" leaves them out.
+        run_frames: the frames the tracker recovered and those its loss test still flags, from the
+            run's diagnostics.json (row i is motion frame i), or None when the run has none.
+        stride: the PDE was re-measured on every stride-th frame (and on the report's frames); 1 when
+            it comes from motion.npz.
     """
 
     motion: Motion
@@ -71,17 +79,30 @@ class Evaluation:
     videos: tuple[Path, ...]
     held_out: tuple[str, ...] = ()
     keypoints: KeypointCheck | None = None
+    run_frames: RunFrames | None = None
+    stride: int = 1
 
 
-def _report_frames(motion: Motion) -> list[int]:
-    """The middle frame and the frame with the worst mean stored PDE (when known)."""
-    frames = [motion.n_frames // 2]
+@dataclass(frozen=True)
+class ShownFrame:
+    """A frame the report shows images of, and why it was chosen ("the middle frame", ...)."""
+
+    frame: int
+    reason: str
+
+
+def _report_frames(motion: Motion) -> tuple[ShownFrame, ...]:
+    """The middle frame and the frame with the worst mean stored PDE (when known), in frame order;
+    a frame that is both is listed once with both reasons."""
+    reasons: dict[int, list[str]] = {motion.n_frames // 2: ["the middle frame"]}
     if motion.pde.size and np.any(np.isfinite(motion.pde)):
         finite = np.isfinite(motion.pde)
         per_frame = np.where(finite, motion.pde, 0.0).sum(axis=1) / np.maximum(finite.sum(axis=1), 1)
         per_frame[~finite.any(axis=1)] = -np.inf
-        frames.append(int(np.argmax(per_frame)))
-    return sorted(set(frames))
+        worst = int(np.argmax(per_frame))
+        reasons.setdefault(worst, []).append(
+            f"the worst frame (highest mean PDE in motion.npz, {per_frame[worst]:.1f} %)")
+    return tuple(ShownFrame(f, " and ".join(reasons[f])) for f in sorted(reasons))
 
 
 def run_silhouette_config(out_dir: Path):
@@ -136,6 +157,7 @@ def evaluate_output(
     video: bool = False,
     model=None,
     keypoints: bool = False,
+    progress: bool = True,
 ) -> Evaluation:
     """Evaluate a tracker output (its directory); writes only the overlay videos (when `video`).
 
@@ -149,6 +171,7 @@ def evaluate_output(
         model: the motion's `BodyModel` if already loaded.
         keypoints: also compare the tracked joints with body keypoints detected in every camera and
             triangulated (`skintrack.evaluate.keypoints`; needs the `person` extra and the take).
+        progress: show a progress bar (stderr) over the frames of the re-measure pass.
     """
     if stride < 1:
         raise InputError(f"stride must be >= 1, got {stride}")
@@ -186,10 +209,11 @@ def evaluate_output(
 
         collector = KeypointCollector(motion, opened.cameras)
     if opened is not None and (measure or video):
-        m = measure_silhouettes(motion, model, opened, _report_frames(motion) if measure else (),
+        shown = [s.frame for s in _report_frames(motion)] if measure else ()
+        m = measure_silhouettes(motion, model, opened, shown,
                                 stride if measure else motion.n_frames + 1, out_dir if video else None,
                                 silhouette_config=silhouettes,
-                                on_person=None if collector is None else collector.add)
+                                on_person=None if collector is None else collector.add, progress=progress)
         if measure:
             cams, table, ious, source, images = m.camera_names, m.pde, m.iou, "take", m.images
         else:
@@ -222,7 +246,19 @@ def evaluate_output(
     tracked = run_tracked_cameras(out_dir)
     held_out = tuple(c for c in cams if tracked and c not in tracked) if source == "take" else ()
     return Evaluation(motion, tuple(cams), table, ious, source, _summaries(table, tuple(cams), ious, held_out),
-                      joints, gt_path, tuple(images), tuple(videos), held_out, check)
+                      joints, gt_path, tuple(images), tuple(videos), held_out, check,
+                      _motion_run_frames(read_run_frames(out_dir), motion.n_frames),
+                      stride if source == "take" else 1)
+
+
+def _motion_run_frames(rf: RunFrames | None, n_frames: int) -> RunFrames | None:
+    """`rf` cut to the motion's `n_frames` rows (diagnostics.json row i is motion frame i)."""
+    if rf is None or len(rf.frame_indices) == n_frames:
+        return rf
+    log.warning("diagnostics.json has %d frames, the motion %d: marking the first %d",
+                len(rf.frame_indices), n_frames, min(len(rf.frame_indices), n_frames))
+    n = min(len(rf.frame_indices), n_frames)
+    return RunFrames(rf.frame_indices[:n], rf.recovered[:n], rf.lost[:n], rf.reasons[:n], rf.seconds[:n])
 
 
 def _num(v: float, digits: int = 2):
@@ -230,7 +266,10 @@ def _num(v: float, digits: int = 2):
 
 
 def metrics_dict(ev: Evaluation) -> dict:
-    """The content of metrics.json (lengths in millimetres, angles in degrees, PDE in percent)."""
+    """The content of metrics.json (lengths in millimetres, angles in degrees, PDE in percent; frames
+    are motion frames, counted from 0). "tracking" holds the frames the tracker recovered and those its
+    own loss test still flags (no ground truth); "joints" "lost_frames" are those over the MPJPE
+    threshold against ground truth."""
     d: dict = {
         "skintrack_version": __version__,
         "motion": str(ev.motion.path),
@@ -248,6 +287,18 @@ def metrics_dict(ev: Evaluation) -> dict:
             "per_frame_percent": [[_num(v, 3) for v in row] for row in ev.pde],
         },
     }
+    if ev.run_frames is not None:
+        rf = ev.run_frames
+        lost = np.flatnonzero(rf.lost)
+        d["tracking"] = {
+            "source": "diagnostics.json",
+            "frames": int(rf.lost.size),
+            "recovered": rf.n_recovered,
+            "lost": rf.n_lost,
+            "recovered_frames": [int(f) for f in np.flatnonzero(rf.recovered)],
+            "lost_frames": [int(f) for f in lost],
+            "lost_reasons": [rf.reasons[f] for f in lost],
+        }
     if ev.keypoints is not None:
         k = ev.keypoints
         d["keypoints"] = {
@@ -281,8 +332,7 @@ def _mm(metres: float) -> str:
 
 def table_text(ev: Evaluation) -> str:
     """The console table: PDE per camera and overall (frames, mean %, st. dev. %), then joint errors."""
-    lines = [f"PDE ({_SOURCE[ev.pde_source]}), "
-             f"{ev.motion.n_frames} frames at {ev.motion.fps:g} fps"]
+    lines = [f"PDE ({_SOURCE[ev.pde_source]}), {ev.motion.n_frames} frames at {ev.motion.fps:g} fps"]
     lines.append(f"{'camera':<16}{'frames':>8}{'mean %':>10}{'st.dev %':>10}{'max %':>10}{'IoU':>8}")
     for s in ev.summaries:
         lines.append(f"{s.name:<16}{s.frames:>8d}{s.mean:>10.2f}{s.std:>10.2f}{s.max:>10.2f}"
@@ -309,75 +359,209 @@ def table_text(ev: Evaluation) -> str:
     return "\n".join(lines)
 
 
-_CSS = """body{font-family:sans-serif;margin:24px;max-width:1100px;color:#222}
-table{border-collapse:collapse;margin:8px 0 18px}td,th{border:1px solid #ccc;padding:4px 10px;text-align:right}
-th{background:#f2f2f2}td:first-child,th:first-child{text-align:left}img{margin:4px;border:1px solid #ccc}
-figure{display:inline-block;margin:4px}figcaption{font-size:12px;color:#555}
-.key span{padding:2px 8px;margin-right:6px}"""
-
-
 def _cell(v: float, fmt: str = "{:.2f}") -> str:
-    return "&ndash;" if not np.isfinite(v) else fmt.format(v)
+    return "\u2013" if not np.isfinite(v) else fmt.format(v)
 
 
-def report_html(ev: Evaluation) -> str:
-    """The self-contained HTML report."""
+def frame_list(frames, limit: int = 40) -> str:
+    """Frame numbers (K,) int as text, consecutive runs joined: "42, 64\u201366, 90"; at most `limit`
+    runs, then how many frames are left out."""
+    f = np.unique(np.asarray(frames, dtype=np.int64))
+    if f.size == 0:
+        return "none"
+    breaks = np.flatnonzero(np.diff(f) > 1)
+    runs = list(zip(np.concatenate([[0], breaks + 1]), np.concatenate([breaks, [f.size - 1]])))
+    parts = [f"{f[a]}" if a == b else f"{f[a]}\u2013{f[b]}" for a, b in runs[:limit]]
+    if len(runs) > limit:
+        parts.append(f"and {int(f.size - runs[limit][0])} more")
+    return ", ".join(parts)
+
+
+def _hex(bgr: tuple[int, int, int]) -> str:
+    """"#rrggbb" of a BGR colour of `images`."""
+    b, g, r = bgr
+    return f"#{r:02x}{g:02x}{b:02x}"
+
+
+@dataclass(frozen=True)
+class Image:
+    """One image of the report: a PNG data URI and its caption."""
+
+    uri: str
+    caption: str
+
+
+@dataclass(frozen=True)
+class FrameView:
+    """The images of one shown frame, under a heading that says why it was chosen."""
+
+    heading: str
+    images: tuple[Image, ...]
+
+
+@dataclass(frozen=True)
+class Table:
+    """A table of text: header (K,), rows of K cells each."""
+
+    header: tuple[str, ...]
+    rows: tuple[tuple[str, ...], ...]
+
+
+@dataclass(frozen=True)
+class ReportView:
+    """What report.html.j2 shows, all text already formatted; the plots are SVG markup (`Markup`).
+
+    Attributes:
+        intro: the run, its model and take, the version and date.
+        pde_note: how the PDE was obtained.
+        pde_table: the per-camera summary.
+        held_out: a sentence on the held-out cameras, or "".
+        pde_plot: PDE per frame, or "".
+        tracking: a sentence on the recovered and lost frames, or "" when the run has no diagnostics.
+        lost_table: why each lost frame looks lost (or None).
+        joints_note, joints_table, joint_plots: the joint errors against ground truth (None / () without).
+        keypoints_note: the keypoint cross-check, or "".
+        key: the silhouette comparison's colour key, (label, background colour) pairs.
+        frames: the shown frames.
+        videos: a sentence on the overlay videos, or "".
+    """
+
+    intro: str
+    pde_note: str
+    pde_table: Table
+    held_out: str
+    pde_plot: str
+    tracking: str
+    lost_table: Table | None
+    joints_note: str
+    joints_table: Table | None
+    joint_plots: tuple[str, ...]
+    keypoints_note: str
+    key: tuple[tuple[str, str], ...]
+    frames: tuple[FrameView, ...]
+    videos: str
+
+
+def _measured_rows(ev: Evaluation) -> np.ndarray:
+    """(N,) int64 motion frames whose PDE was measured (every stride-th and the shown frames)."""
+    rows = np.arange(0, ev.motion.n_frames, ev.stride)
+    if ev.stride > 1:
+        rows = np.union1d(rows, [fi.frame for fi in ev.images]).astype(np.int64)
+    return rows
+
+
+#: At most this many lost frames are listed with their reasons in the report (metrics.json has all).
+LOST_ROWS = 20
+
+
+def _tracking_text(ev: Evaluation) -> tuple[str, Table | None]:
+    """The sentence on the recovered and lost frames, and the table of why each lost frame looks lost."""
+    rf = ev.run_frames
+    if rf is None:
+        return "", None
+    rec, lost = np.flatnonzero(rf.recovered), np.flatnonzero(rf.lost)
+
+    def listed(frames):
+        return f" ({frame_list(frames)})" if frames.size else ""
+
+    text = (f"From the run's own records (diagnostics.json, the tracker's loss test on its final estimates; "
+            f"no ground truth): {rf.n_recovered} of {rf.lost.size} frames were recovered by the recovery "
+            f"search{listed(rec)}, and {rf.n_lost} still look{'s' if rf.n_lost == 1 else ''} lost{listed(lost)}.")
+    if not lost.size:
+        return text, None
+    rows = tuple((str(f), str(rf.reasons[f])) for f in lost[:LOST_ROWS])
+    if lost.size > LOST_ROWS:
+        rows += (("…", f"{lost.size - LOST_ROWS} more in metrics.json"),)
+    return text, Table(("frame", "why it looks lost"), rows)
+
+
+def report_view(ev: Evaluation, now: datetime.datetime | None = None) -> ReportView:
+    """The view model of the report (plots drawn, images encoded); `now` stamps it (default: now)."""
+    from markupsafe import Markup
+
+    from skintrack.evaluate import plots
+
     m = ev.motion
+    now = now if now is not None else datetime.datetime.now()
     frames = np.arange(m.n_frames)
-    h = ["<!DOCTYPE html>", "<html><head><meta charset='utf-8'><title>skintrack report</title>",
-         f"<style>{_CSS}</style></head><body>", "<h1>skintrack capture report</h1>",
-         f"<p>{escape(str(m.path))}: {m.n_frames} frames at {m.fps:g} fps, model {escape(m.model)}, take "
-         f"{escape(m.take or 'unknown')}. skintrack {__version__}, "
-         f"{datetime.datetime.now().strftime('%Y-%m-%d %H:%M')}.</p>",
-         "<h2>Silhouette agreement (PDE)</h2>",
-         "<p>PDE: pixels where the observed and the model silhouettes disagree, as a percentage of the observed "
-         f"silhouette's pixels, per camera and frame ({_SOURCE[ev.pde_source]}).</p>",
-         "<table><tr><th>camera</th><th>frames</th><th>mean %</th><th>st. dev. %</th><th>max %</th><th>IoU</th></tr>"]
-    for s in ev.summaries:
-        h.append(f"<tr><td>{escape(s.name)}</td><td>{s.frames}</td><td>{_cell(s.mean)}</td><td>{_cell(s.std)}</td>"
-                 f"<td>{_cell(s.max)}</td><td>{_cell(s.mean_iou, '{:.3f}')}</td></tr>")
-    h.append("</table>")
+    marks = None
+    if ev.run_frames is not None:
+        marks = plots.FrameMarks(np.flatnonzero(ev.run_frames.recovered), np.flatnonzero(ev.run_frames.lost))
+    pde_table = Table(("camera", "frames", "mean %", "st. dev. %", "max %", "IoU"), tuple(
+        (s.name, str(s.frames), _cell(s.mean), _cell(s.std), _cell(s.max), _cell(s.mean_iou, "{:.3f}"))
+        for s in ev.summaries))
+    pde_note = ("PDE: pixels where the observed and the model silhouettes disagree, as a percentage of the observed "
+                f"silhouette's pixels, per camera and frame ({_SOURCE[ev.pde_source]}"
+                + (f", one frame in {ev.stride} and the frames shown below" if ev.stride > 1 else "") + ").")
+    held_out = (f"Held out: {', '.join(ev.held_out)}, which the tracking did not use; \"all\" leaves "
+                f"{'it' if len(ev.held_out) == 1 else 'them'} out." if ev.held_out else "")
+    pde_plot = ""
     if ev.pde.shape[1]:
-        h.append(line_plot_svg(frames, [(c, ev.pde[:, i]) for i, c in enumerate(ev.camera_names)],
-                               "PDE per frame", "frame", "PDE %"))
+        rows = _measured_rows(ev)
+        pde_plot = Markup(plots.pde_plot_svg(rows, ev.pde[rows], ev.camera_names, marks, m.n_frames))
+    tracking, lost_table = _tracking_text(ev)
+
+    joints_note, joints_table, joint_plots = "", None, ()
     if ev.joints is not None:
         j = ev.joints
-        h += ["<h2>Joint errors</h2>",
-              f"<p>Against {escape(str(ev.gt_path))}, over the {len(j.bone_names)} bones named alike in both. "
-              "PA-MPJPE: after a per-frame similarity (Procrustes with scale) alignment.</p>",
-              "<table><tr><th>metric</th><th>value</th></tr>",
-              f"<tr><td>MPJPE</td><td>{1000 * j.mpjpe:.1f} mm</td></tr>",
-              f"<tr><td>PA-MPJPE</td><td>{1000 * j.pa_mpjpe:.1f} mm</td></tr>",
-              f"<tr><td>lost frames (MPJPE &gt; {1000 * j.lost_threshold:.0f} mm)</td><td>{len(j.lost_frames)} of "
-              f"{j.per_frame.size}</td></tr>"]
-        for hg in j.hinges:
-            h.append(f"<tr><td>hinge {escape(hg.bone)} ({hg.method})</td><td>{hg.mean_deg:.1f}&deg;</td></tr>")
-        h.append("</table>")
-        h.append(line_plot_svg(frames[: j.per_frame.size], [("MPJPE", 1000 * j.per_frame),
-                                                           ("PA-MPJPE", 1000 * j.pa_per_frame)],
-                               "Joint error per frame", "frame", "mm", hline=1000 * j.lost_threshold))
-        h.append(bar_plot_svg(j.bone_names, 1000 * j.per_joint, "Mean error per joint", "mm"))
+        n = j.per_frame.size
+        joints_note = (f"Against {ev.gt_path}, over the {len(j.bone_names)} bones named alike in both. "
+                       "PA-MPJPE: after a per-frame similarity (Procrustes with scale) alignment.")
+        rows_j = [("MPJPE", f"{1000 * j.mpjpe:.1f} mm"), ("PA-MPJPE", f"{1000 * j.pa_mpjpe:.1f} mm"),
+                  (f"lost frames (MPJPE > {1000 * j.lost_threshold:.0f} mm)",
+                   f"{len(j.lost_frames)} of {n}" + (f": {frame_list(j.lost_frames)}" if len(j.lost_frames) else ""))]
+        rows_j += [(f"hinge {hg.bone} ({hg.method})", f"{hg.mean_deg:.1f}\u00b0") for hg in j.hinges]
+        joints_table = Table(("metric", "value"), tuple(rows_j))
+        joint_plots = (
+            Markup(plots.joint_error_plot_svg(frames[:n], 1000 * j.per_frame, 1000 * j.pa_per_frame,
+                                              1000 * j.lost_threshold, j.lost_frames, marks)),
+            Markup(plots.joint_bar_plot_svg(j.bone_names, 1000 * j.per_joint)),
+        )
         if j.hinges:
-            h.append(line_plot_svg(frames[: j.per_frame.size], [(hg.bone, hg.per_frame_deg) for hg in j.hinges],
-                                   "Hinge joint-angle error per frame", "frame", "degrees"))
-    if ev.images:
-        h += ["<h2>Silhouettes and overlays</h2>",
-              "<p class='key'><span style='background:#dc2828;color:white'>observed only</span>"
-              "<span style='background:#28aa3c;color:white'>model only</span>"
-              "<span style='background:#969696;color:white'>both</span></p>"]
-        for fi in ev.images:
-            h.append(f"<h3>Frame {fi.frame}</h3><div>")
-            for c, (cmp_img, over) in enumerate(zip(fi.comparison, fi.overlay)):
-                cap = f"{ev.camera_names[c]}: PDE {_cell(fi.pde[c])} %"
-                for img in (cmp_img, over):
-                    uri = png_data_uri(fit_width(label(img, ev.camera_names[c]), IMAGE_WIDTH))
-                    h.append(f"<figure><img src='{uri}' alt='{escape(cap)}'><figcaption>{escape(cap)}"
-                             "</figcaption></figure>")
-            h.append("</div>")
-    if ev.videos:
-        h.append("<p>Overlay videos: " + ", ".join(escape(p.name) for p in ev.videos) + " (beside this report).</p>")
-    h.append("</body></html>")
-    return "\n".join(h) + "\n"
+            joint_plots += (Markup(plots.hinge_plot_svg(frames[:n], [(hg.bone, hg.per_frame_deg) for hg in j.hinges],
+                                                        marks)),)
+    keypoints_note = ""
+    if ev.keypoints is not None:
+        k = ev.keypoints
+        keypoints_note = (f"Keypoint cross-check over {k.frames} frames: the tracked joints are {1000 * k.mean_m:.0f} mm "
+                          "from the joints triangulated from 2D body keypoints ("
+                          + ", ".join(f"{n} {_mm(v)}" for n, v in zip(k.names, k.per_joint_m)) + ").")
+
+    reasons = {s.frame: s.reason for s in _report_frames(m)}
+    views = []
+    for fi in ev.images:
+        images = []
+        for c, (cmp_img, over) in enumerate(zip(fi.comparison, fi.overlay)):
+            cam, pde_text = ev.camera_names[c], _cell(fi.pde[c])
+            for img, what in ((cmp_img, "Silhouette comparison"), (over, "Model outline and skeleton over the input")):
+                images.append(Image(png_data_uri(fit_width(label(img, cam), IMAGE_WIDTH)),
+                                    f"{what}, camera {cam}: PDE {pde_text} %"))
+        reason = reasons.get(fi.frame)
+        views.append(FrameView(f"Frame {fi.frame}: {reason}" if reason else f"Frame {fi.frame}", tuple(images)))
+    # The colour key stays three styled words of HTML rather than a drawn legend: it is text next to the
+    # images it explains, a few hundred bytes against several kB of SVG, and its colours come from the
+    # same constants as the images, so the two cannot drift apart.
+    key = (("observed only", _hex(report_images.OBSERVED_ONLY)), ("model only", _hex(report_images.MODEL_ONLY)),
+           ("both", _hex(report_images.BOTH)))
+    videos = ("Overlay videos: " + ", ".join(p.name for p in ev.videos) + " (beside this report).") if ev.videos else ""
+    intro = (f"{m.path}: {m.n_frames} frames at {m.fps:g} fps, model {m.model}, take {m.take or 'unknown'}. "
+             f"skintrack {__version__}, {now.strftime('%Y-%m-%d %H:%M')}.")
+    return ReportView(intro, pde_note, pde_table, held_out, pde_plot, tracking, lost_table, joints_note,
+                      joints_table, joint_plots, keypoints_note, key, tuple(views), videos)
+
+
+def _environment():
+    """The jinja2 environment of the report template (skintrack/data), HTML autoescaped."""
+    import jinja2
+
+    return jinja2.Environment(loader=jinja2.PackageLoader("skintrack", "data"), autoescape=True,
+                              undefined=jinja2.StrictUndefined, trim_blocks=True, lstrip_blocks=True,
+                              keep_trailing_newline=True)
+
+
+def report_html(ev: Evaluation, now: datetime.datetime | None = None) -> str:
+    """The self-contained HTML report (the template filled with `report_view`)."""
+    return _environment().get_template(TEMPLATE).render(v=report_view(ev, now))
 
 
 def run_eval(out: str | Path, **options) -> Evaluation:
