@@ -30,7 +30,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "take",
     "cues",
     "track",
-    "eval", "export",
+    "eval", "export", "view",
     "synth",
     "bench",
 )
