@@ -32,6 +32,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "track",
     "eval", "export", "view",
     "synth",
+    "batch",
     "bench",
 )
 

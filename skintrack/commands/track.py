@@ -11,8 +11,8 @@ from skintrack.cues.extract import CueConfig
 from skintrack.cues.silhouette import SilhouetteConfig
 from skintrack.track.matching import FlowMatchConfig, SilhouetteMatchConfig
 from skintrack.track.recovery import RecoveryConfig
-from skintrack.track.solver import SolverConfig
 from skintrack.track.run import SHAPE_CHECK_BAND_PX, SHAPE_CHECK_PDE
+from skintrack.track.solver import SolverConfig
 from skintrack.track.tracker import FIT_SHAPE_MODES, TrackConfig
 
 
@@ -131,15 +131,22 @@ def tracking_config(args: argparse.Namespace) -> TrackConfig:
     )
 
 
+#: `skintrack track`'s description (its --help), also the parser `skintrack batch` checks manifests with.
+DESCRIPTION = ("Track the skinned model through a take: flow and silhouette correspondences minimised by "
+               "bounded Levenberg-Marquardt, frame by frame. Writes OUT/motion.npz, diagnostics.json, "
+               "config.json, motion.bvh and joints.csv. Interrupted runs continue where they stopped "
+               "when rerun with the same arguments.")
+
+
 def register(subparsers: argparse._SubParsersAction) -> None:
-    p = subparsers.add_parser(
-        "track",
-        help="estimate the subject's motion in a multi-view take",
-        description="Track the skinned model through a take: flow and silhouette correspondences minimised by "
-                    "bounded Levenberg-Marquardt, frame by frame. Writes OUT/motion.npz, diagnostics.json, "
-                    "config.json, motion.bvh and joints.csv. Interrupted runs continue where they stopped "
-                    "when rerun with the same arguments.",
-    )
+    p = subparsers.add_parser("track", help="estimate the subject's motion in a multi-view take",
+                              description=DESCRIPTION)
+    add_track_arguments(p)
+    p.set_defaults(func=_track)
+
+
+def add_track_arguments(p: argparse.ArgumentParser) -> None:
+    """Every argument of `skintrack track` (the take, the model, OUT and the tracking options)."""
     p.add_argument("take", metavar="TAKE", help="take folder (take.json, EasyMocap layout or Pose2Sim project)")
     p.add_argument("--model", required=True, help="skinned glTF model (.glb/.gltf) of the subject, or 'builtin'")
     p.add_argument("--rig", metavar="SPEC.yaml", default=None,
@@ -158,18 +165,23 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--truncate", action="store_true",
                    help="track the frames all cameras have when their counts differ (after their frame offsets)")
     add_tracking_options(p)
-    p.set_defaults(func=_track)
 
 
-def _track(args: argparse.Namespace) -> int:
-    from skintrack.track.checkpoint import frames_per_second
+def track_from_args(args: argparse.Namespace):
+    """Run the tracking `skintrack track`'s parsed arguments describe; returns its `TrackResult`."""
     from skintrack.track.run import run_track
 
-    result = run_track(
+    return run_track(
         args.take, args.model, args.out, spec_path=args.rig, init_path=args.init, config=tracking_config(args),
         start=args.start, stop=args.stop, save_vertices=args.save_vertices,
         exports=() if args.no_export else ("bvh", "csv"), progress=not args.no_progress, truncate=args.truncate,
     )
+
+
+def _track(args: argparse.Namespace) -> int:
+    from skintrack.track.checkpoint import frames_per_second
+
+    result = track_from_args(args)
     ck = result.frames
     fps = frames_per_second(ck.seconds)
     print(f"tracked {len(ck)} frames at {fps:.2f} frames/s; mean PDE {np.nanmean(ck.pde):.2f}%; "

@@ -1,0 +1,1 @@
+"""`skintrack batch`: many takes tracked and evaluated on Dask distributed (docs/batch.md)."""
