@@ -83,11 +83,14 @@ def crop_box(mask: np.ndarray, margin: float = 0.15, min_size: int = 64) -> tupl
 
 
 def label(image_bgr: np.ndarray, text: str) -> np.ndarray:
-    """A copy of the image with `text` written in its top-left corner."""
+    """A copy of the image with `text` in white on a dark box in its top-left corner, readable on any
+    image (the white comparison images too); label the image at the size it is shown."""
     out = np.ascontiguousarray(image_bgr).copy()
-    scale = max(0.5, out.shape[1] / 1400)
-    cv2.putText(out, text, (10, int(30 * scale)), cv2.FONT_HERSHEY_SIMPLEX, scale, (0, 0, 0), 4, cv2.LINE_AA)
-    cv2.putText(out, text, (10, int(30 * scale)), cv2.FONT_HERSHEY_SIMPLEX, scale, (255, 255, 255), 1, cv2.LINE_AA)
+    scale = max(0.5, out.shape[1] / 800)
+    (w, h), base = cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, scale, 1)
+    pad = max(3, int(4 * scale))
+    cv2.rectangle(out, (0, 0), (w + 2 * pad, h + base + 2 * pad), (40, 40, 40), thickness=-1)
+    cv2.putText(out, text, (pad, pad + h), cv2.FONT_HERSHEY_SIMPLEX, scale, (255, 255, 255), 1, cv2.LINE_AA)
     return out
 
 

@@ -534,7 +534,7 @@ def report_view(ev: Evaluation, now: datetime.datetime | None = None) -> ReportV
         for c, (cmp_img, over) in enumerate(zip(fi.comparison, fi.overlay)):
             cam, pde_text = ev.camera_names[c], _cell(fi.pde[c])
             for img, what in ((cmp_img, "Silhouette comparison"), (over, "Model outline and skeleton over the input")):
-                images.append(Image(png_data_uri(fit_width(label(img, cam), IMAGE_WIDTH)),
+                images.append(Image(png_data_uri(label(fit_width(img, IMAGE_WIDTH), cam)),
                                     f"{what}, camera {cam}: PDE {pde_text} %"))
         reason = reasons.get(fi.frame)
         views.append(FrameView(f"Frame {fi.frame}: {reason}" if reason else f"Frame {fi.frame}", tuple(images)))

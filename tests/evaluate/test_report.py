@@ -332,3 +332,12 @@ def test_measure_shows_progress_on_request(tmp_path, capsys):
     assert "eval" in err and "4/4" in err
     measure_silhouettes(motion, model, take, progress=False)
     assert capsys.readouterr().err == ""
+
+
+def test_a_label_reads_on_a_white_image_and_a_dark_one():
+    for background in (255, 0):
+        img = np.full((120, 480, 3), background, np.uint8)
+        out = report_images.label(img, "cam01")
+        corner = out[:20, :60].reshape(-1, 3)
+        assert np.any(np.all(corner >= 200, axis=1)) and np.any(np.all(corner <= 60, axis=1)), background
+        assert np.array_equal(out[60:], img[60:]) and np.array_equal(img, np.full_like(img, background))
