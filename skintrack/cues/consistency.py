@@ -31,11 +31,8 @@ class ConsistencyConfig:
     margin_m: float = 0.5
     #: Extra footprint dilation beyond a fine voxel's projected radius, pixels.
     footprint_margin_px: float = 3.0
-    #: Cameras whose silhouette a hull voxel may miss (used with 3 or more cameras). 0 drops what
-    #: any camera lacks from every camera, including a part of the subject one camera's key loses
-    #: (dark shoes); 1 keeps such parts but, measured on a shadow beside the subject in one of 4
-    #: cameras, removed 505 of its pixels against 16,653 with 0 (regions near the subject fall inside
-    #: 3 of the 4 silhouettes).
+    #: Cameras whose silhouette a hull voxel may miss (with 3 or more cameras). 0 drops what any camera lacks (a
+    #: shadow, a part one key loses); higher keeps such parts, removes less. Measurements: docs/history/settings.md.
     max_misses: int = 0
 
     def __post_init__(self) -> None:

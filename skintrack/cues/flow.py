@@ -36,14 +36,8 @@ class KltConfig:
     min_distance_px: float = 7.0
     quality_level: float = 0.01
     block_size: int = 7
-    #: A small window follows the surface under it rather than the limb's outline and the background
-    #: next to it, and costs a third of 21 px's. Measured with the tracker (PDE % / MPJPE mm, window
-    #: 21 against 11, `/tmp/rvar.py` on the benchmark's takes, one run each): walk 2.83 / 3.2 against
-    #: 2.57 / 2.4, hop 2.99 / 3.6 against 2.68 / 2.5, run 3.37 / 4.7 against 2.73 / 3.4; with sensor
-    #: noise sigma 8 walk 2.80 / 3.0 against 2.61 / 2.5, run 2.63 / 3.6 against 2.55 / 2.6; with motion
-    #: blur walk 6.64 / 8.7 against 6.79 / 9.7, run 14.37 / 33.9 against 13.19 / 27.1. Window 7 was as
-    #: good without blur but lost 17.0 mm on the blurred walk. Flow of the walk's 4 cameras: 60 ms a
-    #: frame with 21, 24 ms with 11.
+    #: Lower: the window follows the surface under it rather than the limb's outline and the background next
+    #: to it, and is faster; too small loses blurred motion. Measurements: docs/history/settings.md.
     window_px: int = 11
     pyramid_levels: int = 3
     fb_max_px: float = 0.5

@@ -42,7 +42,7 @@
 # 23.9 mm against 40.5. The benchmark's takes (rendered within the old ranges) track the same (PDE within
 # 0.2 points), with two cameras better (60.1 against 67.1 mm summed over the 8 clips); worse: a model of
 # another subject tracked without --fit-shape (230.5 against 186.0 mm; on takes rendered within these
-# limits, with the recovery's last-frame start, 184.7: docs/benchmark.md).
+# limits, with the recovery's last-frame start, 184.7: docs/history/benchmark-2026-12.md).
 #
 # Merging: every untracked bone goes into its nearest tracked ancestor (pelvis.L/R -> root; spine04 ->
 # spine05; spine02 -> spine03; neck02, neck03 -> neck01; eyes -> head; shoulder01 -> clavicle; the twist

@@ -40,7 +40,10 @@ class FlowMatchConfig:
 class SilhouetteMatchConfig:
     """How contour vertices meet the observed silhouette border."""
 
+    #: Farthest a contour point and its observed border pixel may be apart (pixels). Higher: follows larger
+    #: misses, and takes more wrong matches.
     max_distance_px: float = 40.0
+    #: Largest angle between their outward normals (degrees). Lower: fewer matches, fewer wrong ones.
     max_normal_angle_deg: float = 60.0
     #: Use at most this many model contour vertices per camera (uniformly subsampled along the list).
     max_per_camera: int = 300
@@ -48,14 +51,11 @@ class SilhouetteMatchConfig:
     symmetric: bool = True
     #: Keep at most this many observed-border matches per camera (uniformly subsampled).
     max_reverse_per_camera: int = 150
-    #: Move observed border pixels this far (pixels) along their outward normal: a border pixel's
-    #: centre lies half a pixel inside the outline of an exact mask. Chroma-keyed silhouettes have soft,
-    #: slightly dilated edges, and the tracker matches them with `TrackConfig.keyed_border_offset_px`
-    #: instead (0; the measurements are there).
+    #: Move observed border pixels this far (pixels) along their outward normal: a border pixel's centre lies
+    #: half a pixel inside an exact mask's outline. Keyed silhouettes use `TrackConfig.keyed_border_offset_px`.
     border_offset_px: float = 0.5
-    #: Point-to-line residuals along the observed normal (default) instead of point-to-point (the
-    #: paper). Measured on a fast kick of the synthetic walk (frames 46-62 from the true pose):
-    #: MPJPE 5.0 mm point-to-line against 24.5 mm point-to-point.
+    #: Point-to-line residuals along the observed normal instead of point-to-point (the paper).
+    #: Measurements: docs/history/settings.md.
     point_to_line: bool = True
 
 
