@@ -35,3 +35,8 @@ orthonormal axes, limits containing [-pi, pi]: the root), poses are kept in the 
 
 #: Pixel-centre convention: pixel (u, v) covers [u - 0.5, u + 0.5) x [v - 0.5, v + 0.5).
 PIXEL_CENTER_OFFSET = 0.0
+
+#: World up of skintrack's takes (their calibrations are +Z up): the default of every stage that needs
+#: it (automatic placement, recovery's turns, the floor); `AutoInitConfig(up_world=None)` derives it
+#: from the cameras instead.
+WORLD_UP = (0.0, 0.0, 1.0)

@@ -13,7 +13,7 @@ import os
 import shutil
 import tempfile
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any, Iterable, Iterator
 
 import numpy as np
 
@@ -149,22 +149,21 @@ def save_npz_atomic(target: str | Path, **arrays: Any) -> None:
             np.savez(f, **arrays)
 
 
-def add_npz_array_streamed(target: str | Path, name: str, shape: tuple[int, ...], dtype,
-                           chunks: Iterator[np.ndarray]) -> None:
-    """Rewrite the .npz `target` atomically with one more array, `name` of `shape` and `dtype`, written
-    from `chunks` (consecutive slices along its first axis) as they come: the array is never whole in
-    memory. The archive's other members are copied as they are."""
+def save_npz_streamed(target: str | Path, arrays: dict[str, Any],
+                      streamed: dict[str, tuple[tuple[int, ...], Any, Iterable[np.ndarray]]]) -> None:
+    """Save `arrays` and the `streamed` ones to an uncompressed .npz at `target` atomically (no pickles).
+
+    A streamed array is {name: (shape, dtype, chunks)}: it is written from `chunks` (consecutive slices
+    along its first axis) as they come, never whole in memory (a take's posed vertices, F x V x 3).
+    """
     import zipfile
 
-    dtype = np.dtype(dtype)
-    target = Path(target)
-    with atomic_path(target, suffix=".npz") as tmp:
-        with zipfile.ZipFile(target) as zin, zipfile.ZipFile(tmp, "w", allowZip64=True) as zout:
-            for info in zin.infolist():
-                if info.filename == f"{name}.npy":
-                    continue
-                with zin.open(info) as src, zout.open(info.filename, "w", force_zip64=True) as dst:
-                    shutil.copyfileobj(src, dst, 1 << 20)
+    with atomic_path(target, suffix=".npz") as tmp, zipfile.ZipFile(tmp, "w", allowZip64=True) as zout:
+        for name, value in arrays.items():
+            with zout.open(f"{name}.npy", "w", force_zip64=True) as dst:
+                np.lib.format.write_array(dst, np.asanyarray(value), allow_pickle=False)
+        for name, (shape, dtype, chunks) in streamed.items():
+            dtype = np.dtype(dtype)
             with zout.open(f"{name}.npy", "w", force_zip64=True) as dst:
                 header = {"descr": np.lib.format.dtype_to_descr(dtype), "fortran_order": False, "shape": tuple(shape)}
                 np.lib.format.write_array_header_2_0(dst, header)

@@ -6,6 +6,9 @@ whenever they run, and the scheduler shares a core equally among runnable thread
 thread calls `lower_priority` first: on Linux the nice value is per thread and inherited by the
 threads it creates, so the decoder and worker threads started from it run at the lower priority too.
 They still take every cycle the main thread leaves idle.
+
+`in_background` runs one function beside a block; `one_ahead` computes an iterator's next item in a
+background thread while the caller works on the current one (the tracker's prefetch of frame t+1).
 """
 
 from __future__ import annotations
@@ -13,8 +16,9 @@ from __future__ import annotations
 import logging
 import os
 import threading
+from collections.abc import Callable, Iterator
+from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
-from typing import Iterator
 
 log = logging.getLogger(__name__)
 
@@ -59,3 +63,38 @@ def opencv_threads(n: int) -> Iterator[None]:
         yield
     finally:
         cv2.setNumThreads(before)
+
+
+_END = object()
+
+
+@contextmanager
+def in_background(function: Callable, *args, **kwargs):
+    """Run `function(*args, **kwargs)` in a thread while the body of the `with` runs; yields its
+    Future, done when the block ends. If the body fails, a result with a close() is closed."""
+    pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="background", initializer=lower_priority)
+    job = pool.submit(function, *args, **kwargs)
+    try:
+        yield job
+    except BaseException:
+        pool.shutdown(wait=True)
+        if job.exception() is None and hasattr(job.result(), "close"):
+            job.result().close()
+        raise
+    pool.shutdown(wait=True)
+
+
+def one_ahead(iterator):
+    """Yield the items of `iterator`, computing the next one in a background thread meanwhile.
+
+    The tracker solves frame t while frame t+1 is decoded and its cues extracted (OpenCV and PyAV
+    release the GIL), so the two share the cores instead of taking turns.
+    """
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="prefetch", initializer=lower_priority) as pool:
+        pending = pool.submit(next, iterator, _END)
+        while True:
+            item = pending.result()
+            if item is _END:
+                return
+            pending = pool.submit(next, iterator, _END)
+            yield item

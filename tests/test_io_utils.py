@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from skintrack.errors import InputError
-from skintrack.io_utils import (add_npz_array_streamed, prepare_output_dir, prepare_output_file, remove_stale_temps,
-                                save_npz_atomic, temp_prefix, write_text_atomic)
+from skintrack.io_utils import (prepare_output_dir, prepare_output_file, remove_stale_temps, save_npz_streamed,
+                                temp_prefix, write_text_atomic)
 
 
 def test_an_output_folder_that_is_a_file_or_cannot_be_made_is_refused(tmp_path):
@@ -80,18 +80,23 @@ def test_a_killed_atomic_write_leaves_only_a_temporary_that_the_next_run_removes
     assert target.read_text() == "whole" and not list(tmp_path.glob(".report.html.tmp*"))
 
 
-def test_an_array_added_in_chunks_equals_the_whole(tmp_path):
+def test_an_array_written_in_chunks_equals_the_whole(tmp_path):
     rng = np.random.default_rng(0)
     big = rng.normal(size=(10, 7, 3)).astype(np.float32)
-    save_npz_atomic(tmp_path / "m.npz", a=np.arange(5), b=np.array(["x", "y"]))
-    add_npz_array_streamed(tmp_path / "m.npz", "v", big.shape, np.float32, (big[s:s + 3] for s in range(0, 10, 3)))
+    chunks = (big[s:s + 3] for s in range(0, 10, 3))
+    save_npz_streamed(tmp_path / "m.npz", {"a": np.arange(5), "b": np.array(["x", "y"])},
+                      {"v": (big.shape, np.float32, chunks)})
     with np.load(tmp_path / "m.npz") as z:
         assert sorted(z.files) == ["a", "b", "v"]
         assert np.array_equal(z["v"], big) and z["v"].dtype == np.float32 and list(z["b"]) == ["x", "y"]
+        assert np.array_equal(z["a"], np.arange(5))
     with pytest.raises(ValueError, match="rows written"):
-        add_npz_array_streamed(tmp_path / "m.npz", "w", (11, 7, 3), np.float32, iter([big]))
-    with np.load(tmp_path / "m.npz") as z:  # the failed rewrite left the archive as it was
-        assert sorted(z.files) == ["a", "b", "v"]
+        save_npz_streamed(tmp_path / "m.npz", {"a": np.arange(3)}, {"w": ((11, 7, 3), np.float32, iter([big]))})
+    with np.load(tmp_path / "m.npz") as z:  # the failed write left the archive as it was
+        assert sorted(z.files) == ["a", "b", "v"] and len(z["a"]) == 5
+    with pytest.raises(ValueError):  # no pickles
+        save_npz_streamed(tmp_path / "p.npz", {"o": np.array([object()], dtype=object)}, {})
+    assert not (tmp_path / "p.npz").exists()
 
 
 def test_written_files_and_videos_get_a_new_files_permissions(tmp_path):

@@ -11,7 +11,7 @@ from skintrack.cues.extract import CueConfig
 from skintrack.cues.silhouette import SilhouetteConfig
 from skintrack.track.matching import FlowMatchConfig, SilhouetteMatchConfig
 from skintrack.track.recovery import RecoveryConfig
-from skintrack.track.run import SHAPE_CHECK_BAND_PX, SHAPE_CHECK_PDE
+from skintrack.track.shape_fit import ShapeCheckConfig
 from skintrack.track.solver import SolverConfig
 from skintrack.track.tracker import FIT_SHAPE_MODES, TrackConfig
 
@@ -65,7 +65,7 @@ def add_tracking_options(p: argparse.ArgumentParser) -> None:
                         "tied) and pose to the first frame's silhouettes before tracking, for a model that does "
                         "not match its subject exactly (a generic body, an old scan). auto (the default): only "
                         "where the model at the start pose disagrees with that frame's silhouettes by more than "
-                        f"{SHAPE_CHECK_PDE:g} %% PDE and {SHAPE_CHECK_BAND_PX:g} px along its outline; on (or "
+                        f"{ShapeCheckConfig().check_pde:g} %% PDE and {ShapeCheckConfig().check_band_px:g} px along its outline; on (or "
                         "--fit-shape alone): always; off: never. The first frame should show the subject in an "
                         "A- or T-pose. The fitted shape is kept only where it lowers that frame's "
                         "PDE by a third against the model as loaded. Writes OUT/shape.json; the exports use the "

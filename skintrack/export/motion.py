@@ -64,6 +64,54 @@ class Motion:
         return np.arange(self.n_frames) / self.fps
 
 
+#: Frames of posed vertices skinned at a time when `write_motion` adds them: memory flat in the take's length.
+VERTEX_CHUNK_FRAMES = 64
+
+
+def write_motion(out_dir: str | Path, model, theta: np.ndarray, world_from_model: np.ndarray, fps: float,
+                 pde: np.ndarray, camera_names, frame_indices: np.ndarray, model_path: str, spec: str, take: str,
+                 save_vertices: bool = False) -> Path:
+    """Write OUT/motion.npz (the module docstring's arrays) atomically, once; returns its path.
+
+    Args:
+        model: the tracked `BodyModel` (its bone and DoF names, its shape); theta: (F, D) float64 poses.
+        world_from_model: (4, 4) float64 the model's placement; fps: the take's frame rate.
+        pde: (F, C) float64 percent; camera_names: (C,); frame_indices: (F,) int64 take frames.
+        model_path, spec, take: what the motion came from (paths, "builtin", "" for the default spec).
+        save_vertices: add the posed vertices (F, V, 3) float32 in the model frame, skinned
+            `VERTEX_CHUNK_FRAMES` frames at a time as they are written.
+    """
+    from skintrack.io_utils import save_npz_streamed
+
+    theta = np.asarray(theta, dtype=np.float64)
+    world_from_model = np.asarray(world_from_model, dtype=np.float64)
+    # The joints alone: skinning every frame's mesh here would hold F x V vertices at once.
+    joints_model = model.joints(theta) if len(theta) else np.zeros((0, model.n_bones, 3))
+    arrays = {
+        "bone_names": np.array(model.bone_names),
+        "bone_heads_world": joints_model @ world_from_model[:3, :3].T + world_from_model[:3, 3],
+        "theta": theta,
+        "dof_names": np.array(model.dof_names),
+        "fps": np.array(float(fps)),
+        "pde": np.asarray(pde, dtype=np.float64),
+        "world_from_model": world_from_model,
+        "model": np.array(str(model_path)),
+        "spec": np.array(str(spec or "")),
+        "take": np.array(str(take)),
+        "camera_names": np.array(list(camera_names)),
+        "frame_indices": np.asarray(frame_indices),
+        "bone_scales": model.scales,
+    }
+    streamed = {}
+    if save_vertices:
+        chunks = (model.pose(theta[s:s + VERTEX_CHUNK_FRAMES]).vertices for s in range(0, len(theta),
+                                                                                      VERTEX_CHUNK_FRAMES))
+        streamed["vertices"] = ((len(theta), model.n_vertices, 3), np.float32, chunks)
+    path = Path(out_dir) / MOTION_FILE
+    save_npz_streamed(path, arrays, streamed)
+    return path
+
+
 def _string(z, key: str, path: Path, default: str | None = None) -> str:
     if key not in z.files:
         if default is not None:

@@ -91,3 +91,23 @@ def log(R: np.ndarray) -> np.ndarray:
         sign = np.where(sign == 0, 1.0, sign)
         out[near_pi] = (sign * tp)[:, None] * n
     return out
+
+
+def rotation_about(axis: np.ndarray, angle: float) -> np.ndarray:
+    """(3, 3) rotation by `angle` radians about `axis` (3,) (normalised here; Rodrigues' formula)."""
+    K = hat(np.asarray(axis, dtype=np.float64) / np.linalg.norm(axis))
+    return np.eye(3) + np.sin(angle) * K + (1.0 - np.cos(angle)) * K @ K
+
+
+def rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(3, 3) the smallest rotation taking the direction of a (3,) onto that of b (3,); a half turn
+    about an axis perpendicular to a where they are opposite."""
+    a = np.asarray(a, dtype=np.float64) / np.linalg.norm(a)
+    b = np.asarray(b, dtype=np.float64) / np.linalg.norm(b)
+    c = float(a @ b)
+    if c < -1.0 + 1e-12:
+        axis = np.cross(a, np.eye(3)[int(np.argmin(np.abs(a)))])
+        axis /= np.linalg.norm(axis)
+        return 2.0 * np.outer(axis, axis) - np.eye(3)
+    vx = hat(np.cross(a, b))
+    return np.eye(3) + vx + vx @ vx / (1.0 + c)

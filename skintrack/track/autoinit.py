@@ -33,12 +33,14 @@ import cv2
 import numpy as np
 from scipy import ndimage
 
+from skintrack.conventions import WORLD_UP
 from skintrack.cues.border import BorderMap
 from skintrack.cues.hull import DistanceMap, carve, voxel_grid
 from skintrack.errors import InputError
+from skintrack.geometry.so3 import rotation_about, rotation_between
 from skintrack.track.correspondence import Correspondences
 from skintrack.track.solver import SolverConfig, solve_frame
-from skintrack.track.views import RenderMesh, render_views
+from skintrack.track.views import RenderMesh, pooled_pde, render_views, views_pde
 
 log = logging.getLogger(__name__)
 
@@ -48,9 +50,10 @@ class AutoInitConfig:
     """How the placement is searched."""
 
     #: World up (3,), or None to derive it from the cameras (mean of their image-up directions).
-    up_world: tuple[float, float, float] | None = (0.0, 0.0, 1.0)
-    #: Voxel edge of the coarse and of the fine visual hull (metres).
+    up_world: tuple[float, float, float] | None = WORLD_UP
+    #: Voxel edge of the coarse visual hull (metres). Lower: finer, slower.
     hull_voxel_m: float = 0.08
+    #: Voxel edge of the fine visual hull (metres).
     hull_fine_voxel_m: float = 0.025
     #: The coarse grid spans the cameras' centres and their optical axes up to this distance (metres)...
     hull_reach_m: float = 6.0
@@ -70,11 +73,13 @@ class AutoInitConfig:
     keep_best: int = 4
     #: Headings closer than this to a better kept one are suppressed (degrees).
     suppress_deg: float = 30.0
-    #: Outer rounds and raster scale of each candidate's refinement.
+    #: Outer rounds of each candidate's refinement.
     refine_rounds: int = 12
+    #: Raster scale (relative to the images) of that refinement.
     refine_raster_scale: float = 0.5
-    #: Temporal-prior sigmas of the refinement (wide: the start is only a guess), radians and metres.
+    #: Temporal-prior sigma of the refinement per rotation DoF (radians; wide: the start is only a guess).
     prior_sigma_rotation: float = 2.0
+    #: The same per translation DoF (metres).
     prior_sigma_translation: float = 1.0
     #: Raster scale at which the refined candidates' PDE is compared (1.0 = full resolution).
     score_scale: float = 1.0
@@ -155,7 +160,7 @@ class VisualHull:
 
 # ----- geometry helpers -----
 
-def world_up(cameras: Sequence, up_world: Sequence[float] | None = (0.0, 0.0, 1.0)) -> np.ndarray:
+def world_up(cameras: Sequence, up_world: Sequence[float] | None = WORLD_UP) -> np.ndarray:
     """(3,) unit world up: `up_world` normalised, or the mean of the cameras' image-up directions."""
     if up_world is not None:
         u = np.asarray(up_world, dtype=np.float64)
@@ -170,29 +175,6 @@ def world_up(cameras: Sequence, up_world: Sequence[float] | None = (0.0, 0.0, 1.
     if n < 1e-6:
         raise InputError("the cameras' image-up directions cancel out: give up_world explicitly")
     return u / n
-
-
-def rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """(3, 3) the smallest rotation taking unit vector a (3,) onto unit vector b (3,)."""
-    a = a / np.linalg.norm(a)
-    b = b / np.linalg.norm(b)
-    v = np.cross(a, b)
-    c = float(a @ b)
-    if c < -1.0 + 1e-12:
-        # Antiparallel: a half turn about any axis perpendicular to a.
-        p = np.eye(3)[int(np.argmin(np.abs(a)))]
-        axis = np.cross(a, p)
-        axis /= np.linalg.norm(axis)
-        return 2.0 * np.outer(axis, axis) - np.eye(3)
-    vx = np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
-    return np.eye(3) + vx + vx @ vx / (1.0 + c)
-
-
-def rotation_about(axis: np.ndarray, angle: float) -> np.ndarray:
-    """(3, 3) rotation by `angle` radians about unit `axis` (3,) (Rodrigues)."""
-    k = axis / np.linalg.norm(axis)
-    K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
-    return np.eye(3) + np.sin(angle) * K + (1.0 - np.cos(angle)) * K @ K
 
 
 def _horizontal_basis(up: np.ndarray) -> np.ndarray:
@@ -231,24 +213,6 @@ def downsample_masks(masks: Sequence[np.ndarray], scale: float) -> list[np.ndarr
         small = cv2.resize(m.astype(np.float32), (sw, sh), interpolation=cv2.INTER_AREA)
         out.append(small > 0.5)
     return out
-
-
-def views_pde(views: Sequence, masks_small: Sequence[np.ndarray]) -> np.ndarray:
-    """(C,) float64 PDE (percent) of each `ModelView`'s silhouette against the mask at its raster size
-    (NaN where the observed mask is empty)."""
-    out = np.full(len(views), np.nan)
-    for c, (v, m) in enumerate(zip(views, masks_small)):
-        area = int(np.count_nonzero(m))
-        if area:
-            out[c] = 100.0 * np.count_nonzero(v.mask() ^ m) / area
-    return out
-
-
-def pooled_pde(views: Sequence, masks_small: Sequence[np.ndarray]) -> float:
-    """PDE pooled over cameras: 100 * sum |XOR| / sum |observed| (percent)."""
-    xor = sum(int(np.count_nonzero(v.mask() ^ m)) for v, m in zip(views, masks_small))
-    area = sum(int(np.count_nonzero(m)) for m in masks_small)
-    return 100.0 * xor / max(area, 1)
 
 
 # ----- visual hull -----
@@ -362,7 +326,7 @@ def _suppressed(order: np.ndarray, headings: np.ndarray, keep: int, suppress: fl
 
 
 def auto_initialise(model, cameras: Sequence, masks: Sequence[np.ndarray],
-                    config: AutoInitConfig = AutoInitConfig()) -> AutoInit:
+                    config: AutoInitConfig = AutoInitConfig(), solver: SolverConfig | None = None) -> AutoInit:
     """Place the rest-pose `model` where the silhouettes `masks` show the subject.
 
     Args:
@@ -370,6 +334,8 @@ def auto_initialise(model, cameras: Sequence, masks: Sequence[np.ndarray],
         cameras: C cameras of the take (full resolution of the masks).
         masks: C (H, W) bool or uint8 observed silhouettes of one frame (nonzero = subject).
         config: search settings.
+        solver: the run's solver settings (robust loss, LM iterations, silhouette matching; default
+            `SolverConfig()`): the refinement uses them with the placement's rounds, raster scale and prior.
 
     Returns:
         `AutoInit` with world_from_model (4, 4), theta (D,) zeros, per-camera PDE and the candidates.
@@ -396,9 +362,12 @@ def auto_initialise(model, cameras: Sequence, masks: Sequence[np.ndarray],
     kept = _suppressed(np.argsort(scores, kind="stable"), headings, config.keep_best, np.deg2rad(config.suppress_deg))
     rigid = rigid_model(model)
     borders = [BorderMap.from_mask(m) for m in masks]
-    solver_cfg = SolverConfig(outer_iterations=config.refine_rounds, raster_scale=config.refine_raster_scale,
-                              prior_sigma_rotation=config.prior_sigma_rotation,
-                              prior_sigma_translation=config.prior_sigma_translation)
+    # The run's solver settings (robust loss, LM iterations, matching) with the placement's own rounds,
+    # raster scale and prior.
+    solver_cfg = dataclasses.replace(solver if solver is not None else SolverConfig(),
+                                     outer_iterations=config.refine_rounds, raster_scale=config.refine_raster_scale,
+                                     prior_sigma_rotation=config.prior_sigma_rotation,
+                                     prior_sigma_translation=config.prior_sigma_translation)
     score_masks = downsample_masks(masks, config.score_scale)
     candidates = []
     for i in kept:
@@ -425,10 +394,11 @@ def auto_initialise(model, cameras: Sequence, masks: Sequence[np.ndarray],
 
 
 def auto_initialise_take(take, model, config: AutoInitConfig = AutoInitConfig(), frame: int = 0,
-                         cue_config=None) -> AutoInit:
-    """`auto_initialise` on the silhouettes the cue extractor finds in `frame` of an opened take."""
+                         cue_config=None, solver: SolverConfig | None = None) -> AutoInit:
+    """`auto_initialise` on the silhouettes the cue extractor finds in `frame` of an opened take
+    (`solver`: the run's solver settings, as in `auto_initialise`)."""
     from skintrack.cues.extract import CueConfig
     from skintrack.cues.from_take import cues_at_frame
 
     _, cues = cues_at_frame(take, frame, cue_config if cue_config is not None else CueConfig())
-    return auto_initialise(model, list(take.cameras), [c.mask for c in cues.cameras], config)
+    return auto_initialise(model, list(take.cameras), [c.mask for c in cues.cameras], config, solver=solver)

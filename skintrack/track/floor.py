@@ -16,6 +16,7 @@ from typing import Sequence
 
 import numpy as np
 
+from skintrack.conventions import WORLD_UP
 from skintrack.track.views import from_raster_px
 
 
@@ -27,7 +28,7 @@ class FloorOccluder:
         up: (3,) float64 world up direction.
     """
 
-    def __init__(self, cameras: Sequence, height: float, up: np.ndarray = np.array([0.0, 0.0, 1.0])):
+    def __init__(self, cameras: Sequence, height: float, up: Sequence[float] = WORLD_UP):
         self.cameras = tuple(cameras)
         self.height = float(height)
         self.up = np.asarray(up, dtype=np.float64) / np.linalg.norm(up)

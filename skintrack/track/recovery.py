@@ -24,12 +24,15 @@ from typing import Sequence
 
 import numpy as np
 
+from skintrack.conventions import WORLD_UP
 from skintrack.errors import InputError
 from skintrack.geometry import so3
-from skintrack.track.autoinit import downsample_masks, pooled_pde, rotation_about, views_pde, world_up
+from skintrack.geometry.so3 import rotation_about
+from skintrack.track.autoinit import downsample_masks, world_up
 from skintrack.track.correspondence import Correspondences
+from skintrack.track.scene import Scene
 from skintrack.track.solver import SolverConfig, solve_frame
-from skintrack.track.views import RenderMesh, render_views
+from skintrack.track.views import pooled_pde, render_views, views_pde
 
 log = logging.getLogger(__name__)
 
@@ -42,34 +45,16 @@ class LossConfig:
     window: int = 15
     #: Fewer earlier frames than this: only the absolute ceiling applies.
     min_history: int = 3
-    #: PDE spike: the latest mean PDE exceeds factor x median and median + margin (percent points)...
-    #: A margin of 2.5 points against 4 (`skintrack bench --variants default,mismatched_fit,cameras_2`,
-    #: MPJPE mm, one run each) catches a forearm folded into the body at the exact model's level of
-    #: about 3 %: hand stand 5.1 -> 3.3 (PDE 3.74 -> 3.14), ground 2.9 -> 2.8, with two cameras the
-    #: hand stand 40.7 -> 8.3, the hop 9.6 -> 5.2, the ground 7.6 -> 6.3; worse: the cartwheels 3.1 ->
-    #: 4.0 (PDE 3.02 -> 3.35), with two cameras 20.8 -> 25.5 (4 -> 6 lost) and the walk 5.7 -> 6.7.
-    #: The fitted mismatched model (PDE 4-8 %, where the factor decides) is unchanged. Over the 16
-    #: default and two-camera runs, 132.1 -> 98.7 mm summed.
+    #: PDE spike: the latest mean PDE exceeds this factor x the running median (dimensionless)...
     pde_factor: float = 1.8
+    #: ...and the median + this margin (percent points). Lower (either): more frames re-searched, slower.
+    #: Measurements: docs/history/settings.md.
     pde_margin: float = 2.5
-    #: ...or exceeds this ceiling whatever the history (percent). The spike test compares with the
-    #: last frames, so a slow drift that ends lost is never a spike: the benchmark cartwheels drifted
-    #: from 3 % to 10 % PDE over 30 frames, then lost a leg at 20-40 %. 15 % against 40 % (one run each,
-    #: MPJPE mm / PDE %): cartwheels 20.1 / 8.44 with 6 lost frames against 40.1 / 11.70 with 24 (but
-    #: 81 against 42 s), with the shape fitted to the mismatched subject 20.6 / 8.42 against 27.8 /
-    #: 10.67; the whirl 26.6 / 10.55 against 26.4 / 10.58 (69 against 59 s), its fitted run and the
-    #: hand stand unchanged; the mismatched hop, not fitted (PDE about 10 %), 24.2 against 25.0 mm with
-    #: 1 frame recovered. Worse: the fitted hand stand 26.4 / 7.98 against 17.6 / 7.05, with two cameras
-    #: the hand stand 36.0 against 28.1 mm and the whirl 34.5 against 28.9 (13 lost against 7); better
-    #: with two cameras the cartwheels, 22.4 against 27.5 (1 lost against 4). Over these 9 benchmark
-    #: runs 34 lost frames against 49. No exact-model frame of the walk, hop, jumps, run or ground
-    #: motion reaches 6 %, so they do not change.
+    #: ...or the latest mean PDE exceeds this ceiling whatever the history (percent): a slow drift is never
+    #: a spike. Lower: more frames re-searched, slower. Measurements: docs/history/settings.md.
     pde_ceiling: float = 15.0
-    #: The ceiling with person silhouettes (`for_silhouettes`): their outline comes from a 256-pixel
-    #: crop (soft by 2-4 px at 1080 x 1920) and real cameras are calibrated and synchronised less well
-    #: than renders, so a model that sits on the subject stays at 11-22 % per camera (the shared real
-    #: take, mean 16.6 %, its overlays checked by eye). With the 15 % ceiling 42 of its 100 frames were
-    #: re-searched, each keeping a pose within a point of the one it had, at 1.0 frames/s.
+    #: The ceiling with person silhouettes (`for_silhouettes`), percent: their outlines are soft and real
+    #: cameras less exact than renders, so a well-placed model stays higher. Measurements: docs/history/settings.md.
     person_pde_ceiling: float = 30.0
     #: Correspondence collapse: the latest count falls below this fraction of the median.
     collapse_fraction: float = 0.4
@@ -142,45 +127,33 @@ class RecoveryConfig:
                                    "lowerarm01.L", "lowerarm01.R", "lowerleg01.L", "lowerleg01.R")
     #: Also try each chain mirrored from the other side (bone names ending .L / .R).
     mirror: bool = True
-    #: Also try each chain's first bone pointed along each of 14 directions of its parent's frame
-    #: (the 6 axes and the 8 cube diagonals; the rest of the chain straight), for a limb lost far from
-    #: both its rest pose and its mirror image (overhead in a hand stand, spread in a cartwheel).
+    #: Also try each chain's first bone pointed along 14 directions of its parent's frame (the 6 axes, 8 cube
+    #: diagonals; the rest straight), for a limb lost far from its rest pose and its mirror (overhead in a hand stand).
     directions: bool = False
-    #: Search passes: a pass that lowers the PDE is searched again from its winner (several limbs lost).
-    #: `--wide-recovery` sets directions and 2 passes. Measured against neither on the benchmark takes
-    #: (MPJPE mm / PDE %; one run each): cartwheels 22.8 / 8.53 against 32.3 / 12.00; the mismatched
-    #: hand stand with its shape fitted 15.1 / 6.53, no lost frame, against 27.2 / 9.73, 5 lost; but the
-    #: hand stand 5.5 / 3.87 against 4.4 / 3.52, the dance whirl 28.1 / 11.00 against 27.6 / 10.97, and
-    #: each search about twice as long (all default runs 1.51 against 2.50 frames/s end to end): so not the
-    #: default. Directions with one pass: cartwheels 44.2 mm (19 lost). A slow-drift detector (PDE 2.5 x
-    #: the run's lower quartile) on top made the hand stand worse (21.4 mm), so it is not kept. Nor are
-    #: elbows and knees tried at 3 angles inside their limits, for the hand stand's fast kicks (ankle 370
-    #: mm in a frame): hand stand 3.24 % / 3.7 mm with 12 frames re-searched against 3.14 / 3.4 with 6,
-    #: cartwheels and ground motion unchanged (with dynamic matches, 3 rounds).
+    #: Search passes: a pass that lowers the PDE is searched again from its winner (several limbs lost). Higher:
+    #: slower. `--wide-recovery` sets directions and 2 passes. Measurements: docs/history/settings.md.
     passes: int = 1
     #: Turns of the whole body about world up tried (degrees).
     heading_offsets_deg: tuple[float, ...] = (-30.0, 30.0)
     #: World up (3,), or None to derive it from the cameras.
-    up_world: tuple[float, float, float] | None = (0.0, 0.0, 1.0)
-    #: Raster scale of the screening of the starts, and how many are refined (the previous pose, and the
-    #: last good frame's where `recover` is given it, always).
+    up_world: tuple[float, float, float] | None = WORLD_UP
+    #: Raster scale (relative to the image) at which the starts are screened by their PDE.
     screen_scale: float = 0.25
+    #: Starts refined after the screening, best first (the previous pose, and the last good frame's where
+    #: `recover` is given it, always). Higher: a wider search, slower.
     max_refined: int = 6
-    #: Refinement: outer rounds, raster scale, temporal-prior sigmas (radians, metres). Successive
-    #: halving (every refined start 3 rounds, the 2 best the other 7) was measured on the 6 runs that
-    #: recover most (whirl, cartwheels, hand stand; exact and mismatched-and-fitted; MPJPE mm, one run
-    #: each): 26.4 -> 26.4, 40.1 -> 64.0, 5.1 -> 3.4, 30.1 -> 29.4, 27.8 -> 18.4, 17.6 -> 22.9, for 14 %
-    #: less time over the six: these trajectories are chaotic, and it is not kept.
+    #: Outer rounds of each refined start. Measurements: docs/history/settings.md.
     outer_iterations: int = 10
+    #: Raster scale (relative to the image) of the refinement's silhouette correspondences.
     raster_scale: float = 0.5
+    #: Temporal-prior sigma of the refinement per rotation DoF (radians; wider than tracking's: a start is a guess).
     prior_sigma_rotation: float = 1.0
+    #: The same per translation DoF (metres).
     prior_sigma_translation: float = 0.5
     #: Raster scale at which the refined hypotheses' PDE is compared.
     score_scale: float = 0.5
-    #: Threads refining the hypotheses (independent of each other, so the result does not depend on
-    #: it). The rendering, skinning and residual kernels release the GIL, and while a frame is
-    #: re-searched the cue thread waits (it runs one frame ahead), so a 2-core machine's second core is
-    #: free.
+    #: Threads refining the hypotheses; the result does not depend on it. Higher: faster where cores are
+    #: free (while a frame is re-searched the cue thread waits). Notes: docs/history/settings.md.
     workers: int = 2
 
     def __post_init__(self) -> None:
@@ -382,35 +355,30 @@ def start_hypotheses(model, world_from_model: np.ndarray, theta_prev: np.ndarray
 
 
 def recover(
-    model,
-    cameras: Sequence,
-    world_from_model: np.ndarray,
+    scene: Scene,
     theta_prev: np.ndarray,
     borders: Sequence,
     masks: Sequence[np.ndarray],
     config: RecoveryConfig = RecoveryConfig(),
-    mesh=None,
     theta_last: np.ndarray | None = None,
     solver: SolverConfig | None = None,
-    floor=None,
 ) -> RecoveryResult:
     """Re-initialise one frame's pose from a neighbouring frame's pose with a wide search.
 
     Args:
-        model: `BodyModel`; cameras: C cameras; world_from_model: (4, 4) float64 the run's placement.
+        scene: the run's `Scene` (model, C cameras, placement, floor); hypotheses are screened, refined
+            and scored with its solver mesh and its floor, as the tracker that judges the winner does.
         theta_prev: (D,) float64 the pose to start from (the last good frame's, or the lost estimate).
         borders: C `BorderMap`s of the frame's observed silhouettes (or None for a camera).
         masks: C (H, W) bool or uint8 observed silhouettes of the frame, full resolution.
-        mesh: the `RenderMesh` to render (the model's own, built here, when None).
         solver: the tracker's solver settings (robust loss, inner iterations, silhouette matching...;
             default `SolverConfig()`): the refinement uses them with its own rounds, raster scale and
             prior (`RecoveryConfig`).
-        floor: the tracker's `FloorOccluder` (or None): the screening and the refinement render with it,
-            as the tracker that judges the winner does.
         theta_last: (D,) float64 the last good frame's pose, where `theta_prev` is the lost estimate:
             refined too in the first pass ("last frame"), whatever its screening. In a fast motion it
             screens worst of all (it is a frame behind) while the lost estimate has gone wrong on the way.
     """
+    model, cameras = scene.model, scene.cameras
     theta_prev = np.asarray(theta_prev, dtype=np.float64)
     if theta_prev.shape != (model.n_dofs,) or not np.all(np.isfinite(theta_prev)):
         raise InputError(f"theta_prev must be a finite ({model.n_dofs},) pose, got shape {theta_prev.shape}")
@@ -421,8 +389,6 @@ def recover(
         if np.shape(m) != (cam.height, cam.width):
             raise InputError(f"mask of camera {cam.name} is {np.shape(m)}, expected ({cam.height}, {cam.width})")
     masks = [np.asarray(m) != 0 for m in masks]
-    if mesh is None:
-        mesh = RenderMesh.of_model(model)
     up = world_up(cameras, config.up_world)
     small = downsample_masks(masks, config.screen_scale)
     score_masks = downsample_masks(masks, config.score_scale)
@@ -440,8 +406,8 @@ def recover(
         extra = ("last frame", model.clip(theta_last))
     for _ in range(config.passes):
         prefix = "".join(f"{n} then " for n in names)
-        found, tried = _search(model, cameras, world_from_model, start_from, borders, small, score_masks, up,
-                               config, solver_cfg, mesh, prefix, extra if not names else None, floor)
+        found, tried = _search(scene, start_from, borders, small, score_masks, up, config, solver_cfg, prefix,
+                               extra if not names else None)
         candidates.extend(tried)
         if best is not None and found[0] >= best[0]:
             break
@@ -455,11 +421,13 @@ def recover(
     return RecoveryResult(theta=theta, pde=pde, hypothesis=name, candidates=tuple(candidates))
 
 
-def _search(model, cameras, world_from_model, theta_from, borders, small, score_masks, up, config, solver_cfg,
-            mesh, prefix: str, extra: tuple[str, np.ndarray] | None = None, floor=None):
+def _search(scene: Scene, theta_from, borders, small, score_masks, up, config, solver_cfg, prefix: str,
+            extra: tuple[str, np.ndarray] | None = None):
     """One pass: screen the start hypotheses from theta_from, refine the best; ((score, theta, pde, name),
     candidates), the names prefixed with `prefix` (the earlier passes' winners). `extra` (name, theta) is
     one more start, always refined beside the first ("previous"), in place of the worst-screened one."""
+    model, cameras, world_from_model = scene.model, scene.cameras, scene.world_from_model
+    mesh, floor = scene.solve_mesh, scene.floor
     starts = [(prefix + n, th) for n, th in start_hypotheses(model, world_from_model, theta_from, up, config)]
     forced = [0]
     if extra is not None and not any(np.allclose(extra[1], th, rtol=0.0, atol=1e-9) for _, th in starts):

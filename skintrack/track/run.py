@@ -20,48 +20,12 @@ from skintrack.evaluate.silhouette import pde_from_counts
 from skintrack.io_utils import write_json_atomic
 from skintrack.take.init import read_init
 from skintrack.threads import opencv_threads
-from skintrack.track.tracker import (TrackConfig, TrackResult, camera_indices, silhouette_counts, silhouette_pde,
-                                     solver_for_take, track)
+from skintrack.track.scene import Scene, camera_indices
+from skintrack.track.shape_fit import ShapeCheckConfig
+from skintrack.track.tracker import TrackConfig, TrackResult, solver_for_take, track
+from skintrack.track.views import views_counts, views_pde
 
 log = logging.getLogger(__name__)
-
-#: A run whose mean PDE ends above this (percent) without `fit_shape` is told that the model may not be
-#: its subject's. On the benchmark takes the exact model tracks at 2.4-2.8 %, the mismatched model at
-#: 7.1-11.6 % (3.7-5.8 % with its shape fitted). The shared sample takes track with their own subjects
-#: at 6.8 and 11.5 % and are told too; the fit then keeps their model (`SHAPE_FIT_GAIN`).
-SHAPE_HINT_PDE = 6.0
-
-#: With `TrackConfig.fit_shape` "auto", the shape is fitted where the model at the start pose disagrees
-#: with the first frame's silhouettes by more than this (PDE, percent). At the rest frames of the
-#: benchmark takes: the exact model 1.8-2.1 %, the mismatched one 33.7-44.2 %; the shared sample takes
-#: with their own subjects 3.78 % (walk, not fitted) and 8.37 % (cartwheel, its feet under the rendered
-#: floor: fitted, then not kept).
-SHAPE_CHECK_PDE = SHAPE_HINT_PDE
-#: ...and where the disagreement is, on average along the observed outline, wider than this (pixels:
-#: disagreeing pixels over border pixels, all cameras). PDE grows as images shrink (the outline is a
-#: larger share of the silhouette): at image scale 0.25 (`skintrack demo --image-scale 0.25`) the
-#: exact model's rest frame is at 9.44 % but 0.51 px, at full size 2.13 % and 0.30 px. The benchmark's
-#: exact takes 0.33-0.35 px, mismatched 5.70-6.85 px; the sample takes 0.65 px (walk) and 1.32 px
-#: (cartwheel).
-SHAPE_CHECK_BAND_PX = 1.0
-
-#: A fitted shape is kept only where its PDE at the fitted frame is at most this fraction of the model
-#: as loaded (the lower of its PDE at the start pose and after the same fit of the pose alone). Frame 0
-#: of the benchmark takes (rest pose), fitted / as loaded: the mismatched model 0.36-0.47 on all 8
-#: clips (every camera lower, tracking 9-12 mm against 20-40 unfitted); the exact model 1.22-1.57.
-#: The independent generator's sample takes, tracked with their own subject: walk_131_01 0.76,
-#: cartwheel_49_08 0.74 (its feet sink into the rendered floor, and the fit shrinks the body 7 % to
-#: hide them); both track worse with the fitted shape (10.4 -> 13.7 mm and 23.9 -> 39.2 mm), and the
-#: rule before this one (any decrease against the start pose) kept it.
-SHAPE_FIT_GAIN = 2.0 / 3.0
-#: With person silhouettes the gain is taken above the PDE an exact model would still have against an
-#: outline this uncertain (pixels; `outline_floor_pde`): the segmentation comes from a 256-pixel crop,
-#: its outline soft by 2-4 px at 1080 x 1920 (docs/person.md), so its PDE cannot fall as a keyed one
-#: does. On the shared real take (frame 0, generic model on a taller man) the fit lowered the PDE from
-#: 24.6-25.5 % (the pose fitted alone) to 16.5 %, a ratio of 0.65-0.67 at the two working sizes, which
-#: the plain rule kept at one and refused at the other; above a 2-px floor (4.8 %) it is 0.57-0.59.
-PERSON_OUTLINE_PX = 2.0
-
 
 @dataclass(frozen=True, eq=False)
 class StartPose:
@@ -72,13 +36,14 @@ class StartPose:
     source: str
 
 
-def read_start(path: str | Path | None, take, model, frame: int = 0, cue_config=None) -> StartPose:
+def read_start(path: str | Path | None, take, model, frame: int = 0, cue_config=None, solver=None) -> StartPose:
     """The start pose from `path` (init.json, a pose .npz, or "auto"), else the take's own init.json.
 
     "auto" (or no path and no init.json) finds the subject in `frame`: with person silhouettes, the
     model is fitted to the body keypoints triangulated from every camera (any pose,
     `skintrack.track.keypoint_start`); otherwise the rest-pose model is placed in the silhouettes
-    (`skintrack.track.autoinit`). `cue_config` gives the silhouettes the run uses.
+    (`skintrack.track.autoinit`). `cue_config` gives the silhouettes the run uses, `solver` its solver
+    settings (`SolverConfig`; the placement refines with them, with its own rounds).
     """
     if (path is None and take.init is None) or (path is not None and str(path) == "auto"):
         if path is None:
@@ -91,7 +56,7 @@ def read_start(path: str | Path | None, take, model, frame: int = 0, cue_config=
             return StartPose(ks.world_from_model, ks.theta, "auto")
         from skintrack.track.autoinit import auto_initialise_take
 
-        ai = auto_initialise_take(take, model, frame=frame, cue_config=cue_config)
+        ai = auto_initialise_take(take, model, frame=frame, cue_config=cue_config, solver=solver)
         log.info("automatic placement: PDE %.1f%% after %d candidates", ai.mean_pde, len(ai.candidates))
         return StartPose(ai.world_from_model, ai.theta, "auto")
     if path is None:
@@ -153,7 +118,7 @@ def run_track(
         raise InputError('the take has no frame rate (image sequences): add "fps" to its take.json', take.path)
     model = load_model(model_path, spec_path)
     config = dataclasses.replace(config, cues=resolve_silhouettes(take, config.cues, camera_indices(take, config.cameras)))
-    start_pose = read_start(init_path, take, model, frame=start, cue_config=config.cues)
+    start_pose = read_start(init_path, take, model, frame=start, cue_config=config.cues, solver=config.solver)
     identity = {
         "take": str(Path(take_path).resolve()),
         "model": str(model_path) if str(model_path) == "builtin" else str(Path(model_path).resolve()),
@@ -170,20 +135,13 @@ def run_track(
         log.info("tracking %s (%d of its %d cameras, %d frames) with %s (%d DoF)", take.path, tracked,
                  len(take.cameras), take.n_frames, model_path, model.n_dofs)
         result = track(take, model, out_dir, start_pose.world_from_model, start_pose.theta, config, start, stop,
-                       identity=identity, progress=progress, extractor=extractor)
+                       identity=identity, progress=progress, extractor=extractor, save_vertices=save_vertices)
     finally:
         if extractor is not None:
             extractor.close()
     hint = shape_hint(result.frames.pde, config)
     if hint is not None:
         log.warning("%s", hint)
-    if save_vertices:
-        from skintrack.io_utils import add_npz_array_streamed
-
-        theta = result.frames.theta
-        chunk = 64  # frames skinned at a time: memory flat in the take's length
-        add_npz_array_streamed(out / "motion.npz", "vertices", (len(theta), model.n_vertices, 3), np.float32,
-                               (model.pose(theta[s:s + chunk]).vertices for s in range(0, len(theta), chunk)))
     if exports:
         from skintrack.export import export_all
 
@@ -205,14 +163,14 @@ def shape_hint(pde: np.ndarray, config: TrackConfig) -> str | None:
     if config.fit_shape != "off" or not np.any(np.isfinite(pde)):
         return None
     mean = float(np.nanmean(pde))
-    if mean <= SHAPE_HINT_PDE:
+    if mean <= config.shape_check.hint_pde:
         return None
     return (f"mean PDE {mean:.1f}% is high: the model may not have the subject's shape (try --fit-shape auto, "
             "with the subject in an open pose at the first frame)")
 
 
-def shape_fit_accepted(before, pose_only, fitted, floor: float = 0.0) -> bool:
-    """Whether a fitted shape is kept (`SHAPE_FIT_GAIN`).
+def shape_fit_accepted(before, pose_only, fitted, floor: float = 0.0, gain: float = ShapeCheckConfig().fit_gain) -> bool:
+    """Whether a fitted shape is kept: its PDE above `floor` at most `gain` x the model's as loaded.
 
     Args:
         before, pose_only, fitted: (C,) per-camera PDE (percent) of the fitted frame at the start pose,
@@ -221,7 +179,7 @@ def shape_fit_accepted(before, pose_only, fitted, floor: float = 0.0) -> bool:
             (`outline_floor_pde`; 0 for keyed ones): the gain is measured above it.
     """
     reference = min(float(np.nanmean(before)), float(np.nanmean(pose_only))) - floor
-    return bool(np.nanmean(fitted) - floor <= SHAPE_FIT_GAIN * reference)
+    return bool(np.nanmean(fitted) - floor <= gain * reference)
 
 
 def outline_floor_pde(masks, border_points, outline_px: float) -> float:
@@ -241,20 +199,17 @@ def check_subject_shape(take, model, start_pose: StartPose, config: TrackConfig,
 
     Prepares the take's cue extractor (in a thread, while the start pose is rendered), takes the
     frame's cues, and fits the shape ("on"; "auto" where the start pose's PDE exceeds
-    `SHAPE_CHECK_PDE` and its disagreement is wider than `SHAPE_CHECK_BAND_PX`). Returns (model, start
+    `ShapeCheckConfig.check_pde` and its disagreement is wider than `check_band_px`). Returns (model, start
     pose, the prepared extractor, which the caller closes and the tracker reuses). Writes OUT/shape.json.
     """
     from skintrack.cues.from_take import extractor_for_take, masks_are_silhouettes
-    from skintrack.track.floor import FloorOccluder
-    from skintrack.track.tracker import in_background
-    from skintrack.track.views import RenderMesh, render_views
+    from skintrack.threads import in_background
 
-    idx = camera_indices(take, config.cameras)
-    cameras = [take.cameras[i] for i in idx]
-    floor = None if config.floor_height is None else FloorOccluder(cameras, config.floor_height)
+    scene = Scene.of_take(take, model, start_pose.world_from_model, config.cameras, config.render_vertices,
+                          config.floor_height)
+    idx = list(scene.camera_ids)
     with in_background(extractor_for_take, take, config.cues, camera_indices=idx) as preparing:
-        views = render_views(model, start_pose.theta, start_pose.world_from_model, cameras,
-                             mesh=RenderMesh.of_model(model), floor=floor, with_contour=False)
+        views = scene.views(start_pose.theta)
     extractor = preparing.result()
     try:
         cues = None
@@ -263,13 +218,14 @@ def check_subject_shape(take, model, start_pose: StartPose, config: TrackConfig,
             cues = extractor.process(tf.index, [tf.images[i] for i in idx], masks)
         if cues is None:
             raise InputError(f"frame {frame} could not be read", take.path)
-        counts = silhouette_counts(views, [c.mask for c in cues.cameras])
+        counts = views_counts(views, [c.mask for c in cues.cameras])
         before = [round(float(x), 3) for x in pde_from_counts(counts[:, 0], counts[:, 1])]
         border_px = sum(c.border.n_points for c in cues.cameras if c.border is not None)
         band = float(counts[:, 0].sum()) / max(border_px, 1)
-        agrees = not (np.nanmean(before) > SHAPE_CHECK_PDE and band > SHAPE_CHECK_BAND_PX)
+        check = config.shape_check
+        agrees = not (np.nanmean(before) > check.check_pde and band > check.check_band_px)
         what = (f"PDE {np.nanmean(before):.2f}% at the start pose, {band:.2f} px wide along the outline (fit "
-                f"above {SHAPE_CHECK_PDE:g}% and {SHAPE_CHECK_BAND_PX:g} px)")
+                f"above {check.check_pde:g}% and {check.check_band_px:g} px)")
         if config.fit_shape == "auto" and agrees:
             log.info("shape check at frame %d: %s: the model as loaded", frame, what)
             out_dir.mkdir(parents=True, exist_ok=True)
@@ -278,64 +234,59 @@ def check_subject_shape(take, model, start_pose: StartPose, config: TrackConfig,
             return model, start_pose, extractor
         if config.fit_shape == "auto":
             log.info("shape check at frame %d: %s: fitting the shape", frame, what)
-        model, start_pose = fit_subject_shape(take, model, start_pose, config, frame, out_dir, cues, before, band)
+        model, start_pose = fit_subject_shape(take, scene, start_pose, config, frame, out_dir, cues, before, band)
         return model, start_pose, extractor
     except BaseException:
         extractor.close()
         raise
 
 
-def fit_subject_shape(take, model, start_pose: StartPose, config: TrackConfig, frame: int,
+def fit_subject_shape(take, scene: Scene, start_pose: StartPose, config: TrackConfig, frame: int,
                       out_dir: Path, cues, before, band_px: float | None = None) -> tuple:
     """Fit bone scales and the start pose to frame `frame` (`skintrack.track.shape_fit`).
 
     Args:
+        scene: the model as loaded, placed at the start pose, in the cameras of `config.cameras`.
         cues: the frame's `FrameCues` (cameras of `config.cameras`); before: their (C,) PDE at the
             start pose; band_px: the shape check's band width there (recorded in shape.json).
 
     Writes OUT/shape.json (scales per bone; the frame's PDE at the start pose, after the same fit of
     the pose alone, and after the fit with the scales) and returns the reshaped model and the refined
     StartPose, or the model and start as they were when the fitted shape does not lower the frame's
-    PDE by `SHAPE_FIT_GAIN` (`shape_fit_accepted`). The fit is deterministic, so a resumed run fits the
+    PDE by `ShapeCheckConfig.fit_gain` (`shape_fit_accepted`). The fit is deterministic, so a resumed run fits the
     same shape again.
     """
     import time
 
-    from skintrack.track.floor import FloorOccluder
     from skintrack.track.shape_fit import fit_shape
-    from skintrack.track.views import RenderMesh, render_views
 
     t0 = time.perf_counter()
-    idx = camera_indices(take, config.cameras)
-    cameras = [take.cameras[i] for i in idx]
+    model, cameras, wfm = scene.model, scene.cameras, scene.world_from_model
     borders = [c.border for c in cues.cameras]
-    floor = None if config.floor_height is None else FloorOccluder(cameras, config.floor_height)
-    mesh = RenderMesh.of_model(model, config.render_vertices)
     solver = solver_for_take(take, config)
-    fit = fit_shape(model, cameras, start_pose.world_from_model, start_pose.theta, borders, config.shape_fit,
-                    solver, mesh=mesh, floor=floor)
-    pose_only = fit_shape(model, cameras, start_pose.world_from_model, start_pose.theta, borders, config.shape_fit,
-                          solver, mesh=mesh, floor=floor, fit_scales=False)
-    fitted = model.reshaped(fit.bone_scales)
-    full = RenderMesh.of_model(model)
+    fit = fit_shape(model, cameras, wfm, start_pose.theta, borders, config.shape_fit, solver, mesh=scene.solve_mesh,
+                    floor=scene.floor)
+    pose_only = fit_shape(model, cameras, wfm, start_pose.theta, borders, config.shape_fit, solver,
+                          mesh=scene.solve_mesh, floor=scene.floor, fit_scales=False)
+    # The reshaped model scored with the mesh as loaded (the same triangles, reshaped by the skinning).
+    fitted_scene = dataclasses.replace(scene, model=model.reshaped(fit.bone_scales))
+    fitted = fitted_scene.model
 
-    def frame_pde(m, theta):
-        views = render_views(m, theta, start_pose.world_from_model, cameras, mesh=full, floor=floor,
-                             with_contour=False)
-        return [round(float(x), 3) for x in silhouette_pde(views, [c.mask for c in cues.cameras])]
+    def frame_pde(s: Scene, theta):
+        return [round(float(x), 3) for x in views_pde(s.views(theta), [c.mask for c in cues.cameras])]
 
-    posed, after = frame_pde(model, pose_only.theta), frame_pde(fitted, fit.theta)
+    posed, after = frame_pde(scene, pose_only.theta), frame_pde(fitted_scene, fit.theta)
     floor_pde = 0.0
     if config.cues.silhouette.method == "person":
         floor_pde = outline_floor_pde([c.mask for c in cues.cameras], [c.border.n_points for c in cues.cameras],
-                                      PERSON_OUTLINE_PX)
-    accepted = shape_fit_accepted(before, posed, after, floor_pde)
+                                      config.shape_check.person_outline_px)
+    accepted = shape_fit_accepted(before, posed, after, floor_pde, config.shape_check.fit_gain)
     seconds = time.perf_counter() - t0
     log.info("subject shape fitted at frame %d in %.1f s: PDE %.2f%% at the start pose, %.2f%% with the pose "
              "fitted alone, %.2f%% with the shape; height %.3f -> %.3f m; %s", frame, seconds, np.nanmean(before),
              np.nanmean(posed), np.nanmean(after), model.subject_height(), fitted.subject_height(),
              "tracking with the fitted shape" if accepted else
-             f"less than {1 - SHAPE_FIT_GAIN:.0%} below the model as loaded"
+             f"less than {1 - config.shape_check.fit_gain:.0%} below the model as loaded"
              + (f" (above the outline's {floor_pde:.1f}%)" if floor_pde else "") + ", which is kept")
     out_dir.mkdir(parents=True, exist_ok=True)
     write_json_atomic(out_dir / "shape.json", {

@@ -20,7 +20,7 @@ a little where the model was right). Variants measured on the same two takes (mi
 group scales alone with sigma 0.1 and end bones fitted on their own 4.95 / 12.5 and 3.81 / 8.1; border
 offset 0 in the fit alone 4.63 / 12.0 and 3.59 / 7.0. The tracker now matches keyed silhouettes with
 offset 0 (`TrackConfig.keyed_border_offset_px`), and the fit with it; the benchmark with it is in
-docs/benchmark.md.
+docs/history/benchmark-2026-12.md.
 """
 
 from __future__ import annotations
@@ -51,16 +51,19 @@ class ShapeFitConfig:
     rounds: int = 10
     #: LM iterations per round.
     inner_iterations: int = 8
-    #: A bone's scales are u * d_g: one uniform scale u of the whole body, times three factors d_g of
-    #: its group. Priors (u - 1) / sigma_global and (d_g - 1) / sigma.
+    #: A bone's scales are u * d_g: one uniform scale u of the whole body, times three factors d_g of its
+    #: group. Prior (u - 1) / sigma_global (dimensionless). Higher: the body's size follows the silhouettes more.
     sigma_global: float = 0.2
+    #: Prior (d_g - 1) / sigma on each group factor (dimensionless). Higher: proportions follow the silhouettes more.
     sigma: float = 0.05
-    #: Box on u and on each d_g.
+    #: Lower bound of u and of each d_g.
     lower: float = 0.7
+    #: Upper bound of u and of each d_g.
     upper: float = 1.4
-    #: Pose prior towards the start pose (radians, metres); looser than tracking's, as the start pose
-    #: was stated for another body.
+    #: Pose prior towards the start pose per rotation DoF (radians); looser than tracking's, as the start
+    #: pose was stated for another body.
     prior_sigma_rotation: float = 1.0
+    #: The same per translation DoF (metres).
     prior_sigma_translation: float = 0.3
     #: End bones (toes, hands, head) share their parent's scales (`scale_groups`).
     tie_end_bones: bool = True
@@ -71,6 +74,36 @@ class ShapeFitConfig:
         if not 0 < self.lower <= 1.0 <= self.upper or not (self.sigma > 0 and self.sigma_global > 0):
             raise InputError(f"shape fit needs 0 < lower <= 1 <= upper and sigmas > 0, got lower {self.lower}, "
                              f"upper {self.upper}, sigma {self.sigma}, sigma_global {self.sigma_global}")
+
+
+@dataclass(frozen=True)
+class ShapeCheckConfig:
+    """When the shape is fitted before tracking, and when a fitted shape is kept (`run.check_subject_shape`).
+
+    Measurements behind the defaults: docs/history/settings.md ("ShapeCheckConfig").
+    """
+
+    #: A run whose mean PDE ends above this (percent) without a shape fit is told that the model may not be
+    #: its subject's.
+    hint_pde: float = 6.0
+    #: With fit_shape "auto", the shape is fitted where the model at the start pose disagrees with the first
+    #: frame's silhouettes by more than this PDE (percent)...
+    check_pde: float = 6.0
+    #: ...and by more than this on average along the observed outline (pixels: disagreeing pixels over border
+    #: pixels, all cameras), which does not grow as images shrink.
+    check_band_px: float = 1.0
+    #: A fitted shape is kept only where its PDE at the fitted frame is at most this fraction of the model as
+    #: loaded (the lower of its PDE at the start pose and after the same fit of the pose alone).
+    fit_gain: float = 2.0 / 3.0
+    #: With person silhouettes the gain is taken above the PDE an exact model would still have against an
+    #: outline this uncertain (pixels; `run.outline_floor_pde`).
+    person_outline_px: float = 2.0
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.fit_gain <= 1.0:
+            raise InputError(f"fit_gain must lie in (0, 1], got {self.fit_gain}")
+        if min(self.hint_pde, self.check_pde, self.check_band_px, self.person_outline_px) < 0.0:
+            raise InputError("the shape check's thresholds must be >= 0")
 
 
 @dataclass(frozen=True, eq=False)

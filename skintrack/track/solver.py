@@ -34,74 +34,45 @@ from skintrack.track.views import RenderMesh, render_views
 class SolverConfig:
     """Weights, robust losses and iteration counts of the per-frame minimisation."""
 
-    #: Most ICP-style rounds (the model rendered and its contour taken again each round). With
-    #: `dynamic_matches`, 3 rounds reach what 5 did (measurements there); 2 were measured too: on the
-    #: benchmark (`--variants default`) walk 2.72 % / 3.2 mm against 2.47 / 2.3 with 3, ground motion
-    #: 3.02 / 2.8 against 2.80 / 2.4, run 2.67 / 3.1 against 2.49 / 2.6. With held matches, `--rounds 7`
-    #: against 5 was better on the clips without recoveries (hand stand 3.02 / 2.9 against 3.74 / 5.1)
-    #: and mixed elsewhere, 13 % slower.
+    #: Most ICP-style rounds a frame (the model rendered and its contour taken again each round).
+    #: Higher: closer fits, slower. Measurements: docs/history/settings.md.
     outer_iterations: int = 3
-    #: LM iterations per round. 4 with 3 dynamic rounds (benchmark, `--variants default`): the same on
-    #: the walk, hand stand 3.52 % / 4.2 mm against 3.14 / 3.4, cartwheels 2.92 / 3.1 against 2.83 / 2.7,
-    #: and no faster in alternated runs (169 against 165 s on the 5 clips above).
+    #: Most LM iterations per round. Higher: each round converges further, slower.
     inner_iterations: int = 6
-    #: Weight of each cue on its squared residuals. The paper weights flow x10 against silhouettes to
-    #: balance its ~100 flow against ~1000 silhouette correspondences; here a frame has ~600 flow
-    #: (2 residuals each) against ~1800 silhouette residuals, and weight 1 gives the two cues comparable
-    #: totals. Measured on the synthetic walk (chroma masks, 40 frames from the true pose):
-    #: MPJPE 3.3 mm with weight 1, 5.2 mm with 3, 8.6 mm with 10 (frames 96-136); 7.2 / 7.9 / 9.8 mm
-    #: on a fast kick (frames 46-70). `--flow-weight 10` reproduces the paper.
+    #: Weight of the flow cue's squared residuals (dimensionless, against the silhouettes'). Higher: flow
+    #: counts more; 10 is the paper's. Measurements: docs/history/settings.md.
     flow_weight: float = 1.0
+    #: Weight of the silhouette cue's squared residuals (dimensionless, against the flow's).
     silhouette_weight: float = 1.0
     #: Give each camera the same total weight per cue (instead of per correspondence).
     balance_cameras: bool = True
-    #: Robust loss on each correspondence's residual: "l2", "huber" or "cauchy", and its scale (px).
-    #: Huber 2 px against 4 px: from the true pose at t-1 (every 6th frame from 24; PDE % solved, MPJPE
-    #: mm) walk 2.26 / 1.47 -> 2.22 / 1.34, cartwheels 2.54 / 1.55 -> 2.53 / 1.48, ground motion 2.74 /
-    #: 1.94 -> 2.73 / 1.82, hand stand 2.69 / 1.85 -> 2.58 / 1.59 (1.5 px: 2.47 / 1.38, 1 px: 2.64 / 1.82).
-    #: Tracked (`skintrack bench --variants default,cameras_2,mismatched_fit`, one run each), MPJPE mm
-    #: summed over the 8 clips: default 20.6 -> 19.0 (hand stand 3.14 -> 2.90 % PDE, ground motion 2.80
-    #: -> 2.90, the rest lower), 2 cameras 88.9 -> 67.1 (walk 18.7 -> 8.3, the cartwheels' 5 lost frames
-    #: -> 0, hand stand 14.7 -> 5.1), mismatched and fitted 95.7 -> 94.6 (ground motion 11.3 -> 15.9,
-    #: hand stand 16.9 -> 12.9). Tracked, the hand stand with 1.5 px was worse: 4.35 % / 10.5 mm.
+    #: Robust loss on each correspondence's residual: "l2", "huber" or "cauchy".
     robust_loss: str = "huber"
+    #: Scale of the robust loss (pixels): residuals beyond it are down-weighted. Lower: outliers (a
+    #: shadow, a badly keyed patch) count less, and so do large true misfits. Measurements: docs/history/settings.md.
     robust_scale_px: float = 2.0
-    #: Flow outlier pruning after the first round: drop residuals above max(k x median, floor) px.
+    #: Flow outlier pruning after the first round: drop flow residuals above max(factor x median, floor).
     flow_outlier_factor: float = 4.0
+    #: The floor of that pruning (pixels).
     flow_outlier_floor_px: float = 3.0
-    #: Temporal prior towards the start pose, per DoF: sigma in radians / metres (per frame).
+    #: Temporal prior towards the start pose: sigma of each rotation DoF (radians). Lower: a stiffer pull.
     prior_sigma_rotation: float = 0.5
+    #: The same for each translation DoF (metres).
     prior_sigma_translation: float = 0.3
-    #: Raster resolution for silhouette correspondences, relative to the image.
+    #: Raster resolution for silhouette correspondences, relative to the image. Higher: finer, slower.
     raster_scale: float = 0.5
-    #: Stop the outer loop when the pose changes less than this (max abs over DoFs). Small end bones
-    #: (toes, hands) keep turning by a few degrees a round, so in practice every frame of the 2 s
-    #: benchmark walk uses all rounds. A rule on vertex displacement instead was measured on 100
-    #: frames of the 8 s walk / hop: 8 rounds with 2 mm gave 3.4 / 3.7 mm MPJPE at 2.8 / 2.6
-    #: frames/s, 6 rounds with 3 mm 4.5 / 3.6 mm, against 3.6 / 3.4 mm at 3.2 frames/s for this
-    #: rule with 5 rounds: no gain, so not kept.
+    #: Stop the outer loop when the pose changes less than this in a round (max abs over DoFs, radians or
+    #: metres). Higher: fewer rounds, faster. Measurements: docs/history/settings.md.
     outer_tol: float = 1e-3
     #: Stop a round's LM when an accepted step lowers the cost by less than this fraction.
     lm_cost_rtol: float = 1e-3
-    #: With held matches (`dynamic_matches` off): after each round's LM, this many more matchings and
-    #: LM runs on the same contour vertices re-projected at the new pose (no new render). Measured with
-    #: held matches and 5 rounds, from the true pose at t-1 (every 6th frame from 24; PDE % solved, MPJPE
-    #: mm): ground motion 3.11, 2.04 with 0, 2.55, 1.62 with 1; hand stand 4.17, 3.98 and 2.61, 1.70; walk
-    #: 2.37 against 2.22; the benchmark's default PDE <= 3 % on 7 of 8 clips against 5 of 8, for 27 %
-    #: fewer frames/s. `dynamic_matches` does as well without the extra LM runs.
+    #: With held matches (`dynamic_matches` off): this many extra matchings and LM runs a round, on the same
+    #: contour vertices at the new pose (no new render). Higher: closer, slower. Measurements: docs/history/settings.md.
     rematches: int = 0
-    #: Match the round's contour vertices to the observed borders again at every pose the LM evaluates
-    #: (forward: the nearest border pixel with an agreeing normal, O(1) a point through the border map;
-    #: reverse: each sampled border pixel's nearest contour vertex), so the silhouette term follows the
-    #: pose within a round instead of holding the round's targets (as Fitzgibbon's LM-ICP). The contour
-    #: vertices and their normals stay the round's render's. From the true pose at t-1 (as above;
-    #: PDE % / MPJPE mm), held matches with 5 rounds against these with 3: walk 2.37 / 1.55 -> 2.26 /
-    #: 1.47, ground motion 3.11 / 2.04 -> 2.74 / 1.94, hand stand 4.17 / 3.98 -> 2.69 / 1.85, cartwheels
-    #: 2.70 / 1.68 -> 2.54 / 1.55 (5 rounds of these: 2.23, 2.75, 2.63, 2.54 %, no better). Tracked,
-    #: the benchmark's default PDE is <= 3 % on 7 of 8 clips (docs/benchmark.md), and fewer frames are
-    #: re-searched; speed about the same (5 clips tracked in turn with the old and new defaults: 165
-    #: against 176 s in all).
+    #: Match the round's contour vertices to the observed borders again at every pose the LM evaluates (as
+    #: LM-ICP); off: each round's matches are held through its LM (the paper). Measurements: docs/history/settings.md.
     dynamic_matches: bool = True
+    #: How contour vertices meet the observed silhouette borders (`SilhouetteMatchConfig`).
     silhouette: SilhouetteMatchConfig = field(default_factory=SilhouetteMatchConfig)
 
     def __post_init__(self) -> None:
@@ -259,47 +230,11 @@ def solve_frame(
         views = render_views(model, theta, world_from_model, cameras, scale=config.raster_scale,
                              mesh=mesh, floor=floor)
         points = contour_points(views, borders, config.silhouette)
-        flow_norms = None
-        if rounds == 2 and len(flow) > 0:
-            norms = _residual_norms(model, theta, world_from_model, proj, flow)
-            limit = max(config.flow_outlier_factor * float(np.median(norms)), config.flow_outlier_floor_px)
-            keep = norms <= limit
-            flow, flow_norms = flow.subset(keep), norms[keep]
-        flow_w = weighted_correspondences(model, theta, world_from_model, proj, flow, config.flow_weight, config,
-                                          flow_norms)
-
-        def matched_weights(m: _Matched) -> np.ndarray:
-            """(M,) cue, camera-balance and robust weights of matches `m`."""
-            return correspondence_weights(m.corr.camera_ids, m.norms, config.silhouette_weight, n_cam, config)
-
-        change = 0.0
-        for _ in range(1 + config.rematches):
-            # Held matches are made at the round's pose, then (re-matching steps) at each LM's result.
-            held = None
-            if not config.dynamic_matches:
-                m = _matched_at(model, theta, proj, points, borders, config.silhouette)
-                sil = m.corr
-                held = m.corr.with_weights(matched_weights(m))
-
-            def fun(x, with_jacobian, flow_w=flow_w, held=held):
-                if held is None:
-                    m = _matched_at(model, x, proj, points, borders, config.silhouette, with_jacobian)
-                    silhouette = m.residuals(matched_weights(m), with_jacobian)
-                else:
-                    silhouette = projection_residuals(model, x, world_from_model, proj, held, with_jacobian)
-                blocks = [
-                    projection_residuals(model, x, world_from_model, proj, flow_w, with_jacobian),
-                    silhouette,
-                    prior_residuals(x, ref, sigma, with_jacobian),
-                ]
-                return stack(blocks, len(x), with_jacobian)
-
-            result = minimize_bounded_lm(fun, theta, lower, upper,
-                                         LMConfig(max_iterations=config.inner_iterations, cost_rtol=config.lm_cost_rtol))
-            total_iterations += result.iterations
-            change = max(change, float(np.max(np.abs(result.x - theta))))
-            theta = result.x
-            cost = result.cost
+        flow, flow_w = _round_flow(model, theta, world_from_model, proj, flow, config, rounds)
+        theta, cost, iterations, change, held = _round_solves(model, theta, world_from_model, proj, points, borders,
+                                                              flow_w, ref, sigma, config)
+        total_iterations += iterations
+        sil = held if held is not None else sil
         if change < config.outer_tol:
             break
     if config.dynamic_matches and rounds:
@@ -312,3 +247,60 @@ def solve_frame(
         n_flow=np.bincount(flow.camera_ids, minlength=n_cam),
         n_silhouette=np.bincount(sil.camera_ids, minlength=n_cam),
     )
+
+
+def _round_flow(model, theta, world_from_model, proj: CameraArrays, flow: Correspondences, config: SolverConfig,
+                rounds: int) -> tuple[Correspondences, Correspondences]:
+    """(the flow kept, the same weighted) for round `rounds`: at the second round, the tracks whose residual
+    at theta (D,) exceeds `flow_outlier_factor` x their median (at least `flow_outlier_floor_px`) go."""
+    flow_norms = None
+    if rounds == 2 and len(flow) > 0:
+        norms = _residual_norms(model, theta, world_from_model, proj, flow)
+        limit = max(config.flow_outlier_factor * float(np.median(norms)), config.flow_outlier_floor_px)
+        keep = norms <= limit
+        flow, flow_norms = flow.subset(keep), norms[keep]
+    return flow, weighted_correspondences(model, theta, world_from_model, proj, flow, config.flow_weight, config,
+                                          flow_norms)
+
+
+def _round_solves(model, theta, world_from_model, proj: CameraArrays, points: ContourPoints, borders,
+                  flow_w: Correspondences, ref: np.ndarray, sigma: np.ndarray, config: SolverConfig):
+    """One round's bounded LM solves from theta (D,): 1 + `rematches` of them, each on the silhouette matches
+    of the round's contour `points` (re-matched at every pose the LM tries, or held from its start), the
+    weighted flow `flow_w` and the prior towards `ref` (D,) with sigmas (D,).
+
+    Returns (theta, cost, LM iterations, the largest step of a DoF, the last held matches or None)."""
+    n_cam = len(proj)
+    total, change, cost, sil = 0, 0.0, 0.0, None
+
+    def matched_weights(m: _Matched) -> np.ndarray:
+        """(M,) cue, camera-balance and robust weights of matches `m`."""
+        return correspondence_weights(m.corr.camera_ids, m.norms, config.silhouette_weight, n_cam, config)
+
+    for _ in range(1 + config.rematches):
+        # Held matches are made at the round's pose, then (re-matching steps) at each LM's result.
+        held = None
+        if not config.dynamic_matches:
+            m = _matched_at(model, theta, proj, points, borders, config.silhouette)
+            sil = m.corr
+            held = m.corr.with_weights(matched_weights(m))
+
+        def fun(x, with_jacobian, held=held):
+            if held is None:
+                m = _matched_at(model, x, proj, points, borders, config.silhouette, with_jacobian)
+                silhouette = m.residuals(matched_weights(m), with_jacobian)
+            else:
+                silhouette = projection_residuals(model, x, world_from_model, proj, held, with_jacobian)
+            blocks = [
+                projection_residuals(model, x, world_from_model, proj, flow_w, with_jacobian),
+                silhouette,
+                prior_residuals(x, ref, sigma, with_jacobian),
+            ]
+            return stack(blocks, len(x), with_jacobian)
+
+        result = minimize_bounded_lm(fun, theta, model.lower, model.upper,
+                                     LMConfig(max_iterations=config.inner_iterations, cost_rtol=config.lm_cost_rtol))
+        total += result.iterations
+        change = max(change, float(np.max(np.abs(result.x - theta))))
+        theta, cost = result.x, result.cost
+    return theta, cost, total, change, sil

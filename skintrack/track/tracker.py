@@ -15,7 +15,6 @@ import dataclasses
 import json
 import logging
 import time
-from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -29,17 +28,16 @@ from skintrack.cues.consistency import ConsistencyConfig, consistent_masks
 from skintrack.cues.extract import CameraCues, CueConfig, FrameCues
 from skintrack.cues.from_take import extractor_for_take, masks_are_silhouettes
 from skintrack.errors import InputError
-from skintrack.evaluate.silhouette import pde_from_counts
-from skintrack.io_utils import save_npz_atomic, write_json_atomic
-from skintrack.threads import lower_priority, opencv_threads
+from skintrack.io_utils import write_json_atomic
+from skintrack.threads import in_background, one_ahead, opencv_threads
 from skintrack.track.checkpoint import STAGES, Checkpoint, fingerprint, frames_per_second, load_checkpoint
 from skintrack.track.correspondence import Correspondences
-from skintrack.track.floor import FloorOccluder
 from skintrack.track.matching import FlowMatchConfig, flow_correspondences
 from skintrack.track.recovery import LossConfig, RecoveryConfig, detect_loss, recover
-from skintrack.track.shape_fit import ShapeFitConfig
+from skintrack.track.scene import Scene
+from skintrack.track.shape_fit import ShapeCheckConfig, ShapeFitConfig
 from skintrack.track.solver import FrameSolution, SolverConfig, solve_frame
-from skintrack.track.views import ModelView, RenderMesh, render_views
+from skintrack.track.views import views_pde
 
 log = logging.getLogger(__name__)
 
@@ -51,61 +49,52 @@ FIT_SHAPE_MODES = ("auto", "on", "off")
 class TrackConfig:
     """Everything that determines a tracking run's result (saved as OUT/config.json)."""
 
+    #: The per-frame minimisation: weights, robust losses, rounds (`SolverConfig`).
     solver: SolverConfig = field(default_factory=SolverConfig)
+    #: How flow tracks become correspondences (`FlowMatchConfig`).
     flow_match: FlowMatchConfig = field(default_factory=FlowMatchConfig)
+    #: The image cues: silhouettes and KLT flow (`CueConfig`).
     cues: CueConfig = field(default_factory=CueConfig)
-    #: Use the flow and the silhouette cues (ablations switch one off).
+    #: Use the flow cue (ablations switch one cue off).
     use_flow: bool = True
+    #: Use the silhouette cue.
     use_silhouettes: bool = True
     #: Start pose of each frame: "previous" (theta(t-1), the paper) or "constant_velocity".
     prediction: str = "constant_velocity"
-    #: Outer rounds for the first frame (silhouettes only, from the initial placement); 0 takes the
-    #: start pose as it is. The default trusts init.json (it states the pose at frame 0): refining it
-    #: against silhouettes that miss a part of the body (dark shoes keyed out on the sample cartwheel
-    #: take) turned the exact placement by 30 degrees (35 mm MPJPE at frame 0, against 0.0 unrefined).
-    #: Automatic placement refines on its own.
+    #: Outer rounds for the first frame (silhouettes only, from the initial placement); 0 takes the start pose
+    #: as init.json states it. Automatic placement refines on its own. Measurements: docs/history/settings.md.
     first_frame_rounds: int = 0
-    #: Border offset of the silhouette matches (`SilhouetteMatchConfig.border_offset_px`) where the
-    #: silhouettes are keyed (chroma key or background plate) rather than the take's masks; None keeps
-    #: the solver's. At the true pose of the benchmark walk's keyed frames 0, 40 and 80 the mean
-    #: point-to-line residual is -0.05 to +0.07 px with 0 and -0.43 to -0.55 px with 0.5 (model inside
-    #: its targets). Measured, PDE % / MPJPE mm, 0 against 0.5 (`skintrack bench --variants default`):
-    #: walk 2.83 / 3.2 against 2.96 / 3.5, hop 2.99 / 3.6 against 3.27 / 4.2, forward jumps 2.48 / 2.4
-    #: against 2.75 / 3.2, hand stand 3.52 / 4.4 against 5.77 / 16.8, ground motion 3.78 / 4.3 against
-    #: 3.84 / 4.3, dance whirl 10.97 / 27.6 against 10.80 / 25.8, run 3.36 / 4.7 against 2.99 / 4.2;
-    #: the 8 s walk 2.82 / 3.3 against 2.90 / 3.4, the 8 s hop 3.34 / 5.0 against 3.47 / 5.2. With exact
-    #: masks 0 is biased the other way (+0.14 to +0.26 px on the built-in test take).
+    #: Border offset (pixels) of the silhouette matches where they are keyed (chroma key or plate), not the take's
+    #: masks (`SilhouetteMatchConfig.border_offset_px`); None: the solver's. Measurements: docs/history/settings.md.
     keyed_border_offset_px: float | None = 0.0
-    #: Fit the subject's shape (per-bone scales, `shape_fit.py`) and pose to the first frame's
-    #: silhouettes before tracking, for a model that does not match its subject exactly; the first
-    #: frame should show the subject in an open (A- or T-) pose. "on": always; "auto": where the
-    #: model at the start pose disagrees with the first frame's silhouettes by more than
-    #: `run.SHAPE_CHECK_PDE` and `run.SHAPE_CHECK_BAND_PX`; "off": never. The fitted shape is kept
-    #: only where it lowers that frame's PDE by `run.SHAPE_FIT_GAIN` (`run.fit_subject_shape`).
+    #: Fit the subject's shape (per-bone scales, `shape_fit.py`) at the first frame (an open A- or T-pose): "on"
+    #: always, "off" never, "auto" where the model disagrees with that frame (the rules: `shape_check`).
     fit_shape: str = "auto"
+    #: Rounds, priors and bounds of that shape fit (`ShapeFitConfig`).
     shape_fit: ShapeFitConfig = field(default_factory=ShapeFitConfig)
-    #: Vertices of the decimated mesh the solver renders in its rounds for the silhouette
-    #: correspondences (`skintrack.model.decimate`); None renders the model's own mesh. The PDE and
-    #: the flow correspondences always use the model's own mesh at full resolution.
+    #: When the shape is fitted and a fitted shape kept (`ShapeCheckConfig`).
+    shape_check: ShapeCheckConfig = field(default_factory=ShapeCheckConfig)
+    #: Vertices of the decimated mesh the solver renders for its silhouette correspondences (`model.decimate`); None:
+    #: the model's own mesh (the PDE and the flow always use it). Lower: faster, a coarser outline.
     render_vertices: int | None = 4000
-    #: Restrict every camera's silhouette to the projection of the visual hull of all of them
-    #: (`cues/consistency.py`): drops a region only one camera sees (a second person's shadow, a
-    #: badly keyed patch). The hull is carved around the last finished frame's pose.
+    #: Restrict every camera's silhouette to the projection of all cameras' visual hull (`cues/consistency.py`), carved
+    #: around the last finished pose: drops what only one camera sees (a second person's shadow, a badly keyed patch).
     consistent_silhouettes: bool = False
+    #: Voxel sizes and margins of that hull (`ConsistencyConfig`).
     consistency: ConsistencyConfig = field(default_factory=ConsistencyConfig)
     #: Camera names to use (empty: all).
     cameras: tuple[str, ...] = ()
-    #: Working size: the images of a camera whose larger side exceeds this many pixels are tracked
-    #: resized to it (cues, silhouettes and the solve; `open_take(max_image_side=...)`); None: as
-    #: they are. 1280 leaves the benchmark's 1034 x 778 takes and the shared sample takes as they
-    #: are and takes 1080 x 1920 footage at 720 x 1280.
+    #: Working size (pixels): a camera's images whose larger side exceeds it are tracked resized to it (1080 x 1920 at
+    #: 1280: 720 x 1280); None: as they are. Lower: faster, coarser. Notes: docs/history/settings.md.
     max_image_side: int | None = 1280
     #: Height of the studio floor along world +Z (metres): the floor hides what of the model is below
     #: it (`floor.py`); None: no floor.
     floor_height: float | None = None
     #: Detect lost frames and re-search them with wider hypotheses (`recovery.py`).
     recovery: bool = True
+    #: When a frame counts as lost (`LossConfig`).
     loss: LossConfig = field(default_factory=LossConfig)
+    #: The hypotheses and refinement of the re-search (`RecoveryConfig`).
     recovery_search: RecoveryConfig = field(default_factory=RecoveryConfig)
 
     def __post_init__(self) -> None:
@@ -124,11 +113,10 @@ class TrackConfig:
 
 @dataclass(frozen=True, eq=False)
 class TrackResult:
-    """A finished run: the checkpoint's arrays plus where the outputs went."""
+    """A finished run: the checkpoint's arrays plus where the outputs went (the joints: OUT/motion.npz)."""
 
     out_dir: Path
     frames: Checkpoint
-    bone_heads_world: np.ndarray
     seconds_total: float
 
 
@@ -153,8 +141,9 @@ CHECKPOINT_SECONDS = 1.0
 SYNC_WATCH_FRAMES = 40
 
 
-def _person_guides(model, theta: np.ndarray, world_from_model: np.ndarray, cameras) -> list:
+def _person_guides(scene: Scene, theta: np.ndarray) -> list:
     """Per camera, where the person model should find the subject posed at `theta` (`PersonGuide`)."""
+    model, world_from_model, cameras = scene.model, scene.world_from_model, scene.cameras
     from skintrack.cues.person import KEYPOINT_NAMES, PersonGuide, roi_from_joints
     from skintrack.evaluate.capture import project_joints
     from skintrack.track.keypoint_start import KEYPOINT_BONES
@@ -204,17 +193,6 @@ def _previous_resolved(out_dir: Path) -> dict | None:
     return data
 
 
-def camera_indices(take, names: Sequence[str]) -> list[int]:
-    """Indices into take.cameras of the cameras named (all of them when `names` is empty)."""
-    have = take.camera_names
-    if not names:
-        return list(range(len(have)))
-    missing = [c for c in names if c not in have]
-    if missing:
-        raise InputError(f"no camera named {', '.join(missing)} (the take has {', '.join(have)})", take.path)
-    return [have.index(c) for c in names]
-
-
 def predict_start(ck: Checkpoint, mode: str, model) -> np.ndarray:
     """The start pose (D,) of the next frame. Velocities are taken between equivalent exp-map vectors
     (`BodyModel.nearest_equivalent`), and the result is canonical: a spin goes on through a half turn."""
@@ -223,19 +201,6 @@ def predict_start(ck: Checkpoint, mode: str, model) -> np.ndarray:
         before = model.nearest_equivalent(ck.theta[-2], prev)
         return model.clip(model.canonical(prev + (prev - before)))
     return prev
-
-
-def silhouette_counts(views: Sequence[ModelView], masks: Sequence[np.ndarray]) -> np.ndarray:
-    """(C, 2) int64 per view: pixels where its model silhouette and the observed mask (H, W) at the
-    view's resolution disagree, and the mask's pixels (`ModelView.disagreement`)."""
-    return np.array([v.disagreement(m != 0) for v, m in zip(views, masks)], dtype=np.int64).reshape(-1, 2)
-
-
-def silhouette_pde(views: Sequence[ModelView], masks: Sequence[np.ndarray]) -> np.ndarray:
-    """(C,) float64 PDE (percent, `evaluate.silhouette.pde`) of each view's model silhouette against its
-    observed mask (H, W) at the view's resolution (compared inside the view's raster window only)."""
-    counts = silhouette_counts(views, masks)
-    return np.asarray(pde_from_counts(counts[:, 0], counts[:, 1]), dtype=np.float64)
 
 
 def track(
@@ -251,6 +216,7 @@ def track(
     progress: bool = True,
     on_frame: Callable[[int, float, float], None] | None = None,
     extractor=None,
+    save_vertices: bool = False,
 ) -> TrackResult:
     """Track frames [start, stop) of `take` with `model`; resumable in `out_dir`.
 
@@ -263,23 +229,46 @@ def track(
         on_frame: called after each frame with (frame index, mean PDE, frames per second).
         extractor: a `CueExtractor` for the cameras of `config.cameras`, prepared
             (`extractor_for_take`); the caller closes it. None: prepared here, while the start is rendered.
+        save_vertices: add the posed vertices (F, V, 3) to motion.npz (`export.motion.write_motion`).
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     stop = take.n_frames if stop is None else stop
     if not 0 <= start < stop <= take.n_frames:
         raise InputError(f"frame range {start}-{stop} is outside the take's 0-{take.n_frames}", take.path)
-    cam_idx = camera_indices(take, config.cameras)
-    cameras = [take.cameras[i] for i in cam_idx]
+    scene = Scene.of_take(take, model, world_from_model, config.cameras, config.render_vertices, config.floor_height)
     theta0 = np.zeros(model.n_dofs) if theta_init is None else np.asarray(theta_init, dtype=np.float64)
+    ck = _open_checkpoint(out_dir, scene, config, start, stop, theta0, identity)
+    run = FrameStep(scene, config, solver_for_take(take, config),
+                    config.loss.for_silhouettes(config.cues.silhouette.method), start, theta0)
+    t_begin = time.perf_counter()
+    if start + len(ck) < stop:
+        bar = None
+        if progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=stop - start, initial=len(ck), unit="frame", desc="track", dynamic_ncols=True)
+        try:
+            ck = _track_frames(take, run, ck, stop, out_dir, extractor, bar, on_frame)
+        finally:
+            if bar is not None:
+                bar.close()
+    return _finish(take, model, out_dir, world_from_model, ck, scene.cameras, identity or {},
+                   time.perf_counter() - t_begin, save_vertices)
+
+
+def _open_checkpoint(out_dir: Path, scene: Scene, config: TrackConfig, start: int, stop: int,
+                     theta0: np.ndarray, identity: dict | None) -> Checkpoint:
+    """The run's checkpoint: its finished frames when `out_dir` holds this run's (same fingerprint),
+    else empty; another run's is refused, naming what changed. Writes OUT/config.json."""
     resolved = {
         "config": config_dict(config),
         "start": start,
-        "world_from_model": np.asarray(world_from_model).round(12).tolist(),
+        "world_from_model": np.asarray(scene.world_from_model).round(12).tolist(),
         "theta_init": theta0.round(12).tolist(),
         # The model's shape (a fit at the start may reshape it) and the code: a resumed run must go on
         # with the same model and the same version, or its frames would not be one run's.
-        "bone_scales": model.scales.round(12).tolist(),
+        "bone_scales": scene.model.scales.round(12).tolist(),
         "skintrack_version": __version__,
         **(identity or {}),
     }
@@ -297,171 +286,198 @@ def track(
         raise
     write_json_atomic(out_dir / "config.json", {"stop": stop, **resolved})
     if ck is None:
-        ck = Checkpoint.empty(fp, model.n_dofs, len(cameras))
-    elif len(ck):
+        return Checkpoint.empty(fp, scene.model.n_dofs, len(scene.cameras))
+    if len(ck):
         log.info("resuming %s after frame %d (%d frames done)", out_dir, int(ck.frame_indices[-1]), len(ck))
         if len(ck) > stop - start:
             ck = ck.first(stop - start)
-    first_todo = start + len(ck)
+    return ck
 
-    full_mesh = RenderMesh.of_model(model)
-    solve_mesh = full_mesh if config.render_vertices is None else RenderMesh.of_model(model, config.render_vertices)
-    solver_cfg = solver_for_take(take, config)
-    loss_cfg = config.loss.for_silhouettes(config.cues.silhouette.method)
-    t_begin = time.perf_counter()
-    bar = None
-    if progress and first_todo < stop:
-        from tqdm import tqdm
 
-        bar = tqdm(total=stop - start, initial=len(ck), unit="frame", desc="track", dynamic_ncols=True)
+class _LastFinished:
+    """What the prefetch thread, a frame or two ahead, reads of the last finished frame: its pose
+    (where the person model should look) and the subject's box (for the consistency check). Written
+    by the solving thread only."""
 
-    floor = None if config.floor_height is None else FloorOccluder(cameras, config.floor_height)
+    def __init__(self, scene: Scene, theta: np.ndarray, consistent: bool):
+        self.scene, self.consistent = scene, consistent
+        self.update(theta)
 
-    def views_at(theta, scale=1.0):
-        # Scored (PDE) and used to attach the next frame's flow: no contour needed.
-        return render_views(model, theta, world_from_model, cameras, scale=scale, mesh=full_mesh, floor=floor,
-                            with_contour=False)
+    def update(self, theta: np.ndarray) -> None:
+        self.box = _box(self.scene, theta) if self.consistent else None
+        self.theta = theta
 
-    if first_todo < stop:
-        decode_from = max(start, first_todo - 1)
+
+def _cue_stream(take, run: FrameStep, extractor, first_todo: int, stop: int, last: _LastFinished, watch,
+                resume_points):
+    """Yield (take frame, its `FrameCues`, {"decode": s, "cues": s}) from the frame before `first_todo`
+    (whose image starts the flow) to `stop`; runs in the prefetch thread. `resume_points`: a resumed
+    run's KLT tracks as the interrupted run had them after its last finished frame, or None."""
+    scene, config = run.scene, run.config
+    guided = config.cues.silhouette.method == "person"
+    # The take's masks are read only where they are the silhouettes (the extractor's rule).
+    frames = iter(take.frames(max(run.start, first_todo - 1), stop, masks=masks_are_silhouettes(take, config.cues)))
+    while True:
+        t_decode = time.perf_counter()
+        tf = next(frames, None)
+        if tf is None:
+            return
+        t_cues = time.perf_counter()
+        masks = None if tf.masks is None else [tf.masks[i] for i in scene.camera_ids]
+        guides = _person_guides(scene, last.theta) if guided else None
+        cues = extractor.process(tf.index, [tf.images[i] for i in scene.camera_ids], masks, guides)
+        if tf.index == first_todo - 1 and resume_points is not None:
+            extractor.restore_flow(resume_points)
+        if watch is not None:
+            watch.add(cues)
+        if config.consistent_silhouettes:
+            cues = _consistent(cues, scene.cameras, last.box, config)
+        yield tf, cues, {"decode": t_cues - t_decode, "cues": time.perf_counter() - t_cues}
+
+
+def _track_frames(take, run: FrameStep, ck: Checkpoint, stop: int, out_dir: Path, extractor, bar,
+                  on_frame) -> Checkpoint:
+    """The per-frame loop: cues of frame t+1 prefetched while frame t is stepped, the checkpoint saved."""
+    first_todo = run.start + len(ck)
+    views_theta = ck.theta[-1] if len(ck) else run.theta0
+    if extractor is None:
         # The backgrounds are sampled (`Take.sample_images`) in a thread while this one renders the pose
         # the run goes on from, loading the render kernels on the way (about 0.6 s).
-        views_theta = ck.theta[-1] if len(ck) else theta0
-        if extractor is None:
-            with in_background(extractor_for_take, take, config.cues, camera_indices=cam_idx) as preparing:
-                views_prev = views_at(views_theta)
-            cue_source = preparing.result()  # closed when the loop ends
-        else:
-            views_prev = views_at(views_theta)
-            cue_source = nullcontext(extractor)  # the caller's
-        # The extractor runs the cameras in threads: OpenCV's own would only add CPU time beside them.
-        with cue_source as extractor, opencv_threads(1):
-
-            # The take's masks are read only where they are the silhouettes (the extractor's rule).
-            use_masks = masks_are_silhouettes(take, config.cues)
-
-            # The subject's box for the consistency check: the last finished pose (read by the
-            # prefetch thread, which runs up to two frames ahead of it).
-            last_box = [None if not len(ck) else _box(model, ck.theta[-1], world_from_model)]
-
-            watch = _sync_watch(take, cameras, config, start, first_todo, stop)
-            # With person silhouettes, where each camera should find the subject: the last finished pose
-            # (the prefetch runs a frame or two ahead of the solve; extrapolating to the frame at constant
-            # velocity gave the same on bench_distractor.py: 13.5 / 16.0 mm against 13.8 / 12.1).
-            last_theta = [ck.theta[-1] if len(ck) else theta0]
-            guided = config.cues.silhouette.method == "person"
-            # A resumed run's KLT tracks as the interrupted run had them after its last finished frame
-            # (the frame before the first to do is decoded again for its image).
-            resume_points = ck.flow_points if len(ck) and config.cues.flow else None
-            if len(ck) and config.cues.flow and resume_points is None:
-                log.info("the checkpoint has no KLT tracks (an older run): flow restarts at frame %d", first_todo)
-
-            def cue_stream():
-                frames = iter(take.frames(decode_from, stop, masks=use_masks))
-                while True:
-                    t_decode = time.perf_counter()
-                    tf = next(frames, None)
-                    if tf is None:
-                        return
-                    t_cues = time.perf_counter()
-                    masks = None if tf.masks is None else [tf.masks[i] for i in cam_idx]
-                    guides = _person_guides(model, last_theta[0], world_from_model, cameras) if guided else None
-                    cues = extractor.process(tf.index, [tf.images[i] for i in cam_idx], masks, guides)
-                    if tf.index == first_todo - 1 and resume_points is not None:
-                        extractor.restore_flow(resume_points)
-                    if watch is not None:
-                        watch.add(cues)
-                    if config.consistent_silhouettes:
-                        box = last_box[0] if last_box[0] is not None else _box(model, theta0, world_from_model)
-                        cues = _consistent(cues, cameras, box, config)
-                    now = time.perf_counter()
-                    yield tf, cues, {"decode": t_cues - t_decode, "cues": now - t_cues}
-
+        with in_background(extractor_for_take, take, run.config.cues, camera_indices=list(run.scene.camera_ids)) as job:
+            views = run.scene.views(views_theta)
+        cue_source = job.result()  # closed when the loop ends
+    else:
+        views = run.scene.views(views_theta)
+        cue_source = nullcontext(extractor)  # the caller's
+    last = _LastFinished(run.scene, views_theta, run.config.consistent_silhouettes)
+    resume_points = ck.flow_points if len(ck) and run.config.cues.flow else None
+    if len(ck) and run.config.cues.flow and resume_points is None:
+        log.info("the checkpoint has no KLT tracks (an older run): flow restarts at frame %d", first_todo)
+    watch = _sync_watch(take, run.scene.cameras, run.config, run.start, first_todo, stop)
+    # The extractor runs the cameras in threads: OpenCV's own would only add CPU time beside them.
+    with cue_source as extractor, opencv_threads(1):
+        t0 = last_save = time.perf_counter()
+        for tf, cues, stages in one_ahead(_cue_stream(take, run, extractor, first_todo, stop, last, watch, resume_points)):
+            if tf.index < first_todo:
+                continue  # decoded only to start the flow from the last finished frame
+            stages["wait"] = time.perf_counter() - t0
+            record = step_frame(run, ck, tf.index, cues, views, views_theta, stages)
+            views, views_theta = record.views, record.solution.theta
+            points = [c.klt_points for c in cues.cameras]
+            sol = record.solution
+            ck = ck.appended(tf.index, sol.theta, record.pde, sol.iterations, sol.cost, sol.n_flow, sol.n_silhouette,
+                             time.perf_counter() - t0, record.recovered,
+                             flow_points=None if any(p is None for p in points) else points, stages=stages)
+            last.update(sol.theta)
+            # Every frame while the checkpoint is small; then at most once a second, as rewriting it
+            # costs time in proportion to the frames done (25 ms at 12,600 frames).
+            if (len(ck) <= CHECKPOINT_EVERY_FRAME_UP_TO or tf.index == stop - 1
+                    or time.perf_counter() - last_save >= CHECKPOINT_SECONDS):
+                ck.save(out_dir)
+                last_save = time.perf_counter()
+            _report(ck, record, bar, on_frame)
             t0 = time.perf_counter()
-            last_save = t0
-            for tf, cues, stages in _one_ahead(cue_stream()):
-                if tf.index < first_todo:
-                    continue  # decoded only to start the flow from the last finished frame
-                stages["wait"] = time.perf_counter() - t0
-                stage = _stage_timer(stages)
-                borders = [c.border for c in cues.cameras] if config.use_silhouettes else [None] * len(cameras)
-                if tf.index == start and config.first_frame_rounds == 0:
-                    sol = FrameSolution(theta=theta0.copy(), cost=0.0, iterations=0, rounds=0,
-                                        n_flow=np.zeros(len(cameras), np.int64),
-                                        n_silhouette=np.zeros(len(cameras), np.int64))
-                elif tf.index == start:
-                    first = dataclasses.replace(
-                        solver_cfg, outer_iterations=config.first_frame_rounds, prior_sigma_rotation=1.0,
-                    )
-                    with stage("solve"):
-                        sol = solve_frame(model, cameras, world_from_model, theta0, Correspondences.empty(),
-                                          [c.border for c in cues.cameras], first, theta_prior=theta0,
-                                          mesh=solve_mesh, floor=floor)
-                else:
-                    flow = Correspondences.empty()
-                    if config.use_flow:
-                        with stage("flow_match"):
-                            flow = flow_correspondences(views_prev, [_valid(c.flow) for c in cues.cameras],
-                                                        config.flow_match)
-                    theta_start = predict_start(ck, config.prediction, model)
-                    with stage("solve"):
-                        sol = solve_frame(model, cameras, world_from_model, theta_start, flow, borders, solver_cfg,
-                                          theta_prior=theta_start, mesh=solve_mesh, floor=floor)
-                # The same pose with its free rotations' angles at most pi, before it is rendered: the
-                # next frame starts from it, and a resumed run renders the canonical pose it saved.
-                sol = dataclasses.replace(sol, theta=model.canonical(sol.theta))
-                with stage("render"):
-                    if not np.array_equal(sol.theta, views_theta):  # (the first frame may stay at theta_init)
-                        views_prev = views_at(sol.theta)
-                    views_theta = sol.theta
-                    masks_t = [c.mask for c in cues.cameras]
-                    frame_pde = silhouette_pde(views_prev, masks_t)
-                recovered = False
-                t_recovery = time.perf_counter()
-                if config.recovery and tf.index != start and detect_loss(
-                    np.vstack([ck.pde, frame_pde]), np.append(ck.n_silhouette.sum(1), sol.n_silhouette.sum()),
-                    loss_cfg,
-                ):
-                    rec = recover(model, cameras, world_from_model, sol.theta, borders, masks_t,
-                                  config.recovery_search, mesh=solve_mesh, solver=solver_cfg,
-                                  theta_last=ck.theta[-1] if len(ck) else None, floor=floor)
-                    rec = dataclasses.replace(rec, theta=model.canonical(rec.theta))
-                    views_rec = views_at(rec.theta)
-                    pde_rec = silhouette_pde(views_rec, masks_t)
-                    log.info("frame %d looked lost (PDE %.1f%%); recovery (%s): PDE %.1f%%", tf.index,
-                             np.nanmean(frame_pde), rec.hypothesis, np.nanmean(pde_rec))
-                    if np.nanmean(pde_rec) < np.nanmean(frame_pde):
-                        sol = dataclasses.replace(sol, theta=rec.theta)
-                        views_prev, views_theta, frame_pde, recovered = views_rec, rec.theta, pde_rec, True
-                stages["recovery"] = time.perf_counter() - t_recovery
-                seconds = time.perf_counter() - t0
-                points = [c.klt_points for c in cues.cameras]
-                ck = ck.appended(tf.index, sol.theta, frame_pde, sol.iterations, sol.cost, sol.n_flow,
-                                 sol.n_silhouette, seconds, recovered,
-                                 flow_points=None if any(p is None for p in points) else points, stages=stages)
-                if config.consistent_silhouettes:
-                    last_box[0] = _box(model, sol.theta, world_from_model)
-                last_theta[0] = sol.theta
-                # Every frame while the checkpoint is small; then at most once a second, as rewriting it
-                # costs time in proportion to the frames done (25 ms at 12,600 frames).
-                if (len(ck) <= CHECKPOINT_EVERY_FRAME_UP_TO or tf.index == stop - 1
-                        or time.perf_counter() - last_save >= CHECKPOINT_SECONDS):
-                    ck.save(out_dir)
-                    last_save = time.perf_counter()
-                mean_pde = float(np.nanmean(frame_pde)) if np.any(np.isfinite(frame_pde)) else float("nan")
-                if bar is not None:
-                    done_recent = ck.seconds[-10:]
-                    bar.set_postfix(fps=f"{1.0 / max(np.mean(done_recent), 1e-9):.2f}", pde=f"{mean_pde:.1f}%")
-                    bar.update(1)
-                if on_frame is not None:
-                    on_frame(tf.index, mean_pde, 1.0 / max(seconds, 1e-9))
-                t0 = time.perf_counter()
+    return ck
+
+
+def _report(ck: Checkpoint, record: FrameRecord, bar, on_frame) -> None:
+    """The progress bar's step and the caller's `on_frame` after a finished frame."""
+    pde = record.pde
+    mean_pde = float(np.nanmean(pde)) if np.any(np.isfinite(pde)) else float("nan")
     if bar is not None:
-        bar.close()
-    return _finish(take, model, out_dir, world_from_model, ck, cameras, identity or {}, time.perf_counter() - t_begin)
+        bar.set_postfix(fps=f"{1.0 / max(np.mean(ck.seconds[-10:]), 1e-9):.2f}", pde=f"{mean_pde:.1f}%")
+        bar.update(1)
+    if on_frame is not None:
+        on_frame(record.index, mean_pde, 1.0 / max(float(ck.seconds[-1]), 1e-9))
 
 
-_END = object()
+@dataclass(frozen=True, eq=False)
+class FrameStep:
+    """What steps every frame of a run: the scene, the settings (the solver's for this take, the loss
+    test's for its silhouettes), the first frame and its pose (D,) float64."""
+
+    scene: Scene
+    config: TrackConfig
+    solver: SolverConfig
+    loss: LossConfig
+    start: int
+    theta0: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class FrameRecord:
+    """One stepped frame: its solution (the final, canonical pose), (C,) float64 PDE per camera, whether
+    the recovery replaced the estimate, and the views rendered at the pose (the next frame's flow)."""
+
+    index: int
+    solution: FrameSolution
+    pde: np.ndarray
+    recovered: bool
+    views: tuple
+
+
+def step_frame(run: FrameStep, ck: Checkpoint, index: int, cues: FrameCues, views_prev: Sequence,
+               views_theta: np.ndarray, stages: dict) -> FrameRecord:
+    """Track frame `index` from the finished frames `ck`: flow, prediction, solve, PDE and, where the
+    loss test fires, recovery. `views_prev`: the views rendered at `views_theta` (D,), the last finished
+    pose (or the start); `stages`: seconds per stage, added to."""
+    scene, config = run.scene, run.config
+    stage = _stage_timer(stages)
+    sol = _solve(run, ck, index, cues, views_prev, stage)
+    # The same pose with its free rotations' angles at most pi, before it is rendered: the
+    # next frame starts from it, and a resumed run renders the canonical pose it saved.
+    sol = dataclasses.replace(sol, theta=scene.model.canonical(sol.theta))
+    masks = [c.mask for c in cues.cameras]
+    with stage("render"):
+        # (the first frame may stay at theta_init)
+        views = views_prev if np.array_equal(sol.theta, views_theta) else scene.views(sol.theta)
+        pde = views_pde(views, masks)
+    recovered = False
+    t_recovery = time.perf_counter()
+    if config.recovery and index != run.start and detect_loss(
+        np.vstack([ck.pde, pde]), np.append(ck.n_silhouette.sum(1), sol.n_silhouette.sum()), run.loss,
+    ):
+        rec = recover(scene, sol.theta, _borders(cues, config), masks, config.recovery_search, solver=run.solver,
+                      theta_last=ck.theta[-1] if len(ck) else None)
+        rec = dataclasses.replace(rec, theta=scene.model.canonical(rec.theta))
+        views_rec = scene.views(rec.theta)
+        pde_rec = views_pde(views_rec, masks)
+        log.info("frame %d looked lost (PDE %.1f%%); recovery (%s): PDE %.1f%%", index, np.nanmean(pde),
+                 rec.hypothesis, np.nanmean(pde_rec))
+        if np.nanmean(pde_rec) < np.nanmean(pde):
+            sol = dataclasses.replace(sol, theta=rec.theta)
+            views, pde, recovered = views_rec, pde_rec, True
+    stages["recovery"] = time.perf_counter() - t_recovery
+    return FrameRecord(index, sol, pde, recovered, tuple(views))
+
+
+def _borders(cues: FrameCues, config: TrackConfig) -> list:
+    """The cameras' border maps, or None for each where silhouettes are not used."""
+    return [c.border for c in cues.cameras] if config.use_silhouettes else [None] * len(cues.cameras)
+
+
+def _solve(run: FrameStep, ck: Checkpoint, index: int, cues: FrameCues, views_prev: Sequence, stage) -> FrameSolution:
+    """The frame's solution before recovery: the start pose as given (the first frame, no rounds), refined
+    on silhouettes (the first frame), or flow and silhouettes from the predicted pose."""
+    scene, config = run.scene, run.config
+    args = (scene.model, scene.cameras, scene.world_from_model)
+    n = len(scene.cameras)
+    if index == run.start and config.first_frame_rounds == 0:
+        return FrameSolution(theta=run.theta0.copy(), cost=0.0, iterations=0, rounds=0,
+                             n_flow=np.zeros(n, np.int64), n_silhouette=np.zeros(n, np.int64))
+    if index == run.start:
+        first = dataclasses.replace(run.solver, outer_iterations=config.first_frame_rounds, prior_sigma_rotation=1.0)
+        with stage("solve"):
+            return solve_frame(*args, run.theta0, Correspondences.empty(), [c.border for c in cues.cameras], first,
+                               theta_prior=run.theta0, mesh=scene.solve_mesh, floor=scene.floor)
+    flow = Correspondences.empty()
+    if config.use_flow:
+        with stage("flow_match"):
+            flow = flow_correspondences(views_prev, [_valid(c.flow) for c in cues.cameras], config.flow_match)
+    theta_start = predict_start(ck, config.prediction, scene.model)
+    with stage("solve"):
+        return solve_frame(*args, theta_start, flow, _borders(cues, config), run.solver, theta_prior=theta_start,
+                           mesh=scene.solve_mesh, floor=scene.floor)
 
 
 def _stage_timer(stages: dict):
@@ -478,42 +494,9 @@ def _stage_timer(stages: dict):
     return stage
 
 
-@contextmanager
-def in_background(function: Callable, *args, **kwargs):
-    """Run `function(*args, **kwargs)` in a thread while the body of the `with` runs; yields its
-    Future, done when the block ends. If the body fails, a result with a close() is closed."""
-    pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="background", initializer=lower_priority)
-    job = pool.submit(function, *args, **kwargs)
-    try:
-        yield job
-    except BaseException:
-        pool.shutdown(wait=True)
-        if job.exception() is None and hasattr(job.result(), "close"):
-            job.result().close()
-        raise
-    pool.shutdown(wait=True)
-
-
-def _one_ahead(iterator):
-    """Yield the items of `iterator`, computing the next one in a background thread meanwhile.
-
-    The tracker solves frame t while frame t+1 is decoded and its cues extracted (OpenCV and PyAV
-    release the GIL), so the two share the cores instead of taking turns.
-    """
-    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="prefetch", initializer=lower_priority) as pool:
-        pending = pool.submit(next, iterator, _END)
-        while True:
-            item = pending.result()
-            if item is _END:
-                return
-            pending = pool.submit(next, iterator, _END)
-            yield item
-
-
-def _box(model, theta: np.ndarray, world_from_model: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(lo (3,), hi (3,)) world box of the model's bone heads at theta."""
-    heads = model.bone_transforms(theta)[0][:, :3, 3]
-    joints = heads @ world_from_model[:3, :3].T + world_from_model[:3, 3]
+def _box(scene: Scene, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(lo (3,), hi (3,)) world box of the model's bone heads at theta, widened by 0.15 m."""
+    joints = scene.joints_world(theta)
     return joints.min(axis=0) - 0.15, joints.max(axis=0) + 0.15
 
 
@@ -550,29 +533,14 @@ def stage_ms_mean(stage_seconds: np.ndarray) -> dict:
 
 
 def _finish(take, model, out_dir: Path, world_from_model, ck: Checkpoint, cameras, identity: dict,
-            seconds: float) -> TrackResult:
-    """Write motion.npz and diagnostics.json from the finished frames."""
-    # The joints alone: skinning every frame's mesh here held F x V vertices at once.
-    joints_model = model.joints(ck.theta) if len(ck) else np.zeros((0, model.n_bones, 3))
-    R, t = world_from_model[:3, :3], world_from_model[:3, 3]
-    heads_world = joints_model @ R.T + t
-    fps = float(take.fps) if take.fps else 0.0
-    save_npz_atomic(
-        out_dir / "motion.npz",
-        bone_names=np.array(model.bone_names),
-        bone_heads_world=heads_world,
-        theta=ck.theta,
-        dof_names=np.array(model.dof_names),
-        fps=np.array(fps),
-        pde=ck.pde,
-        world_from_model=np.asarray(world_from_model, dtype=np.float64),
-        model=np.array(str(identity.get("model", ""))),
-        spec=np.array(str(identity.get("spec", "") or "")),
-        take=np.array(str(take.path)),
-        camera_names=np.array([c.name for c in cameras]),
-        frame_indices=ck.frame_indices,
-        bone_scales=model.scales,
-    )
+            seconds: float, save_vertices: bool = False) -> TrackResult:
+    """Write motion.npz (`export.motion.write_motion`, with the posed vertices when `save_vertices`) and
+    diagnostics.json from the finished frames."""
+    from skintrack.export.motion import write_motion
+
+    write_motion(out_dir, model, ck.theta, world_from_model, float(take.fps) if take.fps else 0.0, ck.pde,
+                 [c.name for c in cameras], ck.frame_indices, str(identity.get("model", "")),
+                 str(identity.get("spec", "") or ""), str(take.path), save_vertices)
     diagnostics = {
         "skintrack_version": __version__,
         "frames": len(ck),
@@ -601,4 +569,4 @@ def _finish(take, model, out_dir: Path, world_from_model, ck: Checkpoint, camera
         "camera_names": [c.name for c in cameras],
     }
     write_json_atomic(out_dir / "diagnostics.json", diagnostics)
-    return TrackResult(out_dir, ck, heads_world, seconds)
+    return TrackResult(out_dir, ck, seconds)

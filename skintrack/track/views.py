@@ -255,3 +255,26 @@ def render_views(
         render_view(verts_world, mesh, cam, scale, None if floor is None else floor.depth(c, scale), with_contour)
         for c, cam in enumerate(cameras)
     )
+
+
+# ----- the PDE of rendered views: the one definition the tracker, recovery and placement score with -----
+
+def views_counts(views: Sequence[ModelView], masks: Sequence[np.ndarray]) -> np.ndarray:
+    """(C, 2) int64 per view: pixels where its model silhouette and the observed mask (h, w) at the
+    view's raster resolution disagree, and the mask's pixels (`ModelView.disagreement`)."""
+    return np.array([v.disagreement(np.asarray(m) != 0) for v, m in zip(views, masks)], dtype=np.int64).reshape(-1, 2)
+
+
+def views_pde(views: Sequence[ModelView], masks: Sequence[np.ndarray]) -> np.ndarray:
+    """(C,) float64 PDE (percent, `evaluate.silhouette.pde`) of each view's model silhouette against
+    its observed mask (h, w) at the view's raster resolution; NaN where the mask is empty."""
+    from skintrack.evaluate.silhouette import pde_from_counts
+
+    counts = views_counts(views, masks)
+    return np.asarray(pde_from_counts(counts[:, 0], counts[:, 1]), dtype=np.float64)
+
+
+def pooled_pde(views: Sequence[ModelView], masks: Sequence[np.ndarray]) -> float:
+    """The PDE pooled over the views: 100 x the disagreeing pixels of all / the observed pixels of all."""
+    counts = views_counts(views, masks)
+    return 100.0 * float(counts[:, 0].sum()) / max(int(counts[:, 1].sum()), 1)

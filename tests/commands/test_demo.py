@@ -8,7 +8,9 @@ import numpy as np
 
 from skintrack.cli import main
 from skintrack.demo import STEADY_FROM, DemoResult, frames_per_second
-from skintrack.track.run import SHAPE_CHECK_BAND_PX, SHAPE_CHECK_PDE
+from skintrack.track.shape_fit import ShapeCheckConfig
+
+CHECK = ShapeCheckConfig()
 
 
 def test_demo_runs_end_to_end(tmp_path, capsys):
@@ -24,8 +26,8 @@ def test_demo_runs_end_to_end(tmp_path, capsys):
     # the check's PDE (the outline is a large share of a small silhouette), but by less than a pixel along
     # it: nothing is fitted.
     shape = json.loads((tmp_path / "demo" / "track" / "shape.json").read_text())
-    assert not shape["fitted"] and shape["band_px"] <= SHAPE_CHECK_BAND_PX
-    assert sum(shape["pde_before"]) / len(shape["pde_before"]) > SHAPE_CHECK_PDE
+    assert not shape["fitted"] and shape["band_px"] <= CHECK.check_band_px
+    assert sum(shape["pde_before"]) / len(shape["pde_before"]) > CHECK.check_pde
     # A rerun tracks again instead of resuming (its figures are its own): new per-frame times.
     first = np.load(tmp_path / "demo" / "track" / "checkpoint.npz")["seconds"]
     assert main(["demo", "-o", str(tmp_path / "demo"), "--seconds", "0.5", "--image-scale", "0.25",

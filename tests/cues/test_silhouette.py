@@ -16,7 +16,7 @@ from skintrack.cues.cleanup import CleanupConfig, clean_mask, fill_small_holes, 
 from skintrack.cues.silhouette import SilhouetteConfig, prepare_background, silhouette
 from skintrack.errors import InputError
 from tests.conftest import shared_path
-from tests.cues.synthetic import blue_room, chroma_image, iou, subject_mask
+from tests.cues.synthetic import blue_room, chroma_image, iou
 
 #: Smallest IoU of a chroma-keyed silhouette with the true mask on the 640x480 synthetic JPEGs: the
 #: subject has ~32k pixels and ~3k outline pixels, and JPEG 4:2:0 chroma bleed shifts about a third of

@@ -7,7 +7,6 @@ from pathlib import Path
 import numpy as np
 
 from skintrack.camera import Camera
-from skintrack.geometry import so3
 from skintrack.take import VideoWriter, write_easymocap_calibration
 
 WIDTH, HEIGHT = 64, 48

@@ -6,14 +6,13 @@ import numpy as np
 import pytest
 
 from skintrack.errors import InputError
+from skintrack.geometry.so3 import rotation_about, rotation_between
 from skintrack.track.autoinit import (
     AutoInitConfig,
     auto_initialise,
     auto_initialise_take,
     fold_root,
     rigid_model,
-    rotation_about,
-    rotation_between,
     upright_placement,
     visual_hull,
     world_up,
@@ -167,8 +166,33 @@ def test_read_start_auto_logs_the_placement(builtin_model, monkeypatch, caplog):
     placement = autoinit.AutoInit(np.eye(4), np.zeros(builtin_model.n_dofs), np.array([12.0, np.nan, 14.0]),
                                   candidates=(None, None, None), headings_tried=8,
                                   hull_centroid_world=np.zeros(3), floor_height=0.0, up_world=UP)
-    monkeypatch.setattr(autoinit, "auto_initialise_take", lambda take, model, frame=0, cue_config=None: placement)
+    monkeypatch.setattr(autoinit, "auto_initialise_take",
+                        lambda take, model, frame=0, cue_config=None, solver=None: placement)
     with caplog.at_level(logging.INFO, logger="skintrack.track.run"):
         start = run.read_start("auto", SimpleNamespace(path="take", init=None), builtin_model)
     assert start.source == "auto"
     assert "automatic placement: PDE 13.0% after 3 candidates" in caplog.text
+
+
+def test_the_runs_solver_settings_reach_the_placements_solves(builtin_model, cameras, monkeypatch):
+    """A user's --robust cauchy and --iterations reach the refinement of the placement, with its own rounds
+    (it built its solver settings from the defaults before)."""
+    from skintrack.track import autoinit
+    from skintrack.track.solver import SolverConfig
+
+    m = builtin_model
+    W = _random_placement(m, np.random.default_rng(3))
+    seen = []
+    real = autoinit.solve_frame
+
+    def solve(*args, **kwargs):
+        seen.append(args[6])
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(autoinit, "solve_frame", solve)
+    config = AutoInitConfig(keep_best=1)
+    auto_initialise(m, cameras, _exact_masks(m, W, cameras), config,
+                    solver=SolverConfig(robust_loss="cauchy", inner_iterations=3))
+    assert seen and all(c.robust_loss == "cauchy" and c.inner_iterations == 3 for c in seen)
+    assert all(c.outer_iterations == config.refine_rounds and c.raster_scale == config.refine_raster_scale
+               for c in seen)

@@ -20,6 +20,7 @@ from skintrack.track.recovery import (
     start_hypotheses,
     turned_about_up,
 )
+from skintrack.track.scene import Scene
 from skintrack.track.solver import SolverConfig, solve_frame
 from skintrack.track.views import render_views
 
@@ -192,7 +193,7 @@ def test_tracker_alone_stays_stuck(builtin_model, world_from_model, cameras, stu
 def test_recovery_straightens_a_stuck_knee(builtin_model, world_from_model, cameras, stuck_knee):
     m = builtin_model
     truth, stuck, masks, borders, knee = stuck_knee
-    result = recover(m, cameras, world_from_model, stuck, borders, masks)
+    result = recover(Scene.of_cameras(m, cameras, world_from_model), stuck, borders, masks)
     assert abs(result.theta[knee] - truth[knee]) < RECOVERED_KNEE_RAD, np.degrees(result.theta[knee])
     mpjpe = np.linalg.norm(m.pose(result.theta).joints - m.pose(truth).joints, axis=1).mean()
     assert mpjpe < RECOVERED_MPJPE_M, mpjpe
@@ -202,7 +203,7 @@ def test_recovery_straightens_a_stuck_knee(builtin_model, world_from_model, came
     assert previous.theta is not None and previous.pde > result.mean_pde + 3.0
     assert np.all(result.theta >= m.lower) and np.all(result.theta <= m.upper)
     # The hypotheses are screened and refined independently: one thread gives exactly what two give.
-    serial = recover(m, cameras, world_from_model, stuck, borders, masks, RecoveryConfig(workers=1))
+    serial = recover(Scene.of_cameras(m, cameras, world_from_model), stuck, borders, masks, RecoveryConfig(workers=1))
     assert serial.hypothesis == result.hypothesis and np.array_equal(serial.theta, result.theta)
     assert [c.name for c in serial.candidates] == [c.name for c in result.candidates]
     assert [c.screen_pde for c in serial.candidates] == [c.screen_pde for c in result.candidates]
@@ -211,9 +212,9 @@ def test_recovery_straightens_a_stuck_knee(builtin_model, world_from_model, came
 def test_recover_bad_input(builtin_model, world_from_model, cameras, stuck_knee):
     _, stuck, masks, borders, _ = stuck_knee
     with pytest.raises(InputError, match="theta_prev"):
-        recover(builtin_model, cameras, world_from_model, stuck[:-1], borders, masks)
+        recover(Scene.of_cameras(builtin_model, cameras, world_from_model), stuck[:-1], borders, masks)
     with pytest.raises(InputError, match="one border and one mask"):
-        recover(builtin_model, cameras, world_from_model, stuck, borders[:2], masks)
+        recover(Scene.of_cameras(builtin_model, cameras, world_from_model), stuck, borders[:2], masks)
     with pytest.raises(InputError, match="max_refined"):
         RecoveryConfig(max_refined=0)
     with pytest.raises(InputError, match="workers"):
@@ -246,8 +247,8 @@ def test_the_last_good_frame_is_refined_whatever_it_screens(builtin_model, world
     def err(theta):
         return np.linalg.norm(m.pose(theta).joints - m.pose(truth).joints, axis=1).mean()
 
-    without = recover(m, cameras, world_from_model, lost, borders, masks)
-    result = recover(m, cameras, world_from_model, lost, borders, masks, theta_last=last)
+    without = recover(Scene.of_cameras(m, cameras, world_from_model), lost, borders, masks)
+    result = recover(Scene.of_cameras(m, cameras, world_from_model), lost, borders, masks, theta_last=last)
     assert err(result.theta) < RECOVERED_MPJPE_M < err(without.theta), (err(result.theta), err(without.theta))
     assert result.hypothesis == "last frame"
     refined = [c.name for c in result.candidates if c.theta is not None]
@@ -255,7 +256,7 @@ def test_the_last_good_frame_is_refined_whatever_it_screens(builtin_model, world
     # Refined in place of another start: the search costs what it did.
     assert len(refined) == RecoveryConfig().max_refined == len([c for c in without.candidates if c.theta is not None])
     with pytest.raises(InputError, match="theta_last"):
-        recover(m, cameras, world_from_model, lost, borders, masks, theta_last=last[:-1])
+        recover(Scene.of_cameras(m, cameras, world_from_model), lost, borders, masks, theta_last=last[:-1])
 
 
 def test_person_silhouettes_have_their_own_pde_ceiling():
@@ -276,7 +277,6 @@ def test_recovery_uses_the_trackers_solver_settings_and_floor(builtin_model, wor
     """A user's --robust cauchy and --iterations reach the recovery's solves, with its own rounds; the
     tracker's floor reaches the screening and the refinement (both were dropped before)."""
     from skintrack.track import recovery
-    from skintrack.track.floor import FloorOccluder
 
     _, stuck, masks, borders, _ = stuck_knee
     seen_configs, seen_floors = [], []
@@ -293,10 +293,11 @@ def test_recovery_uses_the_trackers_solver_settings_and_floor(builtin_model, wor
 
     monkeypatch.setattr(recovery, "solve_frame", solve)
     monkeypatch.setattr(recovery, "render_views", render)
-    floor = FloorOccluder(cameras, -0.5)
+    scene = Scene.of_cameras(builtin_model, cameras, world_from_model, floor_height=-0.5)
+    floor = scene.floor
     user = SolverConfig(robust_loss="cauchy", inner_iterations=3)
     config = RecoveryConfig(workers=1, max_refined=2)
-    recover(builtin_model, cameras, world_from_model, stuck, borders, masks, config, solver=user, floor=floor)
+    recover(scene, stuck, borders, masks, config, solver=user)
     assert seen_configs and all(c.robust_loss == "cauchy" and c.inner_iterations == 3 for c in seen_configs)
     assert all(c.outer_iterations == config.outer_iterations for c in seen_configs)
     assert seen_floors and all(f is floor for f in seen_floors)

@@ -14,8 +14,10 @@ import pytest
 from skintrack.synth.procedural import stepping_motion
 from skintrack.synth.take_writer import SynthConfig, render_take
 from skintrack.track.checkpoint import CHECKPOINT_NAME
-from skintrack.track.run import (SHAPE_CHECK_BAND_PX, SHAPE_CHECK_PDE, SHAPE_FIT_GAIN, SHAPE_HINT_PDE, run_track,
-                                 shape_fit_accepted, shape_hint)
+from skintrack.track.run import run_track, shape_fit_accepted, shape_hint
+from skintrack.track.shape_fit import ShapeCheckConfig
+
+CHECK = ShapeCheckConfig()
 
 
 @pytest.fixture(scope="module")
@@ -61,6 +63,11 @@ def test_resume_continues_after_the_last_finished_frame(small_take, tmp_path):
     with pytest.raises(InputError, match=r"other arguments.*\(changed: config\)"):
         run_track(small_take.take, "builtin", out, stop=8, config=TrackConfig(prediction="previous"),
                   progress=False, exports=())
+    # The shape check's thresholds change a run's result: saved in config.json, part of the fingerprint.
+    assert json.loads((out / "config.json").read_text())["config"]["shape_check"]["fit_gain"] == CHECK.fit_gain
+    with pytest.raises(InputError, match=r"\(changed: config\)"):
+        run_track(small_take.take, "builtin", out, stop=8, config=TrackConfig(shape_check=ShapeCheckConfig(fit_gain=0.5)),
+                  progress=False, exports=())
     # Another version of skintrack would not go on with this run's frames either.
     import skintrack.track.tracker as tracker_module
 
@@ -93,7 +100,7 @@ def test_fit_shape_keeps_the_subjects_own_model_unless_it_helps(small_take, tmp_
     shape = json.loads((out / "shape.json").read_text())
     assert shape["frame"] == 0 and len(shape["bone_scales"]) == 22
     reference = min(np.mean(shape["pde_before"]), np.mean(shape["pde_pose_only"]))
-    assert shape["accepted"] == (np.mean(shape["pde_after"]) <= SHAPE_FIT_GAIN * reference)
+    assert shape["accepted"] == (np.mean(shape["pde_after"]) <= CHECK.fit_gain * reference)
     scales = np.load(out / "motion.npz")["bone_scales"]
     assert np.array_equal(scales, np.ones((22, 3))) != shape["accepted"]
     assert _mpjpe_mm(out, small_take.gt).max() < 50.0
@@ -101,7 +108,7 @@ def test_fit_shape_keeps_the_subjects_own_model_unless_it_helps(small_take, tmp_
     default = tmp_path / "default"
     run_track(small_take.take, "builtin", default, stop=2, progress=False, exports=())
     check = json.loads((default / "shape.json").read_text())
-    assert not check["fitted"] and np.mean(check["pde_before"]) <= SHAPE_CHECK_PDE
+    assert not check["fitted"] and np.mean(check["pde_before"]) <= CHECK.check_pde
     assert np.array_equal(np.load(default / "motion.npz")["bone_scales"], np.ones((22, 3)))
 
 
@@ -126,13 +133,13 @@ def test_fit_shape_tracks_another_subject_better(tmp_path, builtin_model, caplog
         plain_run = run_track(take.take, "builtin", plain, stop=6, config=TrackConfig(fit_shape="off"),
                               progress=False, exports=())
     hinted = "may not have the subject's shape" in caplog.text
-    assert hinted == (np.nanmean(plain_run.frames.pde) > SHAPE_HINT_PDE)
+    assert hinted == (np.nanmean(plain_run.frames.pde) > CHECK.hint_pde)
     assert not (plain / "shape.json").exists()
     # The default shape check finds the model off at the first frame and fits it.
     run_track(take.take, "builtin", fitted, stop=6, progress=False, exports=("bvh",))
     shape = json.loads((fitted / "shape.json").read_text())
-    assert shape["fitted"] and shape["accepted"] and np.mean(shape["pde_before"]) > SHAPE_CHECK_PDE
-    assert shape["band_px"] > SHAPE_CHECK_BAND_PX
+    assert shape["fitted"] and shape["accepted"] and np.mean(shape["pde_before"]) > CHECK.check_pde
+    assert shape["band_px"] > CHECK.check_band_px
     err_plain, err_fit = _mpjpe_mm(plain, take.gt), _mpjpe_mm(fitted, take.gt)
     assert err_fit.mean() < 0.5 * err_plain.mean() and err_fit.mean() < 15.0, (err_plain, err_fit)
     motion = read_motion(fitted)
@@ -152,8 +159,8 @@ def test_fit_shape_tracks_another_subject_better(tmp_path, builtin_model, caplog
 def test_shape_hint_only_for_a_high_pde_without_the_fit():
     from skintrack.track.tracker import TrackConfig
 
-    low = np.full((5, 4), SHAPE_HINT_PDE - 0.5)
-    high = np.full((5, 4), SHAPE_HINT_PDE + 0.5)
+    low = np.full((5, 4), CHECK.hint_pde - 0.5)
+    high = np.full((5, 4), CHECK.hint_pde + 0.5)
     high[0] = np.nan  # empty silhouettes do not count
     off = TrackConfig(fit_shape="off")
     assert shape_hint(low, off) is None
@@ -242,8 +249,8 @@ def test_a_fitted_shape_must_beat_the_model_as_loaded_by_a_third():
     assert not shape_fit_accepted([3.8, 3.8], [4.1, 4.1], [2.9, 2.9])  # 0.76 of the model as loaded
     assert not shape_fit_accepted([40.0, 40.0], [3.0, 3.0], [2.5, 2.5])  # the pose alone explains it
     ref = 6.0
-    assert shape_fit_accepted([ref, np.nan], [9.0, np.nan], [SHAPE_FIT_GAIN * ref, 1.0 * np.nan])
-    assert not shape_fit_accepted([ref], [9.0], [SHAPE_FIT_GAIN * ref + 1e-6])
+    assert shape_fit_accepted([ref, np.nan], [9.0, np.nan], [CHECK.fit_gain * ref, 1.0 * np.nan])
+    assert not shape_fit_accepted([ref], [9.0], [CHECK.fit_gain * ref + 1e-6])
 
 
 def _checkpoint_frames(out) -> int:
