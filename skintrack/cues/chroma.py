@@ -176,12 +176,7 @@ def estimate_chroma_key(images_bgr: Sequence[np.ndarray], config: ChromaConfig =
     """
     if len(images_bgr) == 0:
         raise InputError("chroma key estimation needs at least one image")
-    bands = []
-    for image in images_bgr:
-        _check_image(image)
-        # Only the border band votes: convert just its pixels (HLS is per pixel), not the whole frame.
-        bands.append(to_hls(_border_band(image, config.border_fraction)[:, None, :])[:, 0, :])
-    band = np.concatenate(bands, axis=0)
+    band = _border_hls(images_bgr, config.border_fraction)
     # The channels are uint8: every statistic below is taken exactly on 256-bin histograms and
     # per-value lookup tables (the band holds millions of pixels).
     hue, light, sat = band[:, 0], band[:, 1], band[:, 2]
@@ -191,35 +186,86 @@ def estimate_chroma_key(images_bgr: Sequence[np.ndarray], config: ChromaConfig =
     if config.key_hue_deg is not None:
         centre = (config.key_hue_deg % 360.0) * _HUE_PER_DEG
     else:
-        if np.count_nonzero(voters) < 0.05 * band.shape[0]:
-            raise InputError(
-                "cannot estimate the chroma key: the image border shows no saturated colour; "
-                "give the key hue or use background subtraction"
-            )
-        hist = np.bincount(hue[voters], minlength=256).astype(np.float64)
-        kernel_half = 4
-        padded = np.concatenate([hist[-kernel_half:], hist, hist[:kernel_half]])
-        smooth = np.convolve(padded, np.ones(2 * kernel_half + 1), mode="valid")
-        peak = float(np.argmax(smooth))
-        near_hues = _circular_distance(levels, peak) <= tol
-        votes = np.where(near_hues, hist, 0.0)
-        angles = levels * (2.0 * np.pi / 256.0)
-        centre = float(np.arctan2(votes @ np.sin(angles), votes @ np.cos(angles)) * 256.0 / (2.0 * np.pi)) % 256.0
+        centre = _voted_hue(hue[voters], band.shape[0], tol)
     keyed = voters & (_circular_distance(levels, centre) <= tol)[hue]
     if np.count_nonzero(keyed) < 100 and (
         config.saturation_min is None or config.lightness_min is None or config.lightness_max is None
     ):
         raise InputError("cannot estimate the chroma key range: too few border pixels have the key hue")
-    # Subject pixels of a similar hue (dark denim against a blue room) are outliers of the key's
-    # saturation/lightness distribution: keep the pixels within a robust band around its median.
-    for channel in (sat, light):
+    keyed = _without_outliers(keyed, (sat, light), config.outlier_sigmas)
+    s_min, l_min, l_max = _key_ranges(sat[keyed], light[keyed], config)
+    if l_max < l_min:
+        raise InputError(f"chroma lightness range is empty: [{l_min}, {l_max}]")
+    return ChromaKey(
+        hue_deg=centre / _HUE_PER_DEG,
+        hue_tolerance_deg=config.hue_tolerance_deg,
+        saturation_min=s_min,
+        lightness_min=l_min,
+        lightness_max=l_max,
+    )
+
+
+def _border_hls(images_bgr: Sequence[np.ndarray], border_fraction: float) -> np.ndarray:
+    """(N, 3) uint8 HLS_FULL pixels of the border bands (`_border_band`) of all images, each checked to
+    be an (H, W, 3) uint8 BGR image."""
+    bands = []
+    for image in images_bgr:
+        _check_image(image)
+        # Only the border band votes: convert just its pixels (HLS is per pixel), not the whole frame.
+        bands.append(to_hls(_border_band(image, border_fraction)[:, None, :])[:, 0, :])
+    return np.concatenate(bands, axis=0)
+
+
+def _voted_hue(voter_hues: np.ndarray, n_band: int, tol: float) -> float:
+    """The key hue in 8-bit hue units [0, 256): the peak of the circularly smoothed histogram of
+    `voter_hues` ((N,) uint8, the saturated band pixels' hues), refined by the circular mean of the
+    votes within `tol` (hue units) of it.
+
+    Raises:
+        InputError: fewer than 5 % of the `n_band` band pixels vote.
+    """
+    levels = np.arange(256.0)
+    if voter_hues.size < 0.05 * n_band:
+        raise InputError(
+            "cannot estimate the chroma key: the image border shows no saturated colour; "
+            "give the key hue or use background subtraction"
+        )
+    hist = np.bincount(voter_hues, minlength=256).astype(np.float64)
+    kernel_half = 4
+    padded = np.concatenate([hist[-kernel_half:], hist, hist[:kernel_half]])
+    smooth = np.convolve(padded, np.ones(2 * kernel_half + 1), mode="valid")
+    peak = float(np.argmax(smooth))
+    near_hues = _circular_distance(levels, peak) <= tol
+    votes = np.where(near_hues, hist, 0.0)
+    angles = levels * (2.0 * np.pi / 256.0)
+    return float(np.arctan2(votes @ np.sin(angles), votes @ np.cos(angles)) * 256.0 / (2.0 * np.pi)) % 256.0
+
+
+def _without_outliers(keyed: np.ndarray, channels: tuple[np.ndarray, ...], outlier_sigmas: float) -> np.ndarray:
+    """`keyed` ((N,) bool) without the pixels farther than `outlier_sigmas` robust standard deviations
+    (1.4826 MAD) from the keyed pixels' median in each of `channels` ((N,) uint8 each, in turn).
+
+    Subject pixels of a similar hue (dark denim against a blue room) are outliers of the key's
+    saturation/lightness distribution.
+    """
+    levels = np.arange(256.0)
+    keyed = keyed.copy()
+    for channel in channels:
         counts = np.bincount(channel[keyed], minlength=256)
         med = _percentile_of_counts(levels, counts, 50.0)
         sigma = max(1.4826 * _percentile_of_counts(np.abs(levels - med), counts, 50.0), 1.0)
-        keyed &= (np.abs(levels - med) <= config.outlier_sigmas * sigma)[channel]
+        keyed &= (np.abs(levels - med) <= outlier_sigmas * sigma)[channel]
+    return keyed
+
+
+def _key_ranges(sat: np.ndarray, light: np.ndarray, config: ChromaConfig) -> tuple[float, float, float]:
+    """(saturation_min, lightness_min, lightness_max) of the key: the given ones of `config`, the others
+    from percentiles of the key pixels' saturations `sat` and lightnesses `light` ((N,) uint8), widened
+    by the margins."""
+    levels = np.arange(256.0)
     q = config.estimate_percentile
-    sat_counts = np.bincount(sat[keyed], minlength=256)
-    light_counts = np.bincount(light[keyed], minlength=256)
+    sat_counts = np.bincount(sat, minlength=256)
+    light_counts = np.bincount(light, minlength=256)
     if config.saturation_min is not None:
         s_min = float(config.saturation_min)
     else:
@@ -233,15 +279,7 @@ def estimate_chroma_key(images_bgr: Sequence[np.ndarray], config: ChromaConfig =
     else:
         l_max = float(np.clip(_percentile_of_counts(levels, light_counts, 100.0 - q) + config.lightness_margin,
                               0.0, 254.0))
-    if l_max < l_min:
-        raise InputError(f"chroma lightness range is empty: [{l_min}, {l_max}]")
-    return ChromaKey(
-        hue_deg=centre / _HUE_PER_DEG,
-        hue_tolerance_deg=config.hue_tolerance_deg,
-        saturation_min=s_min,
-        lightness_min=l_min,
-        lightness_max=l_max,
-    )
+    return s_min, l_min, l_max
 
 
 def _percentile_of_counts(values: np.ndarray, counts: np.ndarray, q: float) -> float:

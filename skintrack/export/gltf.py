@@ -80,7 +80,6 @@ def _rigid_rotation(M: np.ndarray, what: str) -> np.ndarray:
 
 def gltf_document(model, skeleton: PosedSkeleton) -> pygltflib.GLTF2:
     """Build the glTF document (with its binary blob set) of `model` animated by `skeleton`."""
-    rig = model.rig
     B = len(skeleton.bone_names)
     rest_local = local_transforms(skeleton.out_from_bone_rest, skeleton.parents)
     anim_local = local_transforms(skeleton.out_from_bone, skeleton.parents)
@@ -89,51 +88,8 @@ def gltf_document(model, skeleton: PosedSkeleton) -> pygltflib.GLTF2:
 
     gltf = pygltflib.GLTF2(asset=pygltflib.Asset(version="2.0", generator="skintrack"))
     blob = _Blob(gltf)
-    children: list[list[int]] = [[] for _ in range(B)]
-    for b, p in enumerate(skeleton.parents):
-        if p >= 0:
-            children[p].append(int(b))
-    rest_q = Rotation.from_matrix(rest_local[:, :3, :3]).as_quat()
-    for b, name in enumerate(skeleton.bone_names):
-        gltf.nodes.append(
-            pygltflib.Node(
-                name=name,
-                translation=[float(x) for x in rest_local[b, :3, 3]],
-                rotation=[float(x) for x in rest_q[b]],
-                children=children[b],
-            )
-        )
-
-    R_out, t_out = skeleton.out_from_model[:3, :3], skeleton.out_from_model[:3, 3]
-    verts = np.asarray(rig.vertices_rest, dtype=np.float64) @ R_out.T + t_out
-    tris = np.asarray(rig.triangles, dtype=np.int64)
-    attrs = pygltflib.Attributes()
-    attrs.POSITION = blob.add(verts.astype(np.float32), pygltflib.VEC3, pygltflib.FLOAT, pygltflib.ARRAY_BUFFER, True)
-    attrs.NORMAL = blob.add(
-        vertex_normals(verts, tris).astype(np.float32), pygltflib.VEC3, pygltflib.FLOAT, pygltflib.ARRAY_BUFFER
-    )
-    if rig.uvs is not None:
-        attrs.TEXCOORD_0 = blob.add(
-            np.asarray(rig.uvs, dtype=np.float32), pygltflib.VEC2, pygltflib.FLOAT, pygltflib.ARRAY_BUFFER
-        )
-    sb = np.asarray(rig.skin_bones, dtype=np.int64)
-    sw = np.asarray(rig.skin_weights, dtype=np.float64)
-    k_sets = (sb.shape[1] + 3) // 4
-    pad = 4 * k_sets - sb.shape[1]
-    sb = np.pad(sb, ((0, 0), (0, pad)))
-    sw = np.pad(sw, ((0, 0), (0, pad)))
-    sw = np.where(sw > 0, sw, 0.0)
-    sb = np.where(sw > 0, sb, 0)
-    sw = sw / sw.sum(axis=1, keepdims=True)
-    for s in range(k_sets):
-        j = blob.add(sb[:, 4 * s : 4 * s + 4].astype(np.uint16), pygltflib.VEC4, pygltflib.UNSIGNED_SHORT,
-                     pygltflib.ARRAY_BUFFER)
-        w = blob.add(sw[:, 4 * s : 4 * s + 4].astype(np.float32), pygltflib.VEC4, pygltflib.FLOAT,
-                     pygltflib.ARRAY_BUFFER)
-        setattr(attrs, f"JOINTS_{s}", j)
-        setattr(attrs, f"WEIGHTS_{s}", w)
-    indices = blob.add(tris.reshape(-1).astype(np.uint32), pygltflib.SCALAR, pygltflib.UNSIGNED_INT,
-                       pygltflib.ELEMENT_ARRAY_BUFFER, True)
+    _add_bone_nodes(gltf, skeleton, rest_local)
+    attrs, indices = _add_mesh_arrays(blob, model.rig, skeleton.out_from_model)
     gltf.materials.append(
         pygltflib.Material(name="skin", pbrMetallicRoughness=pygltflib.PbrMetallicRoughness(
             baseColorFactor=[0.8, 0.62, 0.52, 1.0], metallicFactor=0.0, roughnessFactor=0.8))
@@ -148,11 +104,102 @@ def gltf_document(model, skeleton: PosedSkeleton) -> pygltflib.GLTF2:
                                      skeleton=roots[0] if len(roots) == 1 else None))
     mesh_node = len(gltf.nodes)
     gltf.nodes.append(pygltflib.Node(name="body", mesh=0, skin=0))
+    gltf.animations.append(_animation(blob, anim_local, skeleton.n_frames, skeleton.fps))
+    gltf.scenes.append(pygltflib.Scene(name="capture", nodes=roots + [mesh_node]))
+    gltf.scene = 0
+    gltf.buffers.append(pygltflib.Buffer(byteLength=len(blob.data)))
+    gltf.set_binary_blob(bytes(blob.data))
+    return gltf
 
-    times = (np.arange(skeleton.n_frames) / skeleton.fps).astype(np.float32)
+
+def _add_bone_nodes(gltf: pygltflib.GLTF2, skeleton: PosedSkeleton, rest_local: np.ndarray) -> None:
+    """One node per bone (nodes 0..B-1), named after it, with its rest TRS and its children.
+
+    Args:
+        rest_local: (B, 4, 4) float64 parent_from_bone at rest (rigid), output frame, metres.
+    """
+    children: list[list[int]] = [[] for _ in range(len(skeleton.bone_names))]
+    for b, p in enumerate(skeleton.parents):
+        if p >= 0:
+            children[p].append(int(b))
+    rest_q = Rotation.from_matrix(rest_local[:, :3, :3]).as_quat()
+    for b, name in enumerate(skeleton.bone_names):
+        gltf.nodes.append(
+            pygltflib.Node(
+                name=name,
+                translation=[float(x) for x in rest_local[b, :3, 3]],
+                rotation=[float(x) for x in rest_q[b]],
+                children=children[b],
+            )
+        )
+
+
+def _add_mesh_arrays(blob: _Blob, rig, out_from_model: np.ndarray) -> tuple[pygltflib.Attributes, int]:
+    """The rest mesh's vertex attributes (POSITION, NORMAL, TEXCOORD_0 when the rig has UVs, the skin
+    influences as JOINTS_n/WEIGHTS_n sets of 4) and triangle indices, added to `blob`.
+
+    Args:
+        rig: the model's `Rig` (vertices_rest (V, 3) float64 model frame, triangles (T, 3), skin (V, K)).
+        out_from_model: (4, 4) float64 the output frame's transform of the model frame.
+    Returns:
+        the primitive's attributes and its indices accessor.
+    """
+    R_out, t_out = out_from_model[:3, :3], out_from_model[:3, 3]
+    verts = np.asarray(rig.vertices_rest, dtype=np.float64) @ R_out.T + t_out
+    tris = np.asarray(rig.triangles, dtype=np.int64)
+    attrs = pygltflib.Attributes()
+    attrs.POSITION = blob.add(verts.astype(np.float32), pygltflib.VEC3, pygltflib.FLOAT, pygltflib.ARRAY_BUFFER, True)
+    attrs.NORMAL = blob.add(
+        vertex_normals(verts, tris).astype(np.float32), pygltflib.VEC3, pygltflib.FLOAT, pygltflib.ARRAY_BUFFER
+    )
+    if rig.uvs is not None:
+        attrs.TEXCOORD_0 = blob.add(
+            np.asarray(rig.uvs, dtype=np.float32), pygltflib.VEC2, pygltflib.FLOAT, pygltflib.ARRAY_BUFFER
+        )
+    sb, sw = _skin_sets(rig.skin_bones, rig.skin_weights)
+    for s in range(sb.shape[1] // 4):
+        j = blob.add(sb[:, 4 * s : 4 * s + 4].astype(np.uint16), pygltflib.VEC4, pygltflib.UNSIGNED_SHORT,
+                     pygltflib.ARRAY_BUFFER)
+        w = blob.add(sw[:, 4 * s : 4 * s + 4].astype(np.float32), pygltflib.VEC4, pygltflib.FLOAT,
+                     pygltflib.ARRAY_BUFFER)
+        setattr(attrs, f"JOINTS_{s}", j)
+        setattr(attrs, f"WEIGHTS_{s}", w)
+    indices = blob.add(tris.reshape(-1).astype(np.uint32), pygltflib.SCALAR, pygltflib.UNSIGNED_INT,
+                       pygltflib.ELEMENT_ARRAY_BUFFER, True)
+    return attrs, indices
+
+
+def _skin_sets(skin_bones: np.ndarray, skin_weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Skin influences padded to a multiple of 4 per vertex, unused slots on bone 0 with weight 0,
+    weights renormalised.
+
+    Args:
+        skin_bones: (V, K) int bone indices; skin_weights: (V, K) float weights.
+    Returns:
+        (V, 4 ceil(K / 4)) int64 bones and float64 weights.
+    """
+    sb = np.asarray(skin_bones, dtype=np.int64)
+    sw = np.asarray(skin_weights, dtype=np.float64)
+    k_sets = (sb.shape[1] + 3) // 4
+    pad = 4 * k_sets - sb.shape[1]
+    sb = np.pad(sb, ((0, 0), (0, pad)))
+    sw = np.pad(sw, ((0, 0), (0, pad)))
+    sw = np.where(sw > 0, sw, 0.0)
+    sb = np.where(sw > 0, sb, 0)
+    return sb, sw / sw.sum(axis=1, keepdims=True)
+
+
+def _animation(blob: _Blob, anim_local: np.ndarray, n_frames: int, fps: float) -> pygltflib.Animation:
+    """The "capture" animation: per bone b (node b) a LINEAR translation and rotation channel, a key per frame.
+
+    Args:
+        anim_local: (F, B, 4, 4) float64 parent_from_bone per frame (rigid), output frame, metres.
+        n_frames: F; fps: frames per second (key f at t = f / fps).
+    """
+    times = (np.arange(n_frames) / fps).astype(np.float32)
     t_acc = blob.add(times, pygltflib.SCALAR, pygltflib.FLOAT, None, True)
     animation = pygltflib.Animation(name="capture")
-    for b in range(B):
+    for b in range(anim_local.shape[1]):
         tr = blob.add(anim_local[:, b, :3, 3].astype(np.float32), pygltflib.VEC3, pygltflib.FLOAT)
         rq = blob.add(quaternions_xyzw(anim_local[:, b, :3, :3]).astype(np.float32), pygltflib.VEC4, pygltflib.FLOAT)
         for out_acc, path in ((tr, "translation"), (rq, "rotation")):
@@ -160,12 +207,7 @@ def gltf_document(model, skeleton: PosedSkeleton) -> pygltflib.GLTF2:
                                                                  interpolation=pygltflib.ANIM_LINEAR))
             animation.channels.append(pygltflib.AnimationChannel(
                 sampler=len(animation.samplers) - 1, target=pygltflib.AnimationChannelTarget(node=b, path=path)))
-    gltf.animations.append(animation)
-    gltf.scenes.append(pygltflib.Scene(name="capture", nodes=roots + [mesh_node]))
-    gltf.scene = 0
-    gltf.buffers.append(pygltflib.Buffer(byteLength=len(blob.data)))
-    gltf.set_binary_blob(bytes(blob.data))
-    return gltf
+    return animation
 
 
 def write_glb(path: str | Path, model, motion, up: str = "z") -> Path:

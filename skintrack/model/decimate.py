@@ -17,6 +17,7 @@ import hashlib
 import heapq
 import logging
 import os
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -80,6 +81,41 @@ def _quality(p0, p1, p2) -> float:
     return 0.0 if s == 0.0 else 2.0 * np.sqrt(3.0) * area2 / s
 
 
+@dataclass(frozen=True, eq=False)
+class _Collapses:
+    """The mesh while half-edges are collapsed (its arrays and sets updated in place by `_collapse`).
+
+    Attributes:
+        pos: (V, 3) float64 vertex positions (never moved).
+        pos_h: (V, 4) float64 the same, homogeneous.
+        attr: (V, A) float64 per-vertex attributes, or None.
+        Q: (V, 4, 4) float64 accumulated plane quadric of each vertex.
+        faces: (T, 3) int64 triangles, their corners rewritten by the collapses.
+        face_alive: (T,) bool triangles not yet removed.
+        vf: (V,) set of the alive triangles around each vertex.
+        version: (V,) int64 collapses each vertex has received (stale heap entries carry an older one).
+        alive: (V,) bool vertices not yet collapsed away.
+    """
+
+    pos: np.ndarray
+    pos_h: np.ndarray
+    attr: np.ndarray | None
+    Q: np.ndarray
+    faces: np.ndarray
+    face_alive: np.ndarray
+    vf: list[set[int]]
+    version: np.ndarray
+    alive: np.ndarray
+
+    def neighbours(self, x: int) -> set[int]:
+        """Vertices sharing an alive triangle with vertex `x`."""
+        out: set[int] = set()
+        for f in self.vf[x]:
+            out.update(self.faces[f].tolist())
+        out.discard(x)
+        return out
+
+
 def decimate(
     positions: np.ndarray,
     triangles: np.ndarray,
@@ -98,6 +134,36 @@ def decimate(
     Returns:
         (T', 3) int64 triangles over a subset of the original vertex indices, same orientation.
     """
+    pos, tris, used, edges = _checked_mesh(positions, triangles)
+    if target_vertices >= len(used):
+        return tris.copy()
+    attr = None if attributes is None else np.asarray(attributes, dtype=np.float64)
+    state = _start_collapses(pos, tris, used, attr)
+    heap = _edge_heap(state, edges)
+    n_alive = len(used)
+    while heap and n_alive > target_vertices:
+        _, u, v, vu, vv = heapq.heappop(heap)
+        if not (state.alive[u] and state.alive[v]) or state.version[u] != vu or state.version[v] != vv:
+            continue
+        shared = _allowed_collapse(state, u, v)
+        if shared is None:
+            continue
+        _collapse(state, u, v, shared)
+        n_alive -= 1
+        _push_ring(heap, state, v)
+    return state.faces[state.face_alive].copy()
+
+
+def _checked_mesh(positions: np.ndarray,
+                  triangles: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The mesh as arrays, refused unless closed and manifold.
+
+    Args:
+        positions: (V, 3) float vertex positions; triangles: (T, 3) int vertex indices.
+    Returns:
+        pos (V, 3) float64, tris (T, 3) int64, used (U,) int64 sorted vertices of the triangles,
+        edges (E, 2) int64 (`mesh_edges`).
+    """
     pos = np.asarray(positions, dtype=np.float64)
     tris = np.asarray(triangles, dtype=np.int64).reshape(-1, 3)
     if pos.ndim != 2 or pos.shape[1] != 3:
@@ -108,84 +174,91 @@ def decimate(
     edges, halfedge_edge = mesh_edges(tris)
     if np.any(np.bincount(halfedge_edge, minlength=len(edges)) != 2):
         raise InputError("decimation needs a closed manifold mesh (every edge shared by two triangles)")
-    if target_vertices >= len(used):
-        return tris.copy()
-    attr = None if attributes is None else np.asarray(attributes, dtype=np.float64)
+    return pos, tris, used, edges
 
-    Q = _plane_quadrics(pos, tris)
-    pos_h = np.concatenate([pos, np.ones((len(pos), 1))], axis=1)
+
+def _start_collapses(pos: np.ndarray, tris: np.ndarray, used: np.ndarray, attr: np.ndarray | None) -> _Collapses:
+    """The state before any collapse: plane quadrics, the triangles around each vertex, `used` (U,) alive.
+
+    Args:
+        pos: (V, 3) float64; tris: (T, 3) int64; attr: (V, A) float64 or None.
+    """
     faces = tris.copy()
-    face_alive = np.ones(len(faces), dtype=bool)
     vf: list[set[int]] = [set() for _ in range(len(pos))]
     for t, (a, b, c) in enumerate(faces.tolist()):
         vf[a].add(t)
         vf[b].add(t)
         vf[c].add(t)
-    version = np.zeros(len(pos), dtype=np.int64)
     alive = np.zeros(len(pos), dtype=bool)
     alive[used] = True
-    n_alive = len(used)
+    return _Collapses(pos=pos, pos_h=np.concatenate([pos, np.ones((len(pos), 1))], axis=1), attr=attr,
+                      Q=_plane_quadrics(pos, tris), faces=faces, face_alive=np.ones(len(faces), dtype=bool), vf=vf,
+                      version=np.zeros(len(pos), dtype=np.int64), alive=alive)
 
+
+def _edge_heap(state: _Collapses, edges: np.ndarray) -> list[tuple[float, int, int, int, int]]:
+    """Heap of (cost, u, v, version of u, version of v) for both half-edges of each of `edges` (E, 2) int64."""
     u0 = np.concatenate([edges[:, 0], edges[:, 1]])
     v0 = np.concatenate([edges[:, 1], edges[:, 0]])
-    costs = _collapse_costs(Q, pos_h, attr, u0, v0)
+    costs = _collapse_costs(state.Q, state.pos_h, state.attr, u0, v0)
     heap = [(c, int(a), int(b), 0, 0) for c, a, b in zip(costs.tolist(), u0.tolist(), v0.tolist())]
     heapq.heapify(heap)
+    return heap
 
-    def neighbours(x: int) -> set[int]:
-        out: set[int] = set()
-        for f in vf[x]:
-            out.update(faces[f].tolist())
-        out.discard(x)
-        return out
 
-    while heap and n_alive > target_vertices:
-        _, u, v, vu, vv = heapq.heappop(heap)
-        if not (alive[u] and alive[v]) or version[u] != vu or version[v] != vv:
-            continue
-        shared = vf[u] & vf[v]
-        if len(shared) != 2:
-            continue  # not an edge any more, or a collapse that would pinch the surface
-        nu, nv = neighbours(u), neighbours(v)
-        if len(nu & nv) != 2 or len(nu) <= 3 or len(nv) <= 3:
-            continue  # link condition; and never collapse a tetrahedron
-        ok = True
-        moved = vf[u] - shared
-        for f in moved:
-            tri = faces[f]
-            old = pos[tri]
-            new = old.copy()
-            new[tri == u] = pos[v]
-            n_old = np.cross(old[1] - old[0], old[2] - old[0])
-            n_new = np.cross(new[1] - new[0], new[2] - new[0])
-            if n_old @ n_new <= 0.0 or _quality(new[0], new[1], new[2]) < MIN_QUALITY:
-                ok = False
-                break
-        if not ok:
-            continue
-        for f in shared:
-            face_alive[f] = False
-            for x in faces[f].tolist():
-                vf[x].discard(f)
-        for f in moved:
-            faces[f][faces[f] == u] = v
-            vf[v].add(f)
-        vf[u] = set()
-        alive[u] = False
-        n_alive -= 1
-        Q[v] += Q[u]
-        version[v] += 1
-        ring = np.fromiter(neighbours(v), dtype=np.int64)
-        if len(ring):
-            vs = np.full(len(ring), v)
-            c_out = _collapse_costs(Q, pos_h, attr, vs, ring)
-            c_in = _collapse_costs(Q, pos_h, attr, ring, vs)
-            ver_v = int(version[v])
-            for n, co, ci in zip(ring.tolist(), c_out.tolist(), c_in.tolist()):
-                ver_n = int(version[n])
-                heapq.heappush(heap, (co, v, n, ver_v, ver_n))
-                heapq.heappush(heap, (ci, n, v, ver_n, ver_v))
-    return faces[face_alive].copy()
+def _allowed_collapse(state: _Collapses, u: int, v: int) -> set[int] | None:
+    """The two triangles of edge (u, v) when u may move onto v, else None.
+
+    Refused: (u, v) no longer an edge of two triangles, the link condition broken, a tetrahedron, or a
+    triangle moved with u that would flip or fall below `MIN_QUALITY`.
+    """
+    shared = state.vf[u] & state.vf[v]
+    if len(shared) != 2:
+        return None  # not an edge any more, or a collapse that would pinch the surface
+    nu, nv = state.neighbours(u), state.neighbours(v)
+    if len(nu & nv) != 2 or len(nu) <= 3 or len(nv) <= 3:
+        return None  # link condition; and never collapse a tetrahedron
+    pos = state.pos
+    for f in state.vf[u] - shared:
+        tri = state.faces[f]
+        old = pos[tri]
+        new = old.copy()
+        new[tri == u] = pos[v]
+        n_old = np.cross(old[1] - old[0], old[2] - old[0])
+        n_new = np.cross(new[1] - new[0], new[2] - new[0])
+        if n_old @ n_new <= 0.0 or _quality(new[0], new[1], new[2]) < MIN_QUALITY:
+            return None
+    return shared
+
+
+def _collapse(state: _Collapses, u: int, v: int, shared: set[int]) -> None:
+    """Move vertex u onto v: the `shared` triangles go, u's other triangles take v, v takes u's quadric."""
+    moved = state.vf[u] - shared
+    for f in shared:
+        state.face_alive[f] = False
+        for x in state.faces[f].tolist():
+            state.vf[x].discard(f)
+    for f in moved:
+        state.faces[f][state.faces[f] == u] = v
+        state.vf[v].add(f)
+    state.vf[u] = set()
+    state.alive[u] = False
+    state.Q[v] += state.Q[u]
+    state.version[v] += 1
+
+
+def _push_ring(heap: list[tuple[float, int, int, int, int]], state: _Collapses, v: int) -> None:
+    """Push both half-edges between `v` and each of its neighbours, with their new costs and versions."""
+    ring = np.fromiter(state.neighbours(v), dtype=np.int64)
+    if len(ring):
+        vs = np.full(len(ring), v)
+        c_out = _collapse_costs(state.Q, state.pos_h, state.attr, vs, ring)
+        c_in = _collapse_costs(state.Q, state.pos_h, state.attr, ring, vs)
+        ver_v = int(state.version[v])
+        for n, co, ci in zip(ring.tolist(), c_out.tolist(), c_in.tolist()):
+            ver_n = int(state.version[n])
+            heapq.heappush(heap, (co, v, n, ver_v, ver_n))
+            heapq.heappush(heap, (ci, n, v, ver_n, ver_v))
 
 
 def cache_dir() -> Path:

@@ -122,7 +122,17 @@ def _validate(doc: pygltflib.GLTF2, p: Path, buffers: list[bytes]) -> None:
     for key, value in lists.items():
         if not isinstance(value, list):
             raise InputError(f"'{key}' is not a list", p)
-    n_nodes, n_acc, n_views = len(doc.nodes), len(doc.accessors), len(doc.bufferViews)
+    _validate_buffer_views(doc, p, buffers)
+    _validate_accessors(doc, p, buffers)
+    parent = _validate_nodes(doc, p)
+    _validate_forest(parent, p)
+    _validate_scenes(doc, p)
+    _validate_skins(doc, p)
+    _validate_meshes(doc, p)
+
+
+def _validate_buffer_views(doc: pygltflib.GLTF2, p: Path, buffers: list[bytes]) -> None:
+    """Each bufferView names an existing buffer and has sane offset, length and stride."""
     for i, view in enumerate(doc.bufferViews):
         if not _index(view.buffer, len(buffers)):
             raise InputError(f"bufferView {i} refers to buffer {view.buffer!r}, which does not exist", p)
@@ -130,6 +140,12 @@ def _validate(doc: pygltflib.GLTF2, p: Path, buffers: list[bytes]) -> None:
             raise InputError(f"bufferView {i} has a bad byteOffset or byteLength", p)
         if view.byteStride is not None and not (_count(view.byteStride) and 1 <= view.byteStride <= 252):
             raise InputError(f"bufferView {i} has a bad byteStride {view.byteStride!r}", p)
+
+
+def _validate_accessors(doc: pygltflib.GLTF2, p: Path, buffers: list[bytes]) -> None:
+    """Each accessor has a known type, an existing bufferView, a size the buffers can hold (at most
+    `MAX_BUFFER_BYTES`) and a well-formed sparse part."""
+    n_views = len(doc.bufferViews)
     total_bytes = sum(len(b) for b in buffers)
     for i, acc in enumerate(doc.accessors):
         if acc.componentType not in _COMPONENT_DTYPES or acc.type not in _TYPE_SIZES:
@@ -153,6 +169,12 @@ def _validate(doc: pygltflib.GLTF2, p: Path, buffers: list[bytes]) -> None:
                   and all(o is None or _count(o) for o in (sp.indices.byteOffset, sp.values.byteOffset)))
             if not ok:
                 raise InputError(f"accessor {i} has a malformed sparse part", p)
+
+
+def _validate_nodes(doc: pygltflib.GLTF2, p: Path) -> list[int]:
+    """Each node's children, mesh, skin, name and transform; returns the parent node of each node (-1
+    for none), every node having at most one."""
+    n_nodes = len(doc.nodes)
     parent = [-1] * n_nodes
     for i, node in enumerate(doc.nodes):
         children = node.children or []
@@ -174,24 +196,45 @@ def _validate(doc: pygltflib.GLTF2, p: Path, buffers: list[bytes]) -> None:
                 raise InputError(f"node {i}: '{key}' must be {length} finite numbers", p)
         if node.rotation is not None and not np.linalg.norm(node.rotation) > 0:
             raise InputError(f"node {i}: 'rotation' is a zero quaternion", p)
-    for i in range(n_nodes):  # one parent each: a cycle is a chain that comes back
+    return parent
+
+
+def _validate_forest(parent: list[int], p: Path) -> None:
+    """No cycle in the node hierarchy given by `parent` (one parent each: a cycle is a chain that comes back)."""
+    n_nodes = len(parent)
+    for i in range(n_nodes):
         seen, k = 0, i
         while k >= 0:
             k = parent[k]
             seen += 1
             if seen > n_nodes:
                 raise InputError(f"the node hierarchy has a cycle (through node {i})", p)
+
+
+def _validate_scenes(doc: pygltflib.GLTF2, p: Path) -> None:
+    """Scenes list existing nodes; the default scene is an index."""
+    n_nodes = len(doc.nodes)
     for i, scene in enumerate(doc.scenes):
         if scene.nodes is not None and (not isinstance(scene.nodes, list)
                                         or not all(_index(n, n_nodes) for n in scene.nodes)):
             raise InputError(f"scene {i} lists a node that does not exist", p)
     if doc.scene is not None and not isinstance(doc.scene, int):
         raise InputError("'scene' is not a scene index", p)
+
+
+def _validate_skins(doc: pygltflib.GLTF2, p: Path) -> None:
+    """Skins name existing joint nodes and an existing inverseBindMatrices accessor."""
+    n_nodes, n_acc = len(doc.nodes), len(doc.accessors)
     for i, skin in enumerate(doc.skins):
         if not isinstance(skin.joints, list) or not all(_index(j, n_nodes) for j in skin.joints):
             raise InputError(f"skin {i} names a joint that is not a node index", p)
         if skin.inverseBindMatrices is not None and not _index(skin.inverseBindMatrices, n_acc):
             raise InputError(f"skin {i}'s inverseBindMatrices is not an accessor index", p)
+
+
+def _validate_meshes(doc: pygltflib.GLTF2, p: Path) -> None:
+    """Mesh primitives have attributes and indices that are accessor indices, and a mode 0-6."""
+    n_acc = len(doc.accessors)
     for i, mesh in enumerate(doc.meshes):
         if not isinstance(mesh.primitives, list):
             raise InputError(f"mesh {i} has no list of primitives", p)
@@ -397,6 +440,55 @@ def _triangles_from(indices: np.ndarray, mode: int) -> np.ndarray:
     return np.stack([np.full(len(k), indices[0]), indices[k + 1], indices[k + 2]], axis=1)
 
 
+@dataclass(frozen=True)
+class _Bones:
+    """The rig's bones: the used skins' joint nodes in topological order.
+
+    Attributes:
+        nodes: (B,) node index of each bone, parents before children.
+        parents: (B,) int64 parent bone (the nearest ancestor node that is a joint), -1 for a root.
+        names: (B,) unique bone names (node names, ``node<i>`` for unnamed nodes).
+        bone_of_node: joint node -> bone index.
+    """
+
+    nodes: tuple[int, ...]
+    parents: np.ndarray
+    names: tuple[str, ...]
+    bone_of_node: dict[int, int]
+
+
+@dataclass(frozen=True, eq=False)
+class _SkinBind:
+    """A skin's bind pose in the model frame.
+
+    Attributes:
+        model_from_bind: (4, 4) float64 maps the skin's bind-shape space into the model frame.
+        inverse_binds: (n, 4, 4) float64 joint_from_bind of each of the skin's n joints.
+    """
+
+    model_from_bind: np.ndarray
+    inverse_binds: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class _SkinnedMesh:
+    """The merged triangle primitives of the skinned mesh nodes, in the model frame.
+
+    Attributes:
+        vertices: (V, 3) float64 rest positions, model frame, metres.
+        triangles: (T, 3) int64 vertex indices.
+        uvs: (V, 2) float64 TEXCOORD_0, or None when some primitive has none.
+        skin_bones: (V, K) int64 bone indices.
+        skin_weights: (V, K) float64 weights, each row summing to 1.
+    """
+
+    vertices: np.ndarray
+    triangles: np.ndarray
+    uvs: np.ndarray | None
+    skin_bones: np.ndarray
+    skin_weights: np.ndarray
+
+
 def read_gltf(path: str | Path) -> Rig:
     """Read a skinned glTF 2.0 model (.glb or .gltf) into a `Rig` (model frame = glTF scene frame, metres).
 
@@ -408,6 +500,35 @@ def read_gltf(path: str | Path) -> Rig:
     """
     src = _load(path)
     doc, p = src.doc, src.path
+    mesh_nodes = _skinned_mesh_nodes(doc, p)
+    world = node_world_transforms(doc)
+    if not np.all(np.isfinite(world)):
+        raise InputError("the node transforms overflow (NaN or inf when composed)", p)
+    node_parent = node_parents(doc)
+    skins_used = sorted({int(doc.nodes[i].skin) for i in mesh_nodes})
+    for s in skins_used:
+        if not (0 <= s < len(doc.skins)) or not doc.skins[s].joints:
+            raise InputError(f"skin {s} does not exist or has no joints", p)
+    bones = _bones(doc, skins_used, node_parent, p)
+    binds = {s: _skin_bind(src, s, world, node_parent) for s in skins_used}
+    model_from_bone_rest = _bone_rest_transforms(doc, binds, bones)
+    mesh = _skinned_mesh(src, mesh_nodes, bones, binds)
+    return Rig(
+        bone_names=bones.names,
+        parents=bones.parents,
+        model_from_bone_rest=model_from_bone_rest,
+        vertices_rest=mesh.vertices,
+        triangles=mesh.triangles,
+        uvs=mesh.uvs,
+        skin_bones=mesh.skin_bones,
+        skin_weights=mesh.skin_weights,
+        source=str(p),
+    )
+
+
+def _skinned_mesh_nodes(doc: pygltflib.GLTF2, p: Path) -> list[int]:
+    """The default scene's nodes that have both a mesh and a skin (mesh nodes without a skin are
+    ignored, with a warning)."""
     if not doc.skins:
         raise InputError("glTF has no skin: skintrack needs a skinned mesh (a mesh node with a 'skin')", p)
     scene_nodes = _scene_nodes(doc)
@@ -417,17 +538,16 @@ def read_gltf(path: str | Path) -> Rig:
     for i in scene_nodes:
         if doc.nodes[i].mesh is not None and doc.nodes[i].skin is None:
             log.warning("%s: mesh node %d ('%s') has no skin and is ignored", p, i, doc.nodes[i].name)
+    return mesh_nodes
 
-    world = node_world_transforms(doc)
-    if not np.all(np.isfinite(world)):
-        raise InputError("the node transforms overflow (NaN or inf when composed)", p)
-    node_parent = node_parents(doc)
-    skins_used = sorted({int(doc.nodes[i].skin) for i in mesh_nodes})
-    for s in skins_used:
-        if not (0 <= s < len(doc.skins)) or not doc.skins[s].joints:
-            raise InputError(f"skin {s} does not exist or has no joints", p)
 
-    # Bones: union of the used skins' joint nodes, in topological order.
+def _bones(doc: pygltflib.GLTF2, skins_used: list[int], node_parent: np.ndarray, p: Path) -> _Bones:
+    """The union of the used skins' joint nodes, in topological order.
+
+    Args:
+        skins_used: skin indices, each existing and with joints.
+        node_parent: (Nn,) int64 parent node of each node, -1 for roots.
+    """
     joint_nodes: list[int] = []
     for s in skins_used:
         for j in doc.skins[s].joints:
@@ -456,35 +576,57 @@ def read_gltf(path: str | Path) -> Rig:
             placed.add(k)
     bone_of_node = {n: b for b, n in enumerate(order)}
     parents = np.array([bone_of_node.get(joint_parent(n), -1) for n in order], dtype=np.int64)
-    bone_names = _unique_names([doc.nodes[n].name or f"node{n}" for n in order])
+    names = _unique_names([doc.nodes[n].name or f"node{n}" for n in order])
+    return _Bones(nodes=tuple(order), parents=parents, names=tuple(names), bone_of_node=bone_of_node)
 
-    # Bind pose in the model frame, per skin.
-    model_from_bone_rest = np.full((len(order), 4, 4), np.nan)
-    model_from_bind = {}
-    for s in skins_used:
-        joints = list(doc.skins[s].joints)
-        ibm = _inverse_binds(src, s)
-        r = _topmost(joints, node_parent)
-        M = world[joints[r]] @ ibm[r]
-        model_from_bind[s] = M
-        for k, n in enumerate(joints):
-            b = bone_of_node[n]
+
+def _skin_bind(src: _Source, skin: int, world: np.ndarray, node_parent: np.ndarray) -> _SkinBind:
+    """`skin`'s inverse bind matrices and model_from_bind = world_from_joint_r @ inverse_bind_r of its
+    topmost joint r; warns when the file's node pose is not the skin's bind pose.
+
+    Args:
+        world: (Nn, 4, 4) float64 world_from_node of every node at the file's pose.
+        node_parent: (Nn,) int64 parent node of each node, -1 for roots.
+    """
+    joints = list(src.doc.skins[skin].joints)
+    ibm = _inverse_binds(src, skin)
+    r = _topmost(joints, node_parent)
+    M = world[joints[r]] @ ibm[r]
+    G = world[joints] @ ibm
+    err = float(np.max(np.abs(G - M)))
+    if err > 1e-4:
+        log.warning("%s: skin %d's node pose differs from its bind pose (max deviation %.3g); using the bind pose",
+                    src.path, skin, err)
+    return _SkinBind(model_from_bind=M, inverse_binds=ibm)
+
+
+def _bone_rest_transforms(doc: pygltflib.GLTF2, binds: dict[int, _SkinBind], bones: _Bones) -> np.ndarray:
+    """(B, 4, 4) float64 model_from_bone_rest, made rigid: model_from_bind @ inv(inverse_bind) of each
+    bone, from the first skin of `binds` (in its order) that has it as a joint."""
+    model_from_bone_rest = np.full((len(bones.nodes), 4, 4), np.nan)
+    for s, bind in binds.items():
+        for k, n in enumerate(doc.skins[s].joints):
+            b = bones.bone_of_node[n]
             if np.isnan(model_from_bone_rest[b, 0, 0]):
-                model_from_bone_rest[b] = M @ np.linalg.inv(ibm[k])
-        G = world[joints] @ ibm
-        err = float(np.max(np.abs(G - M)))
-        if err > 1e-4:
-            log.warning("%s: skin %d's node pose differs from its bind pose (max deviation %.3g); using the bind pose", p, s, err)
-    model_from_bone_rest = _rigid(model_from_bone_rest)
+                model_from_bone_rest[b] = bind.model_from_bind @ np.linalg.inv(bind.inverse_binds[k])
+    return _rigid(model_from_bone_rest)
 
-    verts, tris, uvs, bones, weights = [], [], [], [], []
+
+def _skinned_mesh(src: _Source, mesh_nodes: list[int], bones: _Bones, binds: dict[int, _SkinBind]) -> _SkinnedMesh:
+    """The triangle primitives of `mesh_nodes`, each moved into the model frame by its skin's
+    model_from_bind and its skin joints turned into bone indices, merged.
+
+    Point and line primitives are ignored (with a warning); K is the largest of the primitives'.
+    """
+    doc, p = src.doc, src.path
+    verts, tris, uvs, skin_bones, weights = [], [], [], [], []
     n_uv_missing = 0
     offset = 0
     for i in mesh_nodes:
         node = doc.nodes[i]
         s = int(node.skin)
-        skin_bone = np.array([bone_of_node[int(n)] for n in doc.skins[s].joints], dtype=np.int64)
-        M = model_from_bind[s]
+        skin_bone = np.array([bones.bone_of_node[int(n)] for n in doc.skins[s].joints], dtype=np.int64)
+        M = binds[s].model_from_bind
         if not (0 <= node.mesh < len(doc.meshes)):
             raise InputError(f"node {i} refers to mesh {node.mesh}, which does not exist", p)
         mesh = doc.meshes[node.mesh]
@@ -502,26 +644,22 @@ def read_gltf(path: str | Path) -> Rig:
             tris.append(t + offset)
             uvs.append(uv)
             n_uv_missing += uv is None
-            bones.append(skin_bone[jb])
+            skin_bones.append(skin_bone[jb])
             weights.append(jw)
             offset += len(v)
     if not verts:
         raise InputError("glTF skinned mesh has no triangle primitives", p)
     K = max(w.shape[1] for w in weights)
-    bones = [np.pad(b, ((0, 0), (0, K - b.shape[1]))) for b in bones]
+    skin_bones = [np.pad(b, ((0, 0), (0, K - b.shape[1]))) for b in skin_bones]
     weights = [np.pad(w, ((0, 0), (0, K - w.shape[1]))) for w in weights]
     if n_uv_missing and n_uv_missing < len(uvs):
         log.warning("%s: only some primitives have TEXCOORD_0; the model gets no UVs", p)
-    return Rig(
-        bone_names=tuple(bone_names),
-        parents=parents,
-        model_from_bone_rest=model_from_bone_rest,
-        vertices_rest=np.concatenate(verts),
+    return _SkinnedMesh(
+        vertices=np.concatenate(verts),
         triangles=np.concatenate(tris).astype(np.int64),
         uvs=None if n_uv_missing else np.concatenate(uvs),
-        skin_bones=np.concatenate(bones).astype(np.int64),
+        skin_bones=np.concatenate(skin_bones).astype(np.int64),
         skin_weights=np.concatenate(weights),
-        source=str(p),
     )
 
 

@@ -13,7 +13,7 @@ Frames of the BVH are called ``bvh`` in transform names: ``bvh_from_joint``.
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -105,6 +105,59 @@ def _tokens(lines: list[str], path: Path):
             yield number, tok
 
 
+class _TokenCursor:
+    """Reads the HIERARCHY's tokens in order; running out of them is an `InputError`.
+
+    Holds (line_number, token) pairs, line numbers 1-based in the whole file.
+    """
+
+    def __init__(self, tokens: list[tuple[int, str]], path: Path):
+        self.tokens = tokens
+        self.path = path
+        self.pos = 0
+
+    def more(self) -> bool:
+        """True while tokens are left."""
+        return self.pos < len(self.tokens)
+
+    def take(self) -> tuple[int, str]:
+        """The next (line_number, token)."""
+        if self.pos >= len(self.tokens):
+            raise InputError("bad BVH header: unexpected end of HIERARCHY", self.path)
+        self.pos += 1
+        return self.tokens[self.pos - 1]
+
+    def expect(self, word: str) -> int:
+        """Take the next token, which must be `word`; its line number."""
+        number, tok = self.take()
+        if tok != word:
+            raise InputError(f"bad BVH header at line {number}: expected '{word}', found '{tok}'", self.path)
+        return number
+
+    def floats(self, n: int) -> list[float]:
+        """The next `n` tokens as numbers."""
+        out = []
+        for _ in range(n):
+            number, tok = self.take()
+            try:
+                out.append(float(tok))
+            except ValueError:
+                raise InputError(f"bad BVH header at line {number}: '{tok}' is not a number", self.path) from None
+        return out
+
+
+@dataclass(frozen=True, eq=False)
+class _Hierarchy:
+    """The HIERARCHY as it is parsed (lists that grow joint by joint; `BvhMotion` documents each)."""
+
+    names: list[str] = field(default_factory=list)
+    parents: list[int] = field(default_factory=list)
+    offsets: list[list[float]] = field(default_factory=list)
+    channels: list[tuple[str, ...]] = field(default_factory=list)
+    end_parents: list[int] = field(default_factory=list)
+    end_offsets: list[list[float]] = field(default_factory=list)
+
+
 def read_bvh(path: str | Path) -> BvhMotion:
     """Read a BVH file (any channel order, End Sites, CRLF/LF/mixed line endings).
 
@@ -117,157 +170,167 @@ def read_bvh(path: str | Path) -> BvhMotion:
     p = require_file(path, "BVH file")
     text = read_bytes(p, "BVH file", MAX_BVH_BYTES).decode("utf-8", errors="replace")
     lines = text.splitlines()
+    motion_line = _motion_line(lines, p)
+    hierarchy = _parse_hierarchy(lines[1:motion_line], p)
+    frames_line = motion_line + 1
+    n_declared, dt = _motion_header(lines, frames_line, p)
+    n_channels = sum(len(c) for c in hierarchy.channels)
+    frames = _read_frames(lines, frames_line + 2, n_channels, p)
+    if len(frames) != n_declared:
+        log.warning("%s: header declares %d frames, file has %d; using %d", p, n_declared, len(frames), len(frames))
+    return BvhMotion(
+        joint_names=tuple(hierarchy.names),
+        parents=np.array(hierarchy.parents, dtype=np.int64),
+        offsets=np.array(hierarchy.offsets, dtype=np.float64).reshape(-1, 3),
+        channels=tuple(hierarchy.channels),
+        frames=frames,
+        frame_time=dt,
+        end_parents=np.array(hierarchy.end_parents, dtype=np.int64),
+        end_offsets=np.array(hierarchy.end_offsets, dtype=np.float64).reshape(-1, 3),
+        source=str(p),
+    )
+
+
+def _motion_line(lines: list[str], path: Path) -> int:
+    """Index (0-based) of the MOTION line, after checking that the file starts with HIERARCHY."""
     motion_line = next((i for i, s in enumerate(lines) if s.strip().upper() == "MOTION"), None)
     if not lines or lines[0].strip().upper() != "HIERARCHY":
-        raise InputError("not a BVH file: the first line is not HIERARCHY", p)
+        raise InputError("not a BVH file: the first line is not HIERARCHY", path)
     if motion_line is None:
-        raise InputError("bad BVH header: no MOTION section", p)
+        raise InputError("bad BVH header: no MOTION section", path)
+    return motion_line
 
-    names: list[str] = []
-    parents: list[int] = []
-    offsets: list[list[float]] = []
-    channels: list[tuple[str, ...]] = []
-    end_parents: list[int] = []
-    end_offsets: list[list[float]] = []
 
-    toks = list(_tokens(lines[1:motion_line], p))
-    toks = [(n + 1, t) for n, t in toks]
-    pos = 0
-
-    def take() -> tuple[int, str]:
-        nonlocal pos
-        if pos >= len(toks):
-            raise InputError("bad BVH header: unexpected end of HIERARCHY", p)
-        pos += 1
-        return toks[pos - 1]
-
-    def expect(word: str) -> int:
-        number, tok = take()
-        if tok != word:
-            raise InputError(f"bad BVH header at line {number}: expected '{word}', found '{tok}'", p)
-        return number
-
-    def read_floats(n: int) -> list[float]:
-        out = []
-        for _ in range(n):
-            number, tok = take()
-            try:
-                out.append(float(tok))
-            except ValueError:
-                raise InputError(f"bad BVH header at line {number}: '{tok}' is not a number", p) from None
-        return out
-
+def _parse_hierarchy(header: list[str], path: Path) -> _Hierarchy:
+    """Joints, channels and End Sites of the HIERARCHY lines `header` (the file's lines 2 to MOTION)."""
+    cursor = _TokenCursor([(n + 1, t) for n, t in _tokens(header, path)], path)
+    hierarchy = _Hierarchy()
     # Stack of (joint index or -2 for End Site) for open braces.
     stack: list[int] = []
-    while pos < len(toks):
-        number, tok = take()
+    while cursor.more():
+        number, tok = cursor.take()
         key = tok.upper()
         if key in ("ROOT", "JOINT"):
-            if key == "JOINT" and not stack:
-                raise InputError(f"bad BVH header at line {number}: JOINT outside a ROOT", p)
-            if key == "ROOT" and stack:
-                raise InputError(f"bad BVH header at line {number}: ROOT inside another joint", p)
-            _, name = take()
-            if name in names:
-                raise InputError(f"bad BVH header at line {number}: joint '{name}' appears twice", p)
-            parent = stack[-1] if stack else -1
-            if parent == -2:
-                raise InputError(f"bad BVH header at line {number}: JOINT inside an End Site", p)
-            expect("{")
-            expect("OFFSET")
-            offset = read_floats(3)
-            cnum = expect("CHANNELS")
-            _, count_tok = take()
-            try:
-                count = int(count_tok)
-            except ValueError:
-                raise InputError(f"bad BVH header at line {cnum}: bad channel count '{count_tok}'", p) from None
-            chans = []
-            for _ in range(count):
-                n2, ch = take()
-                if ch not in _VALID_CHANNELS:
-                    raise InputError(f"bad BVH header at line {n2}: unknown channel '{ch}'", p)
-                chans.append(ch)
-            if len(set(chans)) != len(chans):
-                raise InputError(f"bad BVH header at line {cnum}: repeated channel", p)
-            names.append(name)
-            parents.append(parent)
-            offsets.append(offset)
-            channels.append(tuple(chans))
-            stack.append(len(names) - 1)
+            _read_joint(cursor, hierarchy, stack, key, number)
         elif key == "END":
-            _, site = take()
-            if site.upper() != "SITE" or not stack or stack[-1] < 0:
-                raise InputError(f"bad BVH header at line {number}: misplaced End Site", p)
-            joint = stack[-1]
-            expect("{")
-            expect("OFFSET")
-            end_offsets.append(read_floats(3))
-            end_parents.append(joint)
-            stack.append(-2)
-            expect("}")
-            stack.pop()
+            _read_end_site(cursor, hierarchy, stack, number)
         elif tok == "}":
             if not stack:
-                raise InputError(f"bad BVH header at line {number}: unmatched '}}'", p)
+                raise InputError(f"bad BVH header at line {number}: unmatched '}}'", path)
             stack.pop()
         else:
-            raise InputError(f"bad BVH header at line {number}: unexpected '{tok}'", p)
+            raise InputError(f"bad BVH header at line {number}: unexpected '{tok}'", path)
     if stack:
-        raise InputError("bad BVH header: unclosed '{' in HIERARCHY", p)
-    if not names:
-        raise InputError("bad BVH header: no joints", p)
+        raise InputError("bad BVH header: unclosed '{' in HIERARCHY", path)
+    if not hierarchy.names:
+        raise InputError("bad BVH header: no joints", path)
+    return hierarchy
 
-    frames_line = motion_line + 1
-    n_declared = _header_value(lines, frames_line, "Frames:", p)
-    frame_time = _header_value(lines, frames_line + 1, "Frame Time:", p)
+
+def _read_joint(cursor: _TokenCursor, hierarchy: _Hierarchy, stack: list[int], key: str, number: int) -> None:
+    """A ROOT or JOINT (`key`, on line `number`) up to its CHANNELS; its brace stays open on `stack`."""
+    p = cursor.path
+    if key == "JOINT" and not stack:
+        raise InputError(f"bad BVH header at line {number}: JOINT outside a ROOT", p)
+    if key == "ROOT" and stack:
+        raise InputError(f"bad BVH header at line {number}: ROOT inside another joint", p)
+    _, name = cursor.take()
+    if name in hierarchy.names:
+        raise InputError(f"bad BVH header at line {number}: joint '{name}' appears twice", p)
+    parent = stack[-1] if stack else -1
+    if parent == -2:
+        raise InputError(f"bad BVH header at line {number}: JOINT inside an End Site", p)
+    cursor.expect("{")
+    cursor.expect("OFFSET")
+    offset = cursor.floats(3)
+    channels = _read_channels(cursor)
+    hierarchy.names.append(name)
+    hierarchy.parents.append(parent)
+    hierarchy.offsets.append(offset)
+    hierarchy.channels.append(channels)
+    stack.append(len(hierarchy.names) - 1)
+
+
+def _read_channels(cursor: _TokenCursor) -> tuple[str, ...]:
+    """``CHANNELS n name...``: the channel names, each known and none repeated."""
+    p = cursor.path
+    cnum = cursor.expect("CHANNELS")
+    _, count_tok = cursor.take()
+    try:
+        count = int(count_tok)
+    except ValueError:
+        raise InputError(f"bad BVH header at line {cnum}: bad channel count '{count_tok}'", p) from None
+    chans = []
+    for _ in range(count):
+        n2, ch = cursor.take()
+        if ch not in _VALID_CHANNELS:
+            raise InputError(f"bad BVH header at line {n2}: unknown channel '{ch}'", p)
+        chans.append(ch)
+    if len(set(chans)) != len(chans):
+        raise InputError(f"bad BVH header at line {cnum}: repeated channel", p)
+    return tuple(chans)
+
+
+def _read_end_site(cursor: _TokenCursor, hierarchy: _Hierarchy, stack: list[int], number: int) -> None:
+    """``End Site { OFFSET x y z }`` (``End`` on line `number`) of the joint open on top of `stack`."""
+    _, site = cursor.take()
+    if site.upper() != "SITE" or not stack or stack[-1] < 0:
+        raise InputError(f"bad BVH header at line {number}: misplaced End Site", cursor.path)
+    joint = stack[-1]
+    cursor.expect("{")
+    cursor.expect("OFFSET")
+    hierarchy.end_offsets.append(cursor.floats(3))
+    hierarchy.end_parents.append(joint)
+    stack.append(-2)
+    cursor.expect("}")
+    stack.pop()
+
+
+def _motion_header(lines: list[str], frames_line: int, path: Path) -> tuple[int, float]:
+    """The declared frame count and the frame time (seconds) from the ``Frames:`` line `frames_line`
+    (0-based) and the ``Frame Time:`` line after it."""
+    n_declared = _header_value(lines, frames_line, "Frames:", path)
+    frame_time = _header_value(lines, frames_line + 1, "Frame Time:", path)
     try:
         n_declared_int = int(n_declared)
     except ValueError:
-        raise InputError(f"bad BVH header at line {frames_line + 1}: bad frame count '{n_declared}'", p) from None
+        raise InputError(f"bad BVH header at line {frames_line + 1}: bad frame count '{n_declared}'", path) from None
     try:
         dt = float(frame_time)
     except ValueError:
-        raise InputError(f"bad BVH header at line {frames_line + 2}: bad frame time '{frame_time}'", p) from None
+        raise InputError(f"bad BVH header at line {frames_line + 2}: bad frame time '{frame_time}'", path) from None
     if not np.isfinite(dt) or not MIN_FRAME_TIME <= dt <= MAX_FRAME_TIME:
         raise InputError(f"bad BVH header at line {frames_line + 2}: frame time must be {MIN_FRAME_TIME:g}-"
-                         f"{MAX_FRAME_TIME:g} s, got {frame_time}", p)
+                         f"{MAX_FRAME_TIME:g} s, got {frame_time}", path)
+    return n_declared_int, dt
 
-    n_channels = sum(len(c) for c in channels)
+
+def _read_frames(lines: list[str], first: int, n_channels: int, path: Path) -> np.ndarray:
+    """(F, n_channels) float64 channel values of the frame lines from index `first` (0-based) on.
+
+    Blank lines are skipped; every other line must hold `n_channels` finite numbers.
+    """
     rows: list[np.ndarray] = []
-    for i in range(frames_line + 2, len(lines)):
+    for i in range(first, len(lines)):
         s = lines[i]
         if not s.strip():
             continue
         try:
             values = np.array(s.split(), dtype=np.float64)
         except ValueError:
-            raise InputError(f"frame line {i + 1} has a value that is not a number", p) from None
+            raise InputError(f"frame line {i + 1} has a value that is not a number", path) from None
         if values.size != n_channels:
             raise InputError(
-                f"frame line {i + 1} has {values.size} values but the hierarchy declares {n_channels} channels", p
+                f"frame line {i + 1} has {values.size} values but the hierarchy declares {n_channels} channels", path
             )
         rows.append(values)
     if not rows:
-        raise InputError("BVH file has no frames", p)
+        raise InputError("BVH file has no frames", path)
     frames = np.stack(rows)
     if not np.all(np.isfinite(frames)):
         bad = int(np.argwhere(~np.isfinite(frames))[0, 0])
-        raise InputError(f"frame {bad + 1} has a non-finite value", p)
-    if len(rows) != n_declared_int:
-        log.warning("%s: header declares %d frames, file has %d; using %d", p, n_declared_int, len(rows), len(rows))
-
-    return BvhMotion(
-        joint_names=tuple(names),
-        parents=np.array(parents, dtype=np.int64),
-        offsets=np.array(offsets, dtype=np.float64).reshape(-1, 3),
-        channels=tuple(channels),
-        frames=frames,
-        frame_time=dt,
-        end_parents=np.array(end_parents, dtype=np.int64),
-        end_offsets=np.array(end_offsets, dtype=np.float64).reshape(-1, 3),
-        source=str(p),
-    )
+        raise InputError(f"frame {bad + 1} has a non-finite value", path)
+    return frames
 
 
 def _header_value(lines: list[str], index: int, key: str, path: Path) -> str:

@@ -237,6 +237,55 @@ def toe_marker(model: BodyModel, toe_bone: int) -> int:
     return int(ids[np.argmin(np.linalg.norm(rig.vertices_rest[ids] - c, axis=1))])
 
 
+@dataclass(frozen=True, eq=False)
+class _RestSkeletons:
+    """The two rigs at rest and their mapped joints.
+
+    Attributes:
+        bones: (N,) mapped model bones, in the joint map's order.
+        by_bone: model bone -> its BVH joint.
+        bvh: (J, 3) float64 BVH joints with all channels zero, bvh frame, file units.
+        model: (B, 3) float64 model bone heads at rest, model frame, metres.
+    """
+
+    bones: list[int]
+    by_bone: dict[int, int]
+    bvh: np.ndarray
+    model: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class _HipCentre:
+    """The targets' root: the centre of the hips (of all mapped joints when a hip is unmapped).
+
+    Attributes:
+        bvh: (F, 3) float64 per frame, bvh frame.
+        bvh_rest: (3,) float64 at the BVH's rest, bvh frame.
+        model: (3,) float64 at the model's rest, model frame.
+    """
+
+    bvh: np.ndarray
+    bvh_rest: np.ndarray
+    model: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class _SegmentTargets:
+    """Targets of the mapped bones (see `_segment_targets`).
+
+    Attributes:
+        bones: model bone -> (F, 3) float64 target of its head, model frame.
+        marker_ids: (M,) model vertices targeted instead of a toe bone's head.
+        marker_weights: (M,) their IK weights.
+        marker_positions: (M,) arrays (F, 3) float64 of their targets, model frame.
+    """
+
+    bones: dict[int, np.ndarray]
+    marker_ids: list[int]
+    marker_weights: list[float]
+    marker_positions: list[np.ndarray]
+
+
 def joint_targets(motion: BvhMotion, pose: BvhPose, joint_map: JointMap, model: BodyModel, heading_frames: int = 5) -> Targets:
     """Model-frame IK targets for every frame of `pose` (FK of `motion`, possibly resampled).
 
@@ -247,93 +296,136 @@ def joint_targets(motion: BvhMotion, pose: BvhPose, joint_map: JointMap, model: 
         model: the subject.
         heading_frames: frames at the start averaged for the heading.
     """
-    rig = model.rig
-    rest_model = rig.joints_rest()
-    rest_bvh = _rest_pose(motion)
-    P, Rg = pose.positions, pose.rotations
-    bones = list(int(b) for b in joint_map.model_bones)
-    by_bone = {int(b): int(j) for b, j in zip(joint_map.model_bones, joint_map.bvh_joints)}
+    rest = _RestSkeletons(bones=[int(b) for b in joint_map.model_bones],
+                          by_bone={int(b): int(j) for b, j in zip(joint_map.model_bones, joint_map.bvh_joints)},
+                          bvh=_rest_pose(motion), model=model.rig.joints_rest())
+    centre = _hip_centre(model, rest, pose.positions)
+    scale = _retarget_scale(model, rest)
+    R = _heading_rotation(model, rest, pose.positions, heading_frames)
+    root_target = _root_target(model, pose, centre, scale, R)
+    segments = _segment_targets(model, rest, pose.positions, centre, root_target, R)
+    targets = dict(segments.bones)
+    targets.update(_pelvis_targets(motion, pose, model, rest, centre, root_target, R))
+    order = sorted(targets)
+    F = pose.positions.shape[0]
+    marker_pos = segments.marker_positions
+    return Targets(
+        bones=np.array(order, dtype=np.int64),
+        positions=np.stack([targets[b] for b in order], axis=1),
+        vertices=np.array(segments.marker_ids, dtype=np.int64),
+        vertex_positions=np.stack(marker_pos, axis=1) if marker_pos else np.zeros((F, 0, 3)),
+        vertex_weights=np.array(segments.marker_weights, dtype=np.float64),
+        scale=scale,
+        model_from_bvh_rotation=R,
+    )
 
-    def bvh_of(name: str) -> int | None:
-        b = _bone(model, name)
-        return None if b is None else by_bone.get(b)
 
-    # Hip centre (the targets' root).
-    hl, hr = bvh_of("upperleg01.L"), bvh_of("upperleg01.R")
+def _bvh_joint(model: BodyModel, rest: _RestSkeletons, name: str) -> int | None:
+    """The BVH joint mapped to model bone `name` (None when the bone is absent or unmapped)."""
+    b = _bone(model, name)
+    return None if b is None else rest.by_bone.get(b)
+
+
+def _hip_centre(model: BodyModel, rest: _RestSkeletons, positions: np.ndarray) -> _HipCentre:
+    """The hip centre in both rigs, from the BVH joint `positions` (F, J, 3) float64, bvh frame."""
+    hl, hr = _bvh_joint(model, rest, "upperleg01.L"), _bvh_joint(model, rest, "upperleg01.R")
     if hl is not None and hr is not None:
         hip_bones = (_bone(model, "upperleg01.L"), _bone(model, "upperleg01.R"))
-        centre_bvh = 0.5 * (P[:, hl] + P[:, hr])
-        centre_bvh_rest = 0.5 * (rest_bvh[hl] + rest_bvh[hr])
-        centre_model = 0.5 * (rest_model[hip_bones[0]] + rest_model[hip_bones[1]])
-    else:
-        bj = list(by_bone.values())
-        centre_bvh = P[:, bj].mean(axis=1)
-        centre_bvh_rest = rest_bvh[bj].mean(axis=0)
-        centre_model = rest_model[bones].mean(axis=0)
+        return _HipCentre(bvh=0.5 * (positions[:, hl] + positions[:, hr]),
+                          bvh_rest=0.5 * (rest.bvh[hl] + rest.bvh[hr]),
+                          model=0.5 * (rest.model[hip_bones[0]] + rest.model[hip_bones[1]]))
+    bj = list(rest.by_bone.values())
+    return _HipCentre(bvh=positions[:, bj].mean(axis=1), bvh_rest=rest.bvh[bj].mean(axis=0),
+                      model=rest.model[rest.bones].mean(axis=0))
 
-    # Scale: ratio of leg lengths (hip-knee-ankle), else of the mapped skeletons' extents.
+
+def _retarget_scale(model: BodyModel, rest: _RestSkeletons) -> float:
+    """Metres per BVH unit: the ratio of the leg lengths (hip-knee-ankle), else of the mapped skeletons' extents."""
     legs = []
     for side in ("L", "R"):
         names = (f"upperleg01.{side}", f"lowerleg01.{side}", f"foot.{side}")
-        js = [bvh_of(n) for n in names]
+        js = [_bvh_joint(model, rest, n) for n in names]
         if None not in js:
             mb = [_bone(model, n) for n in names]
-            lm = np.linalg.norm(rest_model[mb[0]] - rest_model[mb[1]]) + np.linalg.norm(rest_model[mb[1]] - rest_model[mb[2]])
-            lb = np.linalg.norm(rest_bvh[js[0]] - rest_bvh[js[1]]) + np.linalg.norm(rest_bvh[js[1]] - rest_bvh[js[2]])
+            lm = (np.linalg.norm(rest.model[mb[0]] - rest.model[mb[1]])
+                  + np.linalg.norm(rest.model[mb[1]] - rest.model[mb[2]]))
+            lb = np.linalg.norm(rest.bvh[js[0]] - rest.bvh[js[1]]) + np.linalg.norm(rest.bvh[js[1]] - rest.bvh[js[2]])
             legs.append(lm / lb)
     if legs:
-        scale = float(np.mean(legs))
-    else:
-        bj = list(by_bone.values())
-        scale = float(np.ptp(rest_model[bones], axis=0).max() / max(np.ptp(rest_bvh[bj], axis=0).max(), 1e-9))
+        return float(np.mean(legs))
+    bj = list(rest.by_bone.values())
+    return float(np.ptp(rest.model[rest.bones], axis=0).max() / max(np.ptp(rest.bvh[bj], axis=0).max(), 1e-9))
 
-    # Heading: the subject's left (hips + shoulders) at the first frames -> the model's left at rest.
-    n_head = max(1, min(heading_frames, P.shape[0]))
+
+def _heading_rotation(model: BodyModel, rest: _RestSkeletons, positions: np.ndarray, heading_frames: int) -> np.ndarray:
+    """(3, 3) float64 model_from_bvh rotation about the vertical: the subject's left (hips + shoulders)
+    averaged over the first `heading_frames` frames of `positions` ((F, J, 3) float64, bvh frame) is
+    turned onto the model's left at rest."""
+    n_head = max(1, min(heading_frames, positions.shape[0]))
     left_bvh = np.zeros((n_head, 3))
     left_model = np.zeros((1, 3))
     for a, b in (("upperleg01.L", "upperleg01.R"), ("upperarm01.L", "upperarm01.R")):
-        ja, jb = bvh_of(a), bvh_of(b)
+        ja, jb = _bvh_joint(model, rest, a), _bvh_joint(model, rest, b)
         if ja is not None and jb is not None:
-            left_bvh += P[:n_head, ja] - P[:n_head, jb]
-            left_model += rest_model[_bone(model, a)] - rest_model[_bone(model, b)]
+            left_bvh += positions[:n_head, ja] - positions[:n_head, jb]
+            left_model += rest.model[_bone(model, a)] - rest.model[_bone(model, b)]
     fwd_bvh = _heading(left_bvh).mean(axis=0)
     fwd_model = _heading(left_model)[0]
     ang = np.arctan2(fwd_bvh[0], fwd_bvh[2]) - np.arctan2(fwd_model[0], fwd_model[2])
-    R = _yaw_matrix(-ang)
+    return _yaw_matrix(-ang)
 
-    # Floor: low percentile over frames of the lowest joint / End Site; model floor: lowest rest vertex.
-    lowest = P[..., 1].min(axis=1)
+
+def _root_target(model: BodyModel, pose: BvhPose, centre: _HipCentre, scale: float, R: np.ndarray) -> np.ndarray:
+    """(F, 3) float64 hip centre targets, model frame.
+
+    The BVH hip centre's trajectory, scaled by `scale` (metres per BVH unit) and turned by R ((3, 3)
+    model_from_bvh), with its first frame over the model's rest hip centre and the BVH floor (low
+    percentile over frames of the lowest joint or End Site) on the model's floor (its lowest rest vertex).
+    """
+    lowest = pose.positions[..., 1].min(axis=1)
     if pose.end_positions.shape[1]:
         lowest = np.minimum(lowest, pose.end_positions[..., 1].min(axis=1))
     floor_bvh = float(np.percentile(lowest, 5))
-    floor_model = float((rig.vertices_rest @ model.up_axis).min())
-    origin_bvh = np.array([centre_bvh[0, 0], floor_bvh, centre_bvh[0, 2]])
-    origin_model = np.array([centre_model[0], floor_model, centre_model[2]])
-    root_target = scale * (centre_bvh - origin_bvh) @ R.T + origin_model
+    floor_model = float((model.rig.vertices_rest @ model.up_axis).min())
+    origin_bvh = np.array([centre.bvh[0, 0], floor_bvh, centre.bvh[0, 2]])
+    origin_model = np.array([centre.model[0], floor_model, centre.model[2]])
+    return scale * (centre.bvh - origin_bvh) @ R.T + origin_model
 
-    def oriented(anchor_target: np.ndarray, joint: int, offset_model: np.ndarray) -> np.ndarray:
-        """Targets (F, 3) of a point rigid on BVH `joint`, offset_model (3,) from the anchor at rest."""
-        return anchor_target + np.einsum("ij,fjk,k->fi", R, Rg[:, joint], R.T @ offset_model)
 
-    F = P.shape[0]
+def _segment_targets(model: BodyModel, rest: _RestSkeletons, positions: np.ndarray, centre: _HipCentre,
+                     root_target: np.ndarray, R: np.ndarray) -> _SegmentTargets:
+    """Targets of the mapped bones' heads, parents first, each from its nearest mapped ancestor's target.
+
+    Segment directions come from the BVH, lengths from the model, scaled by how much the BVH segment is
+    shorter than at the BVH's rest; toe bones get a midline vertex target (`toe_marker`) instead.
+
+    Args:
+        positions: (F, J, 3) float64 BVH joint positions, bvh frame.
+        centre: the hip centre (the start of segments without a mapped ancestor).
+        root_target: (F, 3) float64 the hip centre's targets, model frame.
+        R: (3, 3) float64 model_from_bvh heading rotation.
+    """
+    rig = model.rig
+    P, by_bone = positions, rest.by_bone
     targets: dict[int, np.ndarray] = {}
     marker_ids: list[int] = []
     marker_weights: list[float] = []
     marker_pos: list[np.ndarray] = []
-    mapped = set(bones)
-    for b in sorted(bones):
+    mapped = set(rest.bones)
+    for b in sorted(rest.bones):
         a = int(model.parents[b])
         while a >= 0 and a not in mapped:
             a = int(model.parents[a])
         j = by_bone[b]
         if a < 0:
-            start_model, start_target, start_bvh, start_bvh_rest = centre_model, root_target, centre_bvh, centre_bvh_rest
+            start_model, start_target = centre.model, root_target
+            start_bvh, start_bvh_rest = centre.bvh, centre.bvh_rest
         else:
-            start_model, start_target = rest_model[a], targets[a]
-            start_bvh, start_bvh_rest = P[:, by_bone[a]], rest_bvh[by_bone[a]]
+            start_model, start_target = rest.model[a], targets[a]
+            start_bvh, start_bvh_rest = P[:, by_bone[a]], rest.bvh[by_bone[a]]
         seg = P[:, j] - start_bvh
         seg_len = np.linalg.norm(seg, axis=1, keepdims=True)
-        rest_len = max(float(np.linalg.norm(rest_bvh[j] - start_bvh_rest)), 1e-9)
+        rest_len = max(float(np.linalg.norm(rest.bvh[j] - start_bvh_rest)), 1e-9)
         direction = (seg / np.maximum(seg_len, 1e-12)) @ R.T
         v = toe_marker(model, b) if "toe" in model.bone_names[b].lower() and a >= 0 else -1
         if v >= 0:
@@ -342,26 +434,32 @@ def joint_targets(motion: BvhMotion, pose: BvhPose, joint_map: JointMap, model: 
             marker_weights.append(W_TOE)
             marker_pos.append(start_target + np.linalg.norm(rig.vertices_rest[v] - start_model) * (seg_len / rest_len) * direction)
             continue
-        targets[b] = start_target + np.linalg.norm(rest_model[b] - start_model) * (seg_len / rest_len) * direction
+        targets[b] = start_target + np.linalg.norm(rest.model[b] - start_model) * (seg_len / rest_len) * direction
+    return _SegmentTargets(bones=targets, marker_ids=marker_ids, marker_weights=marker_weights,
+                           marker_positions=marker_pos)
 
-    # Pelvis: the root's unmapped children (spine base) ride on the BVH root joint's orientation.
+
+def _pelvis_targets(motion: BvhMotion, pose: BvhPose, model: BodyModel, rest: _RestSkeletons, centre: _HipCentre,
+                    root_target: np.ndarray, R: np.ndarray) -> dict[int, np.ndarray]:
+    """Targets of the model roots' unmapped children (spine base): points rigid on the BVH root joint
+    (its rotations (F, 3, 3) from `pose`), at their rest offset from the hip centre.
+
+    Args:
+        root_target: (F, 3) float64 the hip centre's targets, model frame.
+        R: (3, 3) float64 model_from_bvh heading rotation.
+    Returns:
+        model bone -> (F, 3) float64 target of its head, model frame.
+    """
+    mapped = set(rest.bones)
     roots = [b for b in range(model.n_bones) if model.parents[b] < 0]
     bvh_root = int(np.flatnonzero(motion.parents < 0)[0])
+    out: dict[int, np.ndarray] = {}
     for r in roots:
         for c in range(model.n_bones):
             if model.parents[c] == r and c not in mapped:
-                targets[c] = oriented(root_target, bvh_root, rest_model[c] - centre_model)
-
-    order = sorted(targets)
-    return Targets(
-        bones=np.array(order, dtype=np.int64),
-        positions=np.stack([targets[b] for b in order], axis=1),
-        vertices=np.array(marker_ids, dtype=np.int64),
-        vertex_positions=np.stack(marker_pos, axis=1) if marker_pos else np.zeros((F, 0, 3)),
-        vertex_weights=np.array(marker_weights, dtype=np.float64),
-        scale=scale,
-        model_from_bvh_rotation=R,
-    )
+                offset_model = rest.model[c] - centre.model
+                out[c] = root_target + np.einsum("ij,fjk,k->fi", R, pose.rotations[:, bvh_root], R.T @ offset_model)
+    return out
 
 
 @dataclass(frozen=True, eq=False)

@@ -313,6 +313,23 @@ def render_take(
     if config.codec == "png":
         # Image sequences carry no frame rate: a minimal take.json gives it (EasyMocap file names).
         write_json_atomic(out / "take.json", {"format": "skintrack-take", "version": 1, "fps": config.fps})
+    _film(model, theta, config, cameras, world_from_model, appearance, backgrounds, rng, progress)
+    _save_ground_truth(gt_path, model, theta, config, cameras, heads_world, world_from_model, extra_gt)
+    return SynthResult(out, gt_path, theta.shape[0], cameras, world_from_model, (0.0, 0.0))
+
+
+def _film(model: BodyModel, theta: np.ndarray, config: SynthConfig, cameras: tuple[Camera, ...],
+          world_from_model: np.ndarray, appearance: Appearance, backgrounds: list[np.ndarray], rng: np.random.Generator,
+          progress: bool) -> None:
+    """Render every frame of theta (F, D) in every camera and write the videos (or image folders) and,
+    with `config.masks`, the masks into `config.output`.
+
+    Args:
+        world_from_model: (4, 4) float64 the model's placement.
+        backgrounds: (C,) (H, W, 3) images of the room behind the subject, one per camera.
+        rng: the sensor noise's generator (drawn from frame by frame, camera by camera).
+    """
+    out = Path(config.output)
     F = theta.shape[0]
     with contextlib.ExitStack() as stack:
         writers = []
@@ -337,6 +354,17 @@ def render_take(
                     _write_mask(out / "mask" / cam.name / f"{f:06d}.png", cov >= 0.5)
                 bar.update(1)
 
+
+def _save_ground_truth(gt_path: Path, model: BodyModel, theta: np.ndarray, config: SynthConfig,
+                       cameras: tuple[Camera, ...], heads_world: np.ndarray, world_from_model: np.ndarray,
+                       extra_gt: dict | None) -> None:
+    """Write the ground-truth .npz (`GT_KEYS`; `extra_gt` adds the retargeting's entries), atomically.
+
+    Args:
+        theta: (F, D) float64 poses.
+        heads_world: (F, B, 3) float64 bone heads, world frame, metres.
+        world_from_model: (4, 4) float64 the model's placement.
+    """
     save_npz_atomic(
         gt_path,
         theta=theta,
@@ -359,7 +387,6 @@ def render_take(
         version=np.array(__version__),
         **(extra_gt or {}),
     )
-    return SynthResult(out, gt_path, F, cameras, world_from_model, (0.0, 0.0))
 
 
 def _write_mask(path: Path, mask: np.ndarray) -> None:

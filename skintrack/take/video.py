@@ -223,7 +223,6 @@ def decode_nearest(info: VideoInfo, targets, on_problem: Problem = log.warning,
         raise InputError(f"frames {wanted[0]}-{wanted[-1]} are outside the video's 0-{info.n_frames - 1}", info.path)
     keys = _key_frames(info) if seek else []
     tol = min((b - a for a, b in zip(wanted, wanted[1:])), default=info.n_frames) / 2.0
-    chosen: dict[int, tuple[int, av.VideoFrame]] = {}
     seek_failed = False
     container = _open(info.path)
     try:
@@ -232,49 +231,7 @@ def decode_nearest(info: VideoInfo, targets, on_problem: Problem = log.warning,
             stream.codec_context.skip_frame = "NONREF"
         except (AttributeError, ValueError, av.error.FFmpegError):
             pass
-        frames = None  # the decoder's frames from where it stands: (index, frame)
-        floor = 0  # frames before this index are leading frames of a seek (not exact): dropped
-        current = prev = None  # the last two frames decoded
-
-        def decoded_from(key: int):
-            nonlocal floor
-            if key > 0:
-                try:
-                    _seek(container, stream, key, info.fps)
-                except av.error.FFmpegError as e:
-                    raise _SeekFailed(f"{info.path}: seek to frame {key} failed ({_av_message(e)}); "
-                                      "decoding the samples from the start") from None
-            floor = key
-            for frame in _decoded(container, stream, info.path, info.fps, on_problem):
-                if frame.pts is None:
-                    raise _NoTimestamps
-                index = _frame_index(frame.pts, stream, info.fps)
-                if index >= floor:
-                    yield index, frame
-
-        for t in wanted:
-            i = bisect.bisect_right(keys, t)
-            before = keys[i - 1] if i else None
-            near = min((k for k in keys[max(i - 1, 0):i + 1]), key=lambda k: (abs(k - t), k), default=None)
-            key = near if near is not None and abs(near - t) <= tol else None  # this target's key frame
-            at = -1 if current is None else current[0]
-            if key is not None and key > at:
-                frames, prev, current = decoded_from(key), None, None
-            elif frames is None or (before is not None and before > at + 1):
-                frames, prev, current = decoded_from(before or 0), None, None
-            while current is None or current[0] < t:
-                got = next(frames, None)
-                if got is None:
-                    break
-                prev, current = current, got
-                if got[0] == key:
-                    break
-            if current is None:
-                raise InputError(f"no decodable frame near frame {t}", info.path)
-            pick = current
-            if prev is not None and current[0] > t and t - prev[0] <= current[0] - t:
-                pick = prev
-            chosen[t] = pick
+        chosen = _nearest_frames(container, stream, info, wanted, keys, tol, on_problem)
         images = {index: to_bgr(frame, info, size) for index, frame in dict(chosen.values()).items()}
         return [images[chosen[int(t)][0]] for t in targets]
     except _NoTimestamps:
@@ -290,6 +247,72 @@ def decode_nearest(info: VideoInfo, targets, on_problem: Problem = log.warning,
     every = dict(decode_video(info, 0, wanted[-1] + 1, on_problem, threads=False, keep=frozenset(wanted),
                               size=size))
     return [every[int(t)] for t in targets]
+
+
+def _target_key(keys: list[int], t: int, tol: float) -> tuple[int | None, int | None]:
+    """For target frame `t`: the last of the sorted key frames `keys` at or before it, and its own key
+    frame, the nearest one (the earlier of two as near) if within `tol` frames; None where there is none."""
+    i = bisect.bisect_right(keys, t)
+    before = keys[i - 1] if i else None
+    near = min((k for k in keys[max(i - 1, 0):i + 1]), key=lambda k: (abs(k - t), k), default=None)
+    return before, (near if near is not None and abs(near - t) <= tol else None)
+
+
+def _decoded_from(container, stream, info: VideoInfo, key: int,
+                  on_problem: Problem) -> Iterator[tuple[int, av.VideoFrame]]:
+    """(index, frame) of the frames decoded from key frame `key` on: after a seek there (when key > 0),
+    the leading frames before it (not exact) dropped.
+
+    Raises (when iterated):
+        _SeekFailed: the seek failed. _NoTimestamps: a frame has no timestamp.
+    """
+    if key > 0:
+        try:
+            _seek(container, stream, key, info.fps)
+        except av.error.FFmpegError as e:
+            raise _SeekFailed(f"{info.path}: seek to frame {key} failed ({_av_message(e)}); "
+                              "decoding the samples from the start") from None
+    for frame in _decoded(container, stream, info.path, info.fps, on_problem):
+        if frame.pts is None:
+            raise _NoTimestamps
+        index = _frame_index(frame.pts, stream, info.fps)
+        if index >= key:
+            yield index, frame
+
+
+def _nearest_frames(container, stream, info: VideoInfo, wanted: list[int], keys: list[int], tol: float,
+                    on_problem: Problem) -> dict[int, tuple[int, av.VideoFrame]]:
+    """Target -> (index, frame) decoded for it, for the sorted distinct targets `wanted` (see
+    `decode_nearest`): its key frame (`_target_key`) when there is one ahead of the decoder, else the
+    nearest frame decoded forward, from the key frame before it where that skips frames.
+
+    Args:
+        keys: sorted key frame indices ([]: decode forward from the start); tol: in frames.
+    """
+    chosen: dict[int, tuple[int, av.VideoFrame]] = {}
+    frames = None  # the decoder's frames from where it stands: (index, frame)
+    current = prev = None  # the last two frames decoded
+    for t in wanted:
+        before, key = _target_key(keys, t, tol)
+        at = -1 if current is None else current[0]
+        if key is not None and key > at:
+            frames, prev, current = _decoded_from(container, stream, info, key, on_problem), None, None
+        elif frames is None or (before is not None and before > at + 1):
+            frames, prev, current = _decoded_from(container, stream, info, before or 0, on_problem), None, None
+        while current is None or current[0] < t:
+            got = next(frames, None)
+            if got is None:
+                break
+            prev, current = current, got
+            if got[0] == key:
+                break
+        if current is None:
+            raise InputError(f"no decodable frame near frame {t}", info.path)
+        pick = current
+        if prev is not None and current[0] > t and t - prev[0] <= current[0] - t:
+            pick = prev
+        chosen[t] = pick
+    return chosen
 
 
 class _NoTimestamps(Exception):
