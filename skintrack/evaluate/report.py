@@ -181,23 +181,10 @@ def evaluate_output(
         from skintrack.export import load_motion_model
 
         model = load_motion_model(motion)
-
-    opened = None
-    take_dir = take if take is not None else (motion.take or None)
-    if (measure or video) and take_dir is not None:
-        from skintrack.take.take import open_take
-
-        try:
-            opened = open_take(take_dir, truncate=True)
-        except InputError as e:
-            if take is not None:
-                raise
-            log.warning("cannot open the motion's take (%s): using the PDE stored in motion.npz", e)
-    elif measure or video:
-        log.warning("motion.npz names no take: using its stored PDE, no images")
+    opened = open_motion_take(motion, take, "using the PDE stored in motion.npz, no images") if (measure or video) \
+        else None
     if video and opened is None:
         raise InputError("--video needs the take (give --take)")
-
     silhouettes = run_silhouette_config(out_dir)
     if keypoints and opened is None:
         raise InputError("the keypoint cross-check needs the take (give --take)")
@@ -208,34 +195,8 @@ def evaluate_output(
         from skintrack.evaluate.keypoints import KeypointCollector
 
         collector = KeypointCollector(motion, opened.cameras)
-    if opened is not None and (measure or video):
-        shown = [s.frame for s in _report_frames(motion)] if measure else ()
-        m = measure_silhouettes(motion, model, opened, shown,
-                                stride if measure else motion.n_frames + 1, out_dir if video else None,
-                                silhouette_config=silhouettes,
-                                on_person=None if collector is None else collector.add, progress=progress)
-        if measure:
-            cams, table, ious, source, images = m.camera_names, m.pde, m.iou, "take", m.images
-        else:
-            cams, table, ious, source, images = motion.camera_names, motion.pde, None, "motion.npz", ()
-        videos = m.videos
-    else:
-        cams, table, ious, source, images, videos = motion.camera_names, motion.pde, None, "motion.npz", (), ()
-
-    joints, gt_path = None, None
-    if gt is not None:
-        truth = read_ground_truth(gt)
-        gt_path = truth.path
-        n = min(truth.n_frames, motion.n_frames)
-        if truth.n_frames != motion.n_frames:
-            log.warning("ground truth has %d frames, the motion %d: comparing the first %d",
-                        truth.n_frames, motion.n_frames, n)
-        joints = joint_errors(
-            motion.bone_names, motion.bone_heads_world[:n], truth.bone_names, truth.bone_heads_world[:n],
-            parents=np.asarray(model.parents), dofs=tuple(model.dofs),
-            pred_theta=motion.theta[:n], pred_dof_names=motion.dof_names,
-            gt_theta=None if truth.theta is None else truth.theta[:n], gt_dof_names=truth.dof_names,
-        )
+    pde = _pde_measures(motion, model, opened, measure, video, stride, out_dir, silhouettes, collector, progress)
+    joints, gt_path = (None, None) if gt is None else _ground_truth_errors(motion, model, gt)
     check = None
     if collector is not None:
         check = collector.result()
@@ -243,12 +204,86 @@ def evaluate_output(
         from skintrack.evaluate.keypoints import keypoint_crosscheck
 
         check = keypoint_crosscheck(motion, opened, stride, None if silhouettes is None else silhouettes.person)
+    cams = pde.camera_names
     tracked = run_tracked_cameras(out_dir)
-    held_out = tuple(c for c in cams if tracked and c not in tracked) if source == "take" else ()
-    return Evaluation(motion, tuple(cams), table, ious, source, _summaries(table, tuple(cams), ious, held_out),
-                      joints, gt_path, tuple(images), tuple(videos), held_out, check,
+    held_out = tuple(c for c in cams if tracked and c not in tracked) if pde.source == "take" else ()
+    return Evaluation(motion, tuple(cams), pde.table, pde.iou, pde.source,
+                      _summaries(pde.table, tuple(cams), pde.iou, held_out),
+                      joints, gt_path, tuple(pde.images), tuple(pde.videos), held_out, check,
                       _motion_run_frames(read_run_frames(out_dir), motion.n_frames),
-                      stride if source == "take" else 1)
+                      stride if pde.source == "take" else 1)
+
+
+def open_motion_take(motion: Motion, take: str | Path | None, without: str):
+    """The take of `motion`: `take`, else the one motion.npz names; None (with a warning saying what the
+    caller does `without` it) where the motion names none or its own cannot be opened. A take given
+    here that cannot be opened is an error (InputError)."""
+    from skintrack.take.take import open_take
+
+    take_dir = take if take is not None else (motion.take or None)
+    if take_dir is None:
+        log.warning("motion.npz names no take: %s", without)
+        return None
+    try:
+        return open_take(take_dir, truncate=True)
+    except InputError as e:
+        if take is not None:
+            raise
+        log.warning("cannot open the motion's take (%s): %s", e, without)
+        return None
+
+
+@dataclass(frozen=True, eq=False)
+class _PdeMeasures:
+    """The PDE table the evaluation reports, and what the re-measure pass wrote.
+
+    Attributes:
+        camera_names: (C,) cameras of the table.
+        table: (F, C) float64 PDE percent (NaN: not measured).
+        iou: (F, C) float64, or None when the PDE comes from motion.npz.
+        source: "take" or "motion.npz".
+        images: report images of the shown frames.
+        videos: overlay videos written.
+    """
+
+    camera_names: tuple[str, ...]
+    table: np.ndarray
+    iou: np.ndarray | None
+    source: str
+    images: tuple[FrameImages, ...]
+    videos: tuple[Path, ...]
+
+
+def _pde_measures(motion: Motion, model, opened, measure: bool, video: bool, stride: int, out_dir: Path,
+                  silhouettes, collector, progress: bool) -> _PdeMeasures:
+    """Re-measure the PDE on the take `opened` (when `measure`; overlay videos into `out_dir` when
+    `video`), else take motion.npz's figures (see `evaluate_output` for the options)."""
+    if opened is not None and (measure or video):
+        shown = [s.frame for s in _report_frames(motion)] if measure else ()
+        m = measure_silhouettes(motion, model, opened, shown,
+                                stride if measure else motion.n_frames + 1, out_dir if video else None,
+                                silhouette_config=silhouettes,
+                                on_person=None if collector is None else collector.add, progress=progress)
+        if measure:
+            return _PdeMeasures(m.camera_names, m.pde, m.iou, "take", m.images, m.videos)
+        return _PdeMeasures(motion.camera_names, motion.pde, None, "motion.npz", (), m.videos)
+    return _PdeMeasures(motion.camera_names, motion.pde, None, "motion.npz", (), ())
+
+
+def _ground_truth_errors(motion: Motion, model, gt: str | Path) -> tuple[JointErrors, Path]:
+    """Joint errors of `motion` against the ground truth file `gt` over their common first frames, and its path."""
+    truth = read_ground_truth(gt)
+    n = min(truth.n_frames, motion.n_frames)
+    if truth.n_frames != motion.n_frames:
+        log.warning("ground truth has %d frames, the motion %d: comparing the first %d",
+                    truth.n_frames, motion.n_frames, n)
+    joints = joint_errors(
+        motion.bone_names, motion.bone_heads_world[:n], truth.bone_names, truth.bone_heads_world[:n],
+        parents=np.asarray(model.parents), dofs=tuple(model.dofs),
+        pred_theta=motion.theta[:n], pred_dof_names=motion.dof_names,
+        gt_theta=None if truth.theta is None else truth.theta[:n], gt_dof_names=truth.dof_names,
+    )
+    return joints, truth.path
 
 
 def _motion_run_frames(rf: RunFrames | None, n_frames: int) -> RunFrames | None:

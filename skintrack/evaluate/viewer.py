@@ -184,24 +184,6 @@ def _camera_path(name: str) -> str:
     return f"world/cameras/{escape_entity_path_part(name)}"
 
 
-def _open_take(take, motion):
-    """The opened take (`take`, else the motion's), or None with a warning when the motion's own
-    take cannot be opened (a `take` given that cannot be opened raises)."""
-    from skintrack.take.take import open_take
-
-    take_dir = take if take is not None else (motion.take or None)
-    if take_dir is None:
-        log.warning("motion.npz names no take: recording without cameras or images (give --take)")
-        return None
-    try:
-        return open_take(take_dir, truncate=True)
-    except InputError as e:
-        if take is not None:
-            raise
-        log.warning("cannot open the motion's take (%s): recording without cameras or images", e)
-        return None
-
-
 def _viewer_executable() -> str | None:
     """The rerun viewer installed beside this Python (a virtual environment not activated has it
     there, not on PATH), or None to let rerun search PATH."""
@@ -265,8 +247,10 @@ def record_take(
         if Path(save).suffix.lower() != ".rrd":
             raise InputError("a rerun recording is saved as a .rrd file", save)
         target = prepare_output_file(save, "recording")
+    from skintrack.evaluate.report import open_motion_take
+
     model = load_motion_model(motion)
-    opened = _open_take(take, motion)
+    opened = open_motion_take(motion, take, "recording without cameras or images (give --take)")
     if target is None:
         _check_display()
 
