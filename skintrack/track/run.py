@@ -130,7 +130,8 @@ def run_track(
     try:
         if config.fit_shape != "off":
             with opencv_threads(1):  # as in the tracker: the extractor runs the cameras in threads
-                model, start_pose, extractor = check_subject_shape(take, model, start_pose, config, start, out)
+                checked = check_subject_shape(take, model, start_pose, config, start, out)
+                model, start_pose, extractor = checked.model, checked.start_pose, checked.extractor
         tracked = len(take.cameras) if not config.cameras else len(config.cameras)
         log.info("tracking %s (%d of its %d cameras, %d frames) with %s (%d DoF)", take.path, tracked,
                  len(take.cameras), take.n_frames, model_path, model.n_dofs)
@@ -193,14 +194,23 @@ def outline_floor_pde(masks, border_points, outline_px: float) -> float:
     return float(np.mean(floors)) if floors else 0.0
 
 
+@dataclass(frozen=True, eq=False)
+class CheckedStart:
+    """The start after the shape step: the model (reshaped where a fitted shape was kept), the start
+    pose, and the take's prepared cue extractor, which the tracker reuses and the caller closes."""
+
+    model: object
+    start_pose: StartPose
+    extractor: object
+
+
 def check_subject_shape(take, model, start_pose: StartPose, config: TrackConfig, frame: int,
-                        out_dir: Path) -> tuple:
+                        out_dir: Path) -> CheckedStart:
     """The shape step before tracking (`TrackConfig.fit_shape` "auto" or "on") at frame `frame`.
 
     Prepares the take's cue extractor (in a thread, while the start pose is rendered), takes the
     frame's cues, and fits the shape ("on"; "auto" where the start pose's PDE exceeds
-    `ShapeCheckConfig.check_pde` and its disagreement is wider than `check_band_px`). Returns (model, start
-    pose, the prepared extractor, which the caller closes and the tracker reuses). Writes OUT/shape.json.
+    `ShapeCheckConfig.check_pde` and its disagreement is wider than `check_band_px`). Writes OUT/shape.json.
     """
     from skintrack.cues.from_take import extractor_for_take, masks_are_silhouettes
     from skintrack.threads import in_background
@@ -231,19 +241,19 @@ def check_subject_shape(take, model, start_pose: StartPose, config: TrackConfig,
             out_dir.mkdir(parents=True, exist_ok=True)
             write_json_atomic(out_dir / "shape.json", {"frame": frame, "fitted": False, "accepted": False,
                                                        "pde_before": before, "band_px": round(band, 3)})
-            return model, start_pose, extractor
+            return CheckedStart(model, start_pose, extractor)
         if config.fit_shape == "auto":
             log.info("shape check at frame %d: %s: fitting the shape", frame, what)
-        model, start_pose = fit_subject_shape(take, scene, start_pose, config, frame, out_dir, cues, before, band)
-        return model, start_pose, extractor
+        return CheckedStart(*fit_subject_shape(take, scene, start_pose, config, frame, out_dir, cues, before, band),
+                            extractor)
     except BaseException:
         extractor.close()
         raise
 
 
 def fit_subject_shape(take, scene: Scene, start_pose: StartPose, config: TrackConfig, frame: int,
-                      out_dir: Path, cues, before, band_px: float | None = None) -> tuple:
-    """Fit bone scales and the start pose to frame `frame` (`skintrack.track.shape_fit`).
+                      out_dir: Path, cues, before, band_px: float | None = None) -> tuple[object, StartPose]:
+    """Fit bone scales and the start pose to frame `frame` (`skintrack.track.shape_fit`): (model, start).
 
     Args:
         scene: the model as loaded, placed at the start pose, in the cameras of `config.cameras`.
