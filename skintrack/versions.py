@@ -9,7 +9,8 @@ from importlib import metadata
 #: Distributions named in the line, in this order: the core dependencies, then the test and optional ones.
 DISTRIBUTIONS: tuple[str, ...] = (
     "numpy", "scipy", "opencv-python-headless", "numba", "llvmlite", "pygltflib", "av", "PyYAML", "tqdm",
-    "tomli-w", "ai-edge-litert", "c3d", "pytest", "hypothesis", "bvh", "moderngl",
+    "tomli-w", "matplotlib", "Jinja2", "ai-edge-litert", "c3d", "dask", "distributed", "rerun-sdk", "pytest",
+    "hypothesis", "bvh", "moderngl",
 )
 
 
