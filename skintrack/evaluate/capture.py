@@ -205,25 +205,53 @@ def measure_silhouettes(
             verts = verts_model @ wfm[:3, :3].T + wfm[:3, 3]
             comparisons, overlays, boxes = [], [], []
             for c, cam in enumerate(cams):
-                mod = model_silhouette(verts, tris, cam)
-                if measure:
-                    given = frame.masks[c] if frame.masks is not None else None
-                    obs = observed.mask(c, frame.images[c], given)
-                    table[f, c] = pde(obs, mod)
-                    ious[f, c] = iou(obs, mod)
-                    if f in keep:
-                        boxes.append(crop_box(obs | mod))
-                        x0, y0, x1, y1 = boxes[-1]
-                        comparisons.append(silhouette_comparison(obs[y0:y1, x0:x1], mod[y0:y1, x0:x1]))
-                if f in keep or writers:
-                    over = draw_overlay(frame.images[c], mod, project_joints(motion.bone_heads_world[f], cam), parents)
-                    if f in keep:
-                        x0, y0, x1, y1 = boxes[-1]
-                        overlays.append(over[y0:y1, x0:x1].copy())
-                    if writers:
-                        writers[c].write(over)
+                shot = _camera_pass(frame, c, cam, verts, tris, motion.bone_heads_world[f], parents, observed,
+                                    measure, f in keep, writers[c] if writers else None)
+                table[f, c], ious[f, c] = shot.pde, shot.iou
+                if f in keep:
+                    comparisons.append(shot.comparison)
+                    overlays.append(shot.overlay)
+                    boxes.append(shot.box)
             if measure and on_person is not None and observed.people is not None:
                 on_person(f, list(observed.views))
             if f in keep:
                 kept.append(FrameImages(f, tuple(comparisons), tuple(overlays), tuple(boxes), table[f].copy()))
     return SilhouetteMeasurement(tuple(c.name for c in cams), table, ious, tuple(kept), tuple(videos))
+
+
+@dataclass(frozen=True, eq=False)
+class _CameraShot:
+    """One camera's share of a frame's pass: PDE and IoU (NaN when not measured), and for a report
+    frame the silhouette comparison, the overlay, both cropped to `box` (x0, y0, x1, y1)."""
+
+    pde: float
+    iou: float
+    comparison: np.ndarray | None
+    overlay: np.ndarray | None
+    box: tuple | None
+
+
+def _camera_pass(frame, c: int, cam, verts_world: np.ndarray, tris: np.ndarray, heads_world: np.ndarray,
+                 parents: np.ndarray, observed, measure: bool, keep: bool, writer) -> _CameraShot:
+    """Camera c of a take frame: the model silhouette of verts_world (V, 3) float64 against the observed
+    one (when `measure`), the report images (when `keep`), the overlay written to `writer` (or None); the
+    skeleton from heads_world (B, 3) float64 and parents (B,)."""
+    mod = model_silhouette(verts_world, tris, cam)
+    pde_c = iou_c = float("nan")
+    comparison = overlay = box = None
+    if measure:
+        given = frame.masks[c] if frame.masks is not None else None
+        obs = observed.mask(c, frame.images[c], given)
+        pde_c, iou_c = pde(obs, mod), iou(obs, mod)
+        if keep:
+            box = crop_box(obs | mod)
+            x0, y0, x1, y1 = box
+            comparison = silhouette_comparison(obs[y0:y1, x0:x1], mod[y0:y1, x0:x1])
+    if keep or writer is not None:
+        over = draw_overlay(frame.images[c], mod, project_joints(heads_world, cam), parents)
+        if keep:
+            x0, y0, x1, y1 = box
+            overlay = over[y0:y1, x0:x1].copy()
+        if writer is not None:
+            writer.write(over)
+    return _CameraShot(pde_c, iou_c, comparison, overlay, box)

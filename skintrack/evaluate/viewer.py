@@ -291,25 +291,12 @@ def _record(rr, rec, motion, model, opened, image_width: int, with_silhouettes: 
     fps = float(motion.fps)
     tris = np.asarray(model.rig.triangles, dtype=np.uint32)
     parents = np.asarray(model.parents)
-    wfm = motion.world_from_model
     flags = frame_flags(read_run_frames(motion.path.parent), indices)
     events = flags.events(indices)
 
-    rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-    rec.log("world", rr.AnnotationContext([(0, "background", (0, 0, 0, 0)), (1, "silhouette", SILHOUETTE_COLOR)]),
-            static=True)
-    rec.log("world/body/mesh", rr.Mesh3D.from_fields(triangle_indices=tris), static=True)
-    for name in motion.camera_names:
-        rec.log(f"pde/{rr.escape_entity_path_part(name)}", rr.SeriesLines(names=[f"PDE {name} (%)"]), static=True)
-
     cams = tuple(opened.cameras) if opened is not None else ()
     sizes = [logged_size(cam, image_width) for cam in cams]
-    for cam, (w, h) in zip(cams, sizes):
-        path = _camera_path(cam.name)
-        rec.log(path, rr.Transform3D(translation=cam.center_world, mat3x3=cam.world_from_cam[:3, :3]), static=True)
-        K = cam.resized(w, h).K if (w, h) != (cam.width, cam.height) else cam.K
-        rec.log(f"{path}/image", rr.Pinhole(image_from_camera=rerun_intrinsics(K), resolution=[w, h],
-                                            camera_xyz=rr.ViewCoordinates.RDF), static=True)
+    _log_static(rr, rec, motion, tris, cams, sizes)
 
     # The take frames whose images are logged (those of the thinned-out frames the take has).
     with_images = opened is not None and image_width > 0 and len(cams) > 0
@@ -335,24 +322,10 @@ def _record(rr, rec, motion, model, opened, image_width: int, with_silhouettes: 
         for i in range(F):
             rec.set_time("frame", sequence=int(indices[i]))
             rec.set_time("time", duration=float(indices[i]) / fps)
-            heads = motion.bone_heads_world[i]
-            rec.log("world/body/joints", rr.Points3D(heads, radii=JOINT_RADIUS, labels=list(motion.bone_names),
-                                                     show_labels=False))
-            rec.log("world/body/bones", rr.LineStrips3D(skeleton_segments(heads, parents), radii=BONE_RADIUS))
-            for c, name in enumerate(motion.camera_names):
-                value = motion.pde[i, c]
-                if np.isfinite(value):
-                    rec.log(f"pde/{rr.escape_entity_path_part(name)}", rr.Scalars(float(value)))
-            for level, text in events.get(i, ()):
-                rec.log("events", rr.TextLog(text, level=level))
+            _log_body(rr, rec, motion, model, i, parents, events.get(i, ()))
             if i % stride == 0:
-                verts_model = (motion.vertices[i].astype(np.float64) if motion.vertices is not None
-                               else model.pose(motion.theta[i]).vertices)
-                verts = verts_model @ wfm[:3, :3].T + wfm[:3, 3]
                 color = LOST_COLOR if flags.lost[i] else RECOVERED_COLOR if flags.recovered[i] else MESH_COLOR
-                rec.log("world/body/mesh", rr.Mesh3D.from_fields(
-                    vertex_positions=verts.astype(np.float32), vertex_normals=vertex_normals(verts, tris),
-                    albedo_factor=color))
+                _log_mesh(rr, rec, motion, model, i, tris, color)
             if i in image_set:
                 frame = next(take_frames)
                 for c, (cam, (w, h)) in enumerate(zip(cams, sizes)):
@@ -363,6 +336,49 @@ def _record(rr, rec, motion, model, opened, image_width: int, with_silhouettes: 
                         n_silhouettes += _log_silhouette(rr, rec, _camera_path(cam.name), mask, (w, h))
             bar.update(1)
     return ViewRecording(target, F, len(cams), n_images, n_silhouettes)
+
+
+def _log_static(rr, rec, motion, tris: np.ndarray, cams, sizes) -> None:
+    """What does not change over the take: the world's axes, the silhouette's class colour, the mesh's
+    triangles (T, 3) uint32, the PDE series' names, and each camera's pose and pinhole at its logged
+    (width, height)."""
+    rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+    rec.log("world", rr.AnnotationContext([(0, "background", (0, 0, 0, 0)), (1, "silhouette", SILHOUETTE_COLOR)]),
+            static=True)
+    rec.log("world/body/mesh", rr.Mesh3D.from_fields(triangle_indices=tris), static=True)
+    for name in motion.camera_names:
+        rec.log(f"pde/{rr.escape_entity_path_part(name)}", rr.SeriesLines(names=[f"PDE {name} (%)"]), static=True)
+    for cam, (w, h) in zip(cams, sizes):
+        path = _camera_path(cam.name)
+        rec.log(path, rr.Transform3D(translation=cam.center_world, mat3x3=cam.world_from_cam[:3, :3]), static=True)
+        K = cam.resized(w, h).K if (w, h) != (cam.width, cam.height) else cam.K
+        rec.log(f"{path}/image", rr.Pinhole(image_from_camera=rerun_intrinsics(K), resolution=[w, h],
+                                            camera_xyz=rr.ViewCoordinates.RDF), static=True)
+
+
+def _log_body(rr, rec, motion, model, i: int, parents: np.ndarray, events) -> None:
+    """Frame i's skeleton (bone heads and parent->child segments, world frame), each camera's PDE and the
+    frame's (level, text) events."""
+    heads = motion.bone_heads_world[i]
+    rec.log("world/body/joints", rr.Points3D(heads, radii=JOINT_RADIUS, labels=list(motion.bone_names),
+                                             show_labels=False))
+    rec.log("world/body/bones", rr.LineStrips3D(skeleton_segments(heads, parents), radii=BONE_RADIUS))
+    for c, name in enumerate(motion.camera_names):
+        value = motion.pde[i, c]
+        if np.isfinite(value):
+            rec.log(f"pde/{rr.escape_entity_path_part(name)}", rr.Scalars(float(value)))
+    for level, text in events:
+        rec.log("events", rr.TextLog(text, level=level))
+
+
+def _log_mesh(rr, rec, motion, model, i: int, tris: np.ndarray, color) -> None:
+    """Frame i's posed mesh in the world (motion.npz's vertices where it has them), coloured `color`."""
+    wfm = motion.world_from_model
+    verts_model = (motion.vertices[i].astype(np.float64) if motion.vertices is not None
+                   else model.pose(motion.theta[i]).vertices)
+    verts = verts_model @ wfm[:3, :3].T + wfm[:3, 3]
+    rec.log("world/body/mesh", rr.Mesh3D.from_fields(
+        vertex_positions=verts.astype(np.float32), vertex_normals=vertex_normals(verts, tris), albedo_factor=color))
 
 
 def _log_image(rr, rec, camera_path: str, image: np.ndarray, size: tuple[int, int]) -> int:
