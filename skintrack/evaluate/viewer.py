@@ -238,8 +238,8 @@ def record_take(
         raise InputError(f"stride must be >= 1, got {stride}")
     if image_width < 0:
         raise InputError(f"the image width must be >= 0 (0: no images), got {image_width}")
+    motion = read_motion(out)  # the user's input first, then what is installed
     rr = _rerun()
-    motion = read_motion(out)
     target = None
     if save is not None:
         from skintrack.io_utils import prepare_output_file
