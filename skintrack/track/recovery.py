@@ -409,21 +409,32 @@ def recover(
         found, tried = _search(scene, start_from, borders, small, score_masks, up, config, solver_cfg, prefix,
                                extra if not names else None)
         candidates.extend(tried)
-        if best is not None and found[0] >= best[0]:
+        if best is not None and found.score >= best.score:
             break
         best = found
-        names.append(found[3])
-        start_from = found[1]
+        names.append(found.name)
+        start_from = found.theta
     candidates.sort(key=lambda c: (c.theta is None, c.pde if c.theta is not None else c.screen_pde))
-    _, theta, pde, _ = best
+    theta, pde = best.theta, best.pde
     name = names[-1]
     log.info("recovery: %s wins with PDE %.1f%% (%d hypotheses)", name, float(np.nanmean(pde)), len(candidates))
     return RecoveryResult(theta=theta, pde=pde, hypothesis=name, candidates=tuple(candidates))
 
 
+@dataclass(frozen=True, eq=False)
+class _Found:
+    """A search pass's winner: its pooled score (percent), pose (D,) float64, per-camera PDE (C,) float64
+    at the score scale, and the hypothesis' name."""
+
+    score: float
+    theta: np.ndarray
+    pde: np.ndarray
+    name: str
+
+
 def _search(scene: Scene, theta_from, borders, small, score_masks, up, config, solver_cfg, prefix: str,
             extra: tuple[str, np.ndarray] | None = None):
-    """One pass: screen the start hypotheses from theta_from, refine the best; ((score, theta, pde, name),
+    """One pass: screen the start hypotheses from theta_from, refine the best; (the `_Found` winner,
     candidates), the names prefixed with `prefix` (the earlier passes' winners). `extra` (name, theta) is
     one more start, always refined beside the first ("previous"), in place of the worst-screened one."""
     model, cameras, world_from_model = scene.model, scene.cameras, scene.world_from_model
@@ -463,6 +474,6 @@ def _search(scene: Scene, theta_from, borders, small, score_masks, up, config, s
         theta, views = done[i]
         score = pooled_pde(views, score_masks)
         candidates.append(RecoveryCandidate(name, th, float(screen[i]), theta, score))
-        if best is None or score < best[0]:
-            best = (score, theta, views_pde(views, score_masks), name)
+        if best is None or score < best.score:
+            best = _Found(score, theta, views_pde(views, score_masks), name)
     return best, candidates
