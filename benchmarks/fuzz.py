@@ -210,6 +210,14 @@ def write_seeds(root: Path) -> dict[str, list[tuple[Path, str]]]:
     (p2s_q / "calibration" / "Calib.qca.txt").write_text(_qca_text(cams))
     _videos(p2s_q, names)
     seeds["pose2sim"].append((p2s_q, "calibration/Calib.qca.txt"))
+
+    manifest = folder("manifest")
+    (manifest / "takes" / "walk").mkdir(parents=True, exist_ok=True)
+    (manifest / "batch.csv").write_text(
+        "take,model,name,gt,init,cameras,start,stop,fit_shape,no_flow,robust\n"
+        'takes/walk,builtin,walk,,auto,"cam0,cam1",0,20,off,yes,cauchy\n'
+        "takes/walk,builtin,walk_again,,,,,,,no,\n")
+    seeds["manifest"] = [(manifest, "batch.csv")]
     return seeds
 
 
@@ -267,6 +275,13 @@ def _read_init(folder: Path) -> None:
     read_init(folder / "init.json")
 
 
+def _read_manifest(folder: Path) -> None:
+    """A `skintrack batch` manifest, every row through `skintrack track`'s own parser."""
+    from skintrack.batch.manifest import read_manifest
+
+    read_manifest(folder / "batch.csv")
+
+
 def _selftest(folder: Path) -> None:
     """Not a parser: does what folder/action.txt says (ok, raise, hang, abort), to test the harness."""
     action = (folder / "action.txt").read_text().strip()
@@ -301,6 +316,7 @@ TARGETS = {t.name: t for t in (
     Target("mp4", _read_take, text=False),
     Target("qualisys", _read_calibration("Calib.qca.txt"), text=True),
     Target("pose2sim", _read_take, text=True),
+    Target("manifest", _read_manifest, text=True),
 )}
 #: The harness's own check (`_selftest`), run by the tests, not part of "all".
 SELFTEST = Target("selftest", _selftest, text=True)

@@ -79,11 +79,14 @@ def _flag_value(text: str, column: str, where: str) -> bool:
 def _resolved(value: str, base: Path) -> str:
     """`value` as an absolute path when it names a file or folder relative to `base`; else unchanged
     (an absolute path, 'builtin', 'auto', a packaged rig's name)."""
-    p = Path(value).expanduser()
-    if p.is_absolute():
-        return str(p)
-    candidate = base / p
-    return str(candidate.resolve()) if candidate.exists() else value
+    try:
+        p = Path(value).expanduser()
+        if p.is_absolute():
+            return str(p)
+        candidate = base / p
+        return str(candidate.resolve()) if candidate.exists() else value
+    except (OSError, ValueError, RuntimeError):  # a name too long, a NUL byte, a symlink loop: not a file here
+        return value
 
 
 def _check_name(name: str, where: str) -> str:
@@ -141,7 +144,10 @@ def read_manifest(path: str | Path, default_model: str | None = None) -> tuple[B
 
     path = Path(path)
     text = read_text(path, "batch manifest")
-    rows = list(csv.reader(io.StringIO(text)))
+    try:
+        rows = list(csv.reader(io.StringIO(text)))
+    except csv.Error as e:
+        raise InputError(f"not a CSV file ({e})", path) from None
     rows = [r for r in rows if any(c.strip() for c in r)]
     if not rows:
         raise InputError("the manifest is empty (a header with take,model then a row per take)", path)

@@ -62,6 +62,14 @@ def test_a_bad_manifest_row_is_refused_naming_it(tmp_path, header, row, problem)
     assert "m.csv" in str(e.value)
 
 
+def test_a_file_that_is_not_csv_and_paths_no_file_system_takes_are_refused_in_one_line(tmp_path):
+    m = _manifest(tmp_path / "m.csv", "take,model", "t," + "x" * 200_000)
+    with pytest.raises(InputError, match="not a CSV file"):
+        read_manifest(m)
+    long_name = _manifest(tmp_path / "n.csv", "take,model,name", "t," + "y" * 5000 + ",a")  # too long a path
+    assert read_manifest(long_name)[0].argv[2] == "y" * 5000
+
+
 def test_two_takes_writing_one_folder_are_refused(tmp_path):
     m = _manifest(tmp_path / "m.csv", "take,model", "a/walk,builtin", "b/walk,builtin")
     with pytest.raises(InputError, match="same output folder 'walk'"):
