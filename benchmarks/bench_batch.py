@@ -49,15 +49,9 @@ def cli(*args: str) -> list[str]:
     return [sys.executable, "-m", "skintrack.cli", "-q", *args]
 
 
-def checkpoint_frames(out: Path) -> int:
-    try:
-        with np.load(out / "checkpoint.npz") as z:
-            return len(z["frame_indices"])
-    except (OSError, KeyError, ValueError, EOFError):
-        return 0
-
-
 def main() -> int:
+    from skintrack.track.checkpoint import finished_frames
+
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("-o", "--out", required=True, help="work folder (takes, single runs, batch)")
     ap.add_argument("--takes", type=int, default=8, help="number of takes (default 8)")
@@ -88,11 +82,11 @@ def main() -> int:
                 record = json.loads((batch_out / t.name / "batch.json").read_text())
             except (OSError, ValueError):
                 continue
-            if record.get("status") == "running" and checkpoint_frames(batch_out / t.name) >= 3:
+            if record.get("status") == "running" and finished_frames(batch_out / t.name) >= 3:
                 os.kill(int(record["pid"]), signal.SIGKILL)
                 killed = t.name
                 print(f"killed the worker of {t.name} (pid {record['pid']}) after "
-                      f"{checkpoint_frames(batch_out / t.name)} frames", flush=True)
+                      f"{finished_frames(batch_out / t.name)} frames", flush=True)
                 break
         time.sleep(0.01)
     rc = proc.wait()

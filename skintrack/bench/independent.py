@@ -68,7 +68,8 @@ def track_independent(item: IndependentTake, out: Path, track_cfg, progress: boo
     """Track `item` into `out`/independent/<name> (resumed when its settings did not change), score it
     against its ground truth and return its row."""
     from skintrack.bench.host import host_times, usage_between
-    from skintrack.bench.runner import RUN_RECORD, _checkpoint_frames, _digest, _hash, _read_json, run_record, score
+    from skintrack.bench.runner import RUN_RECORD, _digest, _hash, _read_json, run_record, score
+    from skintrack.track.checkpoint import finished_frames
     from skintrack.evaluate.report import run_eval
     from skintrack.io_utils import write_json_atomic
     from skintrack.track.run import run_track
@@ -80,13 +81,13 @@ def track_independent(item: IndependentTake, out: Path, track_cfg, progress: boo
     record = run_record(run_dir, fp)
     wall, timed = float(record.get("wall_seconds", 0.0)), int(record.get("timed_frames", 0))
     run_dir.mkdir(parents=True, exist_ok=True)
-    before = _checkpoint_frames(run_dir)
+    before = finished_frames(run_dir)
     if warm_up is not None and before == 0:
         warm_up.track(item.take, str(item.model), track_cfg)
     t0, h0 = time.perf_counter(), host_times()
     run_track(item.take, str(item.model), run_dir, config=track_cfg, exports=(), progress=progress)
     seconds, usage = time.perf_counter() - t0, usage_between(h0, host_times())
-    done = _checkpoint_frames(run_dir) - before
+    done = finished_frames(run_dir) - before
     if done > 0:
         wall, timed = wall + seconds, timed + done
     write_json_atomic(run_dir / RUN_RECORD, {"fingerprint": fp, "wall_seconds": wall, "timed_frames": timed,

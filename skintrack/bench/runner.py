@@ -46,6 +46,7 @@ from skintrack.evaluate.report import Evaluation, run_eval
 from skintrack.evaluate.silhouette import summarize_pde
 from skintrack.io_utils import save_npz_atomic, write_json_atomic
 from skintrack.synth.take_writer import SynthConfig, synthesize
+from skintrack.track.checkpoint import finished_frames
 from skintrack.track.tracker import TrackConfig, config_dict
 
 log = logging.getLogger(__name__)
@@ -172,17 +173,6 @@ def _read_json(path: Path) -> dict:
         return {}
 
 
-def _checkpoint_frames(run_dir: Path) -> int:
-    """Frames finished in run_dir's checkpoint (0 without one)."""
-    from skintrack.track.checkpoint import CHECKPOINT_NAME
-
-    try:
-        with np.load(run_dir / CHECKPOINT_NAME, allow_pickle=False) as z:
-            return int(z["frame_indices"].shape[0])
-    except (OSError, KeyError, ValueError):
-        return 0
-
-
 def tracked_stop(take: PreparedTake, fps: float, seconds: float | None) -> int:
     """Frames to track of `take` for a clip duration of `seconds` (None: all)."""
     if seconds is None:
@@ -300,13 +290,13 @@ def track_variant(config: BenchConfig, motion: BenchMotion, variant: Variant, ta
 
     run_dir.mkdir(parents=True, exist_ok=True)
     write_record()
-    before = _checkpoint_frames(run_dir)
+    before = finished_frames(run_dir)
     if warm_up is not None and before < stop:
         warm_up(take, config.model, track_cfg)
     t0, h0 = time.perf_counter(), host_times()
     run_track(take.path, config.model, run_dir, config=track_cfg, stop=stop, exports=(), progress=config.progress)
     seconds, used = time.perf_counter() - t0, usage_between(h0, host_times())
-    done = _checkpoint_frames(run_dir) - before
+    done = finished_frames(run_dir) - before
     if done > 0:
         wall, timed = wall + seconds, timed + done
         usage = usage + used if usage is not None else None

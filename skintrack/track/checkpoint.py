@@ -33,6 +33,16 @@ def frames_per_second(seconds: np.ndarray, skip: int = 0) -> float:
     return float(len(kept) / max(float(np.sum(kept)), 1e-9)) if len(kept) else float("nan")
 
 
+def finished_frames(out_dir: str | Path) -> int:
+    """Frames finished in `out_dir`'s checkpoint, read without checking its fingerprint; 0 where there
+    is none yet or it cannot be read (a monitor of a running or killed run: the batch, its tests)."""
+    try:
+        with np.load(Path(out_dir) / CHECKPOINT_NAME, allow_pickle=False) as z:
+            return int(z["frame_indices"].shape[0])
+    except (OSError, KeyError, ValueError, EOFError):
+        return 0
+
+
 def fingerprint(resolved: dict) -> str:
     """sha256 of the JSON of `resolved` (keys sorted)."""
     return hashlib.sha256(json.dumps(resolved, sort_keys=True, default=str).encode()).hexdigest()

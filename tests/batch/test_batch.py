@@ -20,6 +20,7 @@ import pytest
 
 from skintrack.batch.manifest import read_jobs, read_manifest
 from skintrack.errors import InputError
+from skintrack.track.checkpoint import finished_frames
 
 pytest.importorskip("distributed", reason="skintrack batch needs dask[distributed] (the test extra has it)")
 
@@ -106,14 +107,6 @@ def batch_takes(tmp_path_factory):
     return takes
 
 
-def _checkpoint_frames(out: Path) -> int:
-    try:
-        with np.load(out / "checkpoint.npz") as z:
-            return len(z["frame_indices"])
-    except (OSError, KeyError, ValueError, EOFError):
-        return 0
-
-
 def _kill_a_worker_mid_take(out: Path, names: list[str], proc, timeout: float = 240.0) -> str:
     """SIGKILL the worker process of the first take seen with 2 finished frames; returns its name."""
     t0 = time.monotonic()
@@ -123,7 +116,7 @@ def _kill_a_worker_mid_take(out: Path, names: list[str], proc, timeout: float = 
                 record = json.loads((out / name / "batch.json").read_text())
             except (OSError, ValueError):
                 continue
-            if record.get("status") == "running" and _checkpoint_frames(out / name) >= 2:
+            if record.get("status") == "running" and finished_frames(out / name) >= 2:
                 os.kill(int(record["pid"]), signal.SIGKILL)
                 return name
         time.sleep(0.01)

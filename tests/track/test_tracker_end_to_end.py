@@ -13,7 +13,7 @@ import pytest
 
 from skintrack.synth.procedural import stepping_motion
 from skintrack.synth.take_writer import SynthConfig, render_take
-from skintrack.track.checkpoint import CHECKPOINT_NAME
+from skintrack.track.checkpoint import CHECKPOINT_NAME, finished_frames
 from skintrack.track.run import run_track, shape_fit_accepted, shape_hint
 from skintrack.track.shape_fit import ShapeCheckConfig
 
@@ -253,14 +253,6 @@ def test_a_fitted_shape_must_beat_the_model_as_loaded_by_a_third():
     assert not shape_fit_accepted([ref], [9.0], [CHECK.fit_gain * ref + 1e-6])
 
 
-def _checkpoint_frames(out) -> int:
-    try:
-        with np.load(out / CHECKPOINT_NAME) as z:
-            return int(len(z["frame_indices"]))
-    except (OSError, ValueError, KeyError, EOFError):
-        return 0  # not written yet
-
-
 def test_a_run_killed_three_times_and_resumed_equals_the_uninterrupted_run(small_take, tmp_path):
     """SIGKILL at three random frames (and random moments within them), resumed each time: the motion
     is the uninterrupted run's, to 1e-9 (the checkpoint holds the KLT tracks; prediction and recovery
@@ -281,12 +273,12 @@ def test_a_run_killed_three_times_and_resumed_equals_the_uninterrupted_run(small
     for k in kill_after:
         proc = subprocess.Popen([sys.executable, "-c", code, str(small_take.take), str(out)])
         t0 = time.monotonic()
-        while _checkpoint_frames(out) < k and proc.poll() is None and time.monotonic() - t0 < 300:
+        while finished_frames(out) < k and proc.poll() is None and time.monotonic() - t0 < 300:
             time.sleep(0.005)
         time.sleep(float(rng.uniform(0.0, 0.05)))  # somewhere inside the next frame
         proc.send_signal(signal.SIGKILL)
         proc.wait()
-        reached = _checkpoint_frames(out)
+        reached = finished_frames(out)
         assert proc.returncode == -signal.SIGKILL and done_before < reached < n, (k, reached)
         done_before = reached
     resumed = run_track(small_take.take, "builtin", out, progress=False, exports=())
