@@ -26,7 +26,7 @@ from skintrack.evaluate.ground_truth import read_ground_truth
 from skintrack.evaluate.images import fit_width, label, png_data_uri
 from skintrack.evaluate.joints import JointErrors, joint_errors
 from skintrack.evaluate.keypoints import KeypointCheck
-from skintrack.evaluate.run_frames import RunFrames, read_run_frames
+from skintrack.evaluate.run_frames import RunFrames, read_run_frames, run_settings
 from skintrack.evaluate.silhouette import PdeSummary, summarize_pde
 from skintrack.export.motion import Motion, read_motion
 from skintrack.io_utils import write_json_atomic, write_text_atomic
@@ -108,19 +108,9 @@ def _report_frames(motion: Motion) -> tuple[ShownFrame, ...]:
 def run_silhouette_config(out_dir: Path):
     """The `SilhouetteConfig` the run in `out_dir` tracked with (its config.json), or None when the
     run has no readable config.json (then the defaults are used, with a log line)."""
-    import json
-
     from skintrack.cues.silhouette import SilhouetteConfig
-    from skintrack.io_utils import dataclass_from_dict
 
-    path = Path(out_dir) / "config.json"
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-        return dataclass_from_dict(SilhouetteConfig, data["config"]["cues"]["silhouette"])
-    except (OSError, ValueError, KeyError, TypeError) as e:
-        log.info("%s: no silhouette settings of the run (%s): measuring with the defaults", path,
-                 " ".join(str(e).split())[:120])
-        return None
+    return run_settings(out_dir, SilhouetteConfig, ("cues", "silhouette"), "measuring with the defaults")
 
 
 def run_tracked_cameras(out_dir: Path) -> tuple[str, ...]:

@@ -50,19 +50,35 @@ class RunFrames:
         return int(np.sum(self.lost))
 
 
+def run_settings(out_dir: str | Path, cls, keys: tuple[str, ...], what: str):
+    """The settings `cls` (a config dataclass) the run in `out_dir` tracked with, from its config.json at
+    ["config"][keys...]; None, with a log line saying `what` is done instead, where the file or the
+    entry is missing or unreadable."""
+    from skintrack.io_utils import dataclass_from_dict
+
+    path = Path(out_dir) / CONFIG_FILE
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))["config"]
+        for key in keys:
+            data = data[key]
+        return dataclass_from_dict(cls, data)
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        log.info("%s: no %s settings of the run (%s): %s", path, ".".join(keys), " ".join(str(e).split())[:120],
+                 what)
+        return None
+
+
 def _loss_config(out_dir: Path):
     """The run's `LossConfig` for its silhouette method (config.json), or the defaults."""
-    from skintrack.io_utils import dataclass_from_dict
+    from skintrack.cues.silhouette import SilhouetteConfig
     from skintrack.track.recovery import LossConfig
 
-    try:
-        data = json.loads((out_dir / CONFIG_FILE).read_text(encoding="utf-8"))["config"]
-        config = dataclass_from_dict(LossConfig, data["loss"])
-        return config.for_silhouettes(str(data["cues"]["silhouette"]["method"]))
-    except (OSError, ValueError, KeyError, TypeError) as e:
-        log.info("%s: no loss settings of the run (%s): judging lost frames with the defaults",
-                 out_dir / CONFIG_FILE, " ".join(str(e).split())[:120])
+    what = "judging lost frames with the defaults"
+    config = run_settings(out_dir, LossConfig, ("loss",), what)
+    silhouettes = run_settings(out_dir, SilhouetteConfig, ("cues", "silhouette"), what)
+    if config is None or silhouettes is None:
         return LossConfig()
+    return config.for_silhouettes(silhouettes.method)
 
 
 def read_run_frames(out_dir: str | Path) -> RunFrames | None:
