@@ -253,8 +253,7 @@ def track(
         finally:
             if bar is not None:
                 bar.close()
-    return _finish(take, model, out_dir, world_from_model, ck, scene.cameras, identity or {},
-                   time.perf_counter() - t_begin, save_vertices)
+    return _finish(take, scene, out_dir, ck, identity or {}, time.perf_counter() - t_begin, save_vertices)
 
 
 def _open_checkpoint(out_dir: Path, scene: Scene, config: TrackConfig, start: int, stop: int,
@@ -532,13 +531,14 @@ def stage_ms_mean(stage_seconds: np.ndarray) -> dict:
     return out
 
 
-def _finish(take, model, out_dir: Path, world_from_model, ck: Checkpoint, cameras, identity: dict,
-            seconds: float, save_vertices: bool = False) -> TrackResult:
+def _finish(take, scene: Scene, out_dir: Path, ck: Checkpoint, identity: dict, seconds: float,
+            save_vertices: bool = False) -> TrackResult:
     """Write motion.npz (`export.motion.write_motion`, with the posed vertices when `save_vertices`) and
     diagnostics.json from the finished frames."""
     from skintrack.export.motion import write_motion
 
-    write_motion(out_dir, model, ck.theta, world_from_model, float(take.fps) if take.fps else 0.0, ck.pde,
+    cameras = scene.cameras
+    write_motion(out_dir, scene.model, ck.theta, scene.world_from_model, float(take.fps) if take.fps else 0.0, ck.pde,
                  [c.name for c in cameras], ck.frame_indices, str(identity.get("model", "")),
                  str(identity.get("spec", "") or ""), str(take.path), save_vertices)
     diagnostics = {
