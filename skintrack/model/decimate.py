@@ -16,6 +16,7 @@ from __future__ import annotations
 import hashlib
 import heapq
 import logging
+import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -73,12 +74,27 @@ def _collapse_costs(Q: np.ndarray, pos_h: np.ndarray, attr: np.ndarray | None, u
     return np.maximum(cost, 0.0)
 
 
+def _sub(a: tuple[float, ...], b: tuple[float, ...]) -> tuple[float, float, float]:
+    return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
+
+
+def _cross(a: tuple[float, ...], b: tuple[float, ...]) -> tuple[float, float, float]:
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def _dot(a: tuple[float, ...], b: tuple[float, ...]) -> float:
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
 def _quality(p0, p1, p2) -> float:
-    e1 = p1 - p0
-    e2 = p2 - p0
-    area2 = np.linalg.norm(np.cross(e1, e2))
-    s = float(e1 @ e1 + e2 @ e2 + (p2 - p1) @ (p2 - p1))
-    return 0.0 if s == 0.0 else 2.0 * np.sqrt(3.0) * area2 / s
+    """4 sqrt(3) area / sum(edge^2) of the triangle of corners p0, p1, p2 (3-tuples of floats; 1 for
+    an equilateral one, 0 for a degenerate one). Plain floats: this runs once per candidate triangle,
+    where numpy's per-call cost on 3-vectors was most of the decimation's time."""
+    e1, e2, e3 = _sub(p1, p0), _sub(p2, p0), _sub(p2, p1)
+    n = _cross(e1, e2)
+    area2 = math.sqrt(_dot(n, n))
+    s = _dot(e1, e1) + _dot(e2, e2) + _dot(e3, e3)
+    return 0.0 if s == 0.0 else 2.0 * math.sqrt(3.0) * area2 / s
 
 
 @dataclass(frozen=True, eq=False)
@@ -87,6 +103,7 @@ class _Collapses:
 
     Attributes:
         pos: (V, 3) float64 vertex positions (never moved).
+        points: the same as V 3-tuples of floats (for the per-triangle tests).
         pos_h: (V, 4) float64 the same, homogeneous.
         attr: (V, A) float64 per-vertex attributes, or None.
         Q: (V, 4, 4) float64 accumulated plane quadric of each vertex.
@@ -98,6 +115,7 @@ class _Collapses:
     """
 
     pos: np.ndarray
+    points: list[tuple[float, float, float]]
     pos_h: np.ndarray
     attr: np.ndarray | None
     Q: np.ndarray
@@ -191,7 +209,7 @@ def _start_collapses(pos: np.ndarray, tris: np.ndarray, used: np.ndarray, attr: 
         vf[c].add(t)
     alive = np.zeros(len(pos), dtype=bool)
     alive[used] = True
-    return _Collapses(pos=pos, pos_h=np.concatenate([pos, np.ones((len(pos), 1))], axis=1), attr=attr,
+    return _Collapses(pos=pos, points=[tuple(p) for p in pos.tolist()], pos_h=np.concatenate([pos, np.ones((len(pos), 1))], axis=1), attr=attr,
                       Q=_plane_quadrics(pos, tris), faces=faces, face_alive=np.ones(len(faces), dtype=bool), vf=vf,
                       version=np.zeros(len(pos), dtype=np.int64), alive=alive)
 
@@ -218,15 +236,14 @@ def _allowed_collapse(state: _Collapses, u: int, v: int) -> set[int] | None:
     nu, nv = state.neighbours(u), state.neighbours(v)
     if len(nu & nv) != 2 or len(nu) <= 3 or len(nv) <= 3:
         return None  # link condition; and never collapse a tetrahedron
-    pos = state.pos
+    pos = state.points
+    moved_to = pos[v]
     for f in state.vf[u] - shared:
-        tri = state.faces[f]
-        old = pos[tri]
-        new = old.copy()
-        new[tri == u] = pos[v]
-        n_old = np.cross(old[1] - old[0], old[2] - old[0])
-        n_new = np.cross(new[1] - new[0], new[2] - new[0])
-        if n_old @ n_new <= 0.0 or _quality(new[0], new[1], new[2]) < MIN_QUALITY:
+        old = [pos[x] for x in state.faces[f].tolist()]
+        new = [moved_to if x == u else p for x, p in zip(state.faces[f].tolist(), old)]
+        n_old = _cross(_sub(old[1], old[0]), _sub(old[2], old[0]))
+        n_new = _cross(_sub(new[1], new[0]), _sub(new[2], new[0]))
+        if _dot(n_old, n_new) <= 0.0 or _quality(new[0], new[1], new[2]) < MIN_QUALITY:
             return None
     return shared
 
@@ -252,8 +269,9 @@ def _push_ring(heap: list[tuple[float, int, int, int, int]], state: _Collapses, 
     ring = np.fromiter(state.neighbours(v), dtype=np.int64)
     if len(ring):
         vs = np.full(len(ring), v)
-        c_out = _collapse_costs(state.Q, state.pos_h, state.attr, vs, ring)
-        c_in = _collapse_costs(state.Q, state.pos_h, state.attr, ring, vs)
+        costs = _collapse_costs(state.Q, state.pos_h, state.attr, np.concatenate([vs, ring]),
+                                np.concatenate([ring, vs]))
+        c_out, c_in = costs[:len(ring)], costs[len(ring):]
         ver_v = int(state.version[v])
         for n, co, ci in zip(ring.tolist(), c_out.tolist(), c_in.tolist()):
             ver_n = int(state.version[n])
