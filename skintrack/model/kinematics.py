@@ -9,6 +9,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from skintrack.kernels import readonly
+
 
 @numba.njit(cache=True, nogil=True)
 def _compose(R_local, t_local, parents, out):
@@ -43,7 +45,7 @@ def compose_chains(R_local: np.ndarray, t_local: np.ndarray, parents: np.ndarray
     lead = R_local.shape[:-3]
     B = R_local.shape[-3]
     R = np.ascontiguousarray(R_local, dtype=np.float64).reshape(-1, B, 3, 3)
-    t = np.ascontiguousarray(t_local, dtype=np.float64).reshape(-1, B, 3)
+    t = readonly(np.reshape(t_local, (-1, B, 3)), np.float64)
     out = np.empty((R.shape[0], B, 4, 4))
-    _compose(R, t, np.ascontiguousarray(parents, dtype=np.int64), out)
+    _compose(R, t, readonly(parents, np.int64), out)
     return out.reshape(lead + (B, 4, 4))

@@ -37,6 +37,15 @@ class Rig:
     skin_weights: np.ndarray
     source: str = ""
 
+    def __post_init__(self) -> None:
+        # A rig is shared (cached models, reshaped copies that keep its skin): its arrays are frozen
+        # here, whichever importer made them, so every rig reaches the numba kernels with the same
+        # array types (one compiled specialisation, not one per importer).
+        for a in (self.parents, self.model_from_bone_rest, self.vertices_rest, self.triangles, self.uvs,
+                  self.skin_bones, self.skin_weights):
+            if isinstance(a, np.ndarray):
+                a.flags.writeable = False
+
     @property
     def n_bones(self) -> int:
         return len(self.bone_names)

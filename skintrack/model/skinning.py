@@ -20,6 +20,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from skintrack.kernels import readonly
+
 
 @numba.njit(cache=True, nogil=True)
 def _skin_frames(skin_from_rest, bones, weights, vertices_rest, out):
@@ -59,9 +61,9 @@ def skin_vertices(skin_from_rest: np.ndarray, bones: np.ndarray, weights: np.nda
     out = np.empty((skin_from_rest.shape[0], vertices_rest.shape[0], 3))
     _skin_frames(
         np.ascontiguousarray(skin_from_rest, dtype=np.float64),
-        np.ascontiguousarray(bones, dtype=np.int64),
-        np.ascontiguousarray(weights, dtype=np.float64),
-        np.ascontiguousarray(vertices_rest, dtype=np.float64),
+        readonly(bones, np.int64),
+        readonly(weights, np.float64),
+        readonly(vertices_rest, np.float64),
         out,
     )
     return out
@@ -287,10 +289,10 @@ def row_jacobian(
     out = np.zeros((ids.shape[0], r.shape[1], dof_bone.shape[0]))
     _row_jacobian(
         np.ascontiguousarray(skin_from_rest, dtype=np.float64),
-        np.ascontiguousarray(bones, dtype=np.int64),
-        np.ascontiguousarray(weights, dtype=np.float64),
-        np.ascontiguousarray(vertices_rest, dtype=np.float64),
-        np.ascontiguousarray(parents, dtype=np.int64),
+        readonly(bones, np.int64),
+        readonly(weights, np.float64),
+        readonly(vertices_rest, np.float64),
+        readonly(parents, np.int64),
         np.ascontiguousarray(dof_bone, dtype=np.int64),
         np.ascontiguousarray(dof_is_rot, dtype=np.bool_),
         np.ascontiguousarray(axis_world, dtype=np.float64),

@@ -29,6 +29,7 @@ import numba
 import numpy as np
 
 from skintrack.errors import InputError
+from skintrack.kernels import readonly
 
 #: Fixed-point subpixel resolution of snapped vertex coordinates (steps per pixel).
 SUBPIXEL = 256
@@ -258,5 +259,5 @@ def rasterize(
     depth = np.full((int(height), int(width)), np.inf, dtype=np.float32)
     tri_id = np.full((int(height), int(width)), -1, dtype=np.int32)
     bary = np.zeros((int(height), int(width), 3) if with_bary else (1, 1, 3), dtype=np.float32)
-    _raster_kernel(verts, tris, float(near), bool(cull_backfaces), depth, tri_id, bary, bool(with_bary))
+    _raster_kernel(verts, readonly(tris, np.int64), float(near), bool(cull_backfaces), depth, tri_id, bary, bool(with_bary))
     return Raster(depth=depth, tri_id=tri_id, bary=bary if with_bary else None)

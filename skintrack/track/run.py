@@ -18,12 +18,13 @@ from skintrack.cues.from_take import resolve_silhouettes
 from skintrack.errors import InputError, require_file
 from skintrack.evaluate.silhouette import pde_from_counts
 from skintrack.io_utils import write_json_atomic
+from skintrack.kernels import compile_ahead
 from skintrack.take.init import read_init
 from skintrack.threads import opencv_threads
 from skintrack.track.scene import Scene, camera_indices
 from skintrack.track.shape_fit import ShapeCheckConfig
 from skintrack.track.tracker import TrackConfig, TrackResult, solver_for_take, track
-from skintrack.track.views import views_counts, views_pde
+from skintrack.track.views import RenderMesh, views_counts, views_pde
 
 log = logging.getLogger(__name__)
 
@@ -113,11 +114,14 @@ def run_track(
 
     prepare_output_dir(out_dir)
 
+    compiling = compile_ahead()  # nothing to do once numba has cached the kernels
     take = open_take(take_path, truncate=truncate, max_image_side=config.max_image_side)
     if not take.fps:
         raise InputError('the take has no frame rate (image sequences): add "fps" to its take.json', take.path)
     model = load_model(model_path, spec_path)
+    RenderMesh.of_model(model, config.render_vertices)  # the solver's mesh decimated (or read) while they compile
     config = dataclasses.replace(config, cues=resolve_silhouettes(take, config.cues, camera_indices(take, config.cameras)))
+    compiling.wait()
     start_pose = read_start(init_path, take, model, frame=start, cue_config=config.cues, solver=config.solver)
     identity = {
         "take": str(Path(take_path).resolve()),

@@ -24,6 +24,7 @@ import numba
 import numpy as np
 
 from skintrack.camera import distortion
+from skintrack.kernels import readonly
 from skintrack.model.skinning import dof_tangent, point_chains
 
 
@@ -186,10 +187,9 @@ def _vertex_pixels(skin_from_rest, bones, weights, vertices_rest, parents, dof_b
 def _state_arrays(state) -> tuple:
     """A `SkinState`'s arrays in the kernels' argument order and dtypes (skin_from_rest, bones, weights,
     vertices_rest, parents, dof_bone, dof_is_rot, axis, heads)."""
-    return (state.skin_from_rest, np.ascontiguousarray(state.skin_bones, dtype=np.int64),
-            np.ascontiguousarray(state.skin_weights, dtype=np.float64),
-            np.ascontiguousarray(state.vertices_rest, dtype=np.float64),
-            np.ascontiguousarray(state.parents, dtype=np.int64), state.dof_bone, state.dof_is_rot,
+    return (state.skin_from_rest, readonly(state.skin_bones, np.int64), readonly(state.skin_weights, np.float64),
+            readonly(state.vertices_rest, np.float64), readonly(state.parents, np.int64), state.dof_bone,
+            state.dof_is_rot,
             np.ascontiguousarray(state.axis_model, dtype=np.float64),
             np.ascontiguousarray(state.heads, dtype=np.float64))
 
