@@ -272,16 +272,20 @@ def fit_subject_shape(take, scene: Scene, start_pose: StartPose, config: TrackCo
     """
     import time
 
+    from skintrack.threads import in_background
     from skintrack.track.shape_fit import fit_shape
 
     t0 = time.perf_counter()
     model, cameras, wfm = scene.model, scene.cameras, scene.world_from_model
     borders = [c.border for c in cues.cameras]
     solver = solver_for_take(take, config)
-    fit = fit_shape(model, cameras, wfm, start_pose.theta, borders, config.shape_fit, solver, mesh=scene.solve_mesh,
-                    floor=scene.floor)
-    pose_only = fit_shape(model, cameras, wfm, start_pose.theta, borders, config.shape_fit, solver,
-                          mesh=scene.solve_mesh, floor=scene.floor, fit_scales=False)
+    # The two fits are independent: the pose alone in a thread beside the fit with the scales (the
+    # kernels release the GIL), each as deterministic as one after the other.
+    with in_background(fit_shape, model, cameras, wfm, start_pose.theta, borders, config.shape_fit, solver,
+                       mesh=scene.solve_mesh, floor=scene.floor, fit_scales=False) as posing:
+        fit = fit_shape(model, cameras, wfm, start_pose.theta, borders, config.shape_fit, solver,
+                        mesh=scene.solve_mesh, floor=scene.floor)
+    pose_only = posing.result()
     # The reshaped model scored with the mesh as loaded (the same triangles, reshaped by the skinning).
     fitted_scene = dataclasses.replace(scene, model=model.reshaped(fit.bone_scales))
     fitted = fitted_scene.model
