@@ -84,7 +84,7 @@ def test_a_run_after_compiling_ahead_compiles_no_kernel(tmp_path):
     root = str(Path(kernels.__file__).resolve().parents[1])
     env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH", "")) if p)
     done = subprocess.run([sys.executable, "-c", _SCRIPT, str(tmp_path / "take"), str(tmp_path / "out")],
-                          env=env, capture_output=True, text=True, timeout=280)
+                          env=env, capture_output=True, text=True, timeout=280, check=False)
     assert done.returncode == 0, done.stderr[-3000:]
     report = json.loads(done.stdout.strip().splitlines()[-1])
     assert sorted(report["missing"]) == sorted(kernels.KERNELS), "an empty cache lacks every kernel"

@@ -11,6 +11,7 @@ from skintrack.cues.extract import CueConfig
 from skintrack.cues.silhouette import SilhouetteConfig
 from skintrack.track.matching import FlowMatchConfig, SilhouetteMatchConfig
 from skintrack.track.recovery import RecoveryConfig
+from skintrack.track.second_pass import SecondPassConfig
 from skintrack.track.shape_fit import ShapeCheckConfig
 from skintrack.track.solver import SolverConfig
 from skintrack.track.tracker import FIT_SHAPE_MODES, TrackConfig
@@ -55,6 +56,10 @@ def add_tracking_options(p: argparse.ArgumentParser) -> None:
                         "a frame, in the cue thread)")
     g.add_argument("--no-recovery", action="store_true",
                    help="do not detect lost frames (PDE spike, correspondence collapse) and re-search them")
+    g.add_argument("--no-second-pass", action="store_true",
+                   help="do not track backwards over the frames that still look lost after the last frame (by "
+                        "default each such stretch is tracked back from the next well-tracked frame and keeps "
+                        "the poses that fit the images better; see docs/tracking.md)")
     g.add_argument("--wide-recovery", action="store_true",
                    help="a wider, slower re-search of lost frames: each upper arm and thigh also pointed along 14 "
                         "directions, and a second search from the first one's winner (for acrobatics: cartwheels, "
@@ -120,6 +125,7 @@ def tracking_config(args: argparse.Namespace) -> TrackConfig:
         use_silhouettes=not args.no_silhouettes,
         prediction=args.prediction,
         recovery=not args.no_recovery,
+        second_pass=SecondPassConfig(enabled=not args.no_second_pass),
         recovery_search=RecoveryConfig(directions=True, passes=2) if args.wide_recovery else RecoveryConfig(),
         consistent_silhouettes=args.consistent_silhouettes,
         first_frame_rounds=args.refine_start,

@@ -152,7 +152,8 @@ class CueExtractor:
         """Cues of one frame.
 
         Args:
-            index: take frame index; flow is computed when it follows the previous call's index.
+            index: take frame index; flow is computed from the previous call's image when the two
+                frames are adjacent (index one after it, or one before it).
             images_bgr: C images (H, W, 3) uint8 BGR, in camera order.
             masks: C take masks ((H, W) bool/uint8, or None per camera), or None.
             guides: with person silhouettes, where each camera should find the subject (C
@@ -167,9 +168,10 @@ class CueExtractor:
         if self.backgrounds is None and needs_background:
             log.info("no sample frames given: estimating the chroma keys from frame %d alone", index)
             self.prepare([[im] for im in images_bgr])
-        consecutive = self._last_index is not None and index == self._last_index + 1
+        # Adjacent either way: the second pass (`track/second_pass.py`) steps backwards.
+        consecutive = self._last_index is not None and abs(index - self._last_index) == 1
         if not consecutive and self._last_index is not None:
-            log.debug("frame %d does not follow %d: flow restarts", index, self._last_index)
+            log.debug("frame %d is not next to %d: flow restarts", index, self._last_index)
         if not consecutive:
             for t in self._trackers:
                 t.reset()

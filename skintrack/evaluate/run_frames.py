@@ -84,7 +84,7 @@ def _loss_config(out_dir: Path):
 def read_run_frames(out_dir: str | Path) -> RunFrames | None:
     """The recovered and lost frames of the run in `out_dir`, or None when it has no readable
     diagnostics.json (a run written by another tool, or not finished)."""
-    from skintrack.track.recovery import loss_reason
+    from skintrack.track.recovery import loss_reasons
 
     out_dir = Path(out_dir)
     try:
@@ -102,8 +102,6 @@ def read_run_frames(out_dir: str | Path) -> RunFrames | None:
         return RunFrames(frames, recovered, np.zeros(0, bool), (), seconds)
     if pde.ndim != 2:
         pde = pde.reshape(n, -1)
-    config = _loss_config(out_dir)
-    # The tracker tests every frame after the first against the frames before it (run start excluded).
-    reasons = [None] + [loss_reason(pde[: i + 1], n_sil[: i + 1], config) for i in range(1, n)]
+    reasons = loss_reasons(pde, n_sil, _loss_config(out_dir))
     lost = np.array([r is not None for r in reasons], dtype=bool)
-    return RunFrames(frames, recovered, lost, tuple(reasons), seconds)
+    return RunFrames(frames, recovered, lost, reasons, seconds)

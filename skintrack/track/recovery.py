@@ -117,6 +117,21 @@ def detect_loss(pde_history: np.ndarray, n_correspondences: np.ndarray | None,
     return loss_reason(pde_history, n_correspondences, config) is not None
 
 
+def loss_reasons(pde: np.ndarray, n_correspondences: np.ndarray | None,
+                 config: LossConfig = LossConfig()) -> tuple[str | None, ...]:
+    """Why each frame of a run still looks lost on its final estimate, or None, as the tracker tests it
+    (every frame after the run's first against the frames before it).
+
+    Args:
+        pde: (F, C) float64 per-frame, per-camera PDE (percent), in tracking order.
+        n_correspondences: (F,) or (F, C) silhouette correspondences per frame, or None.
+    """
+    pde = np.asarray(pde, dtype=np.float64)
+    n = None if n_correspondences is None else np.asarray(n_correspondences)
+    return (None,) + tuple(loss_reason(pde[: i + 1], None if n is None else n[: i + 1], config)
+                           for i in range(1, len(pde)))
+
+
 @dataclass(frozen=True)
 class RecoveryConfig:
     """The hypotheses and the refinement of `recover`."""

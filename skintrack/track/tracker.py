@@ -34,6 +34,8 @@ from skintrack.track.checkpoint import STAGES, Checkpoint, fingerprint, frames_p
 from skintrack.track.correspondence import Correspondences
 from skintrack.track.matching import FlowMatchConfig, flow_correspondences
 from skintrack.track.recovery import LossConfig, RecoveryConfig, detect_loss, recover
+from skintrack.track.second_pass import (SecondPassConfig, SecondPassResult, lost_flags, lost_stretches,
+                                         second_pass)
 from skintrack.track.scene import Scene
 from skintrack.track.shape_fit import ShapeCheckConfig, ShapeFitConfig
 from skintrack.track.solver import FrameSolution, SolverConfig, solve_frame
@@ -96,6 +98,9 @@ class TrackConfig:
     loss: LossConfig = field(default_factory=LossConfig)
     #: The hypotheses and refinement of the re-search (`RecoveryConfig`).
     recovery_search: RecoveryConfig = field(default_factory=RecoveryConfig)
+    #: Frames that still look lost after the forward pass, tracked backwards from the next well-tracked
+    #: frame, keeping the better pose per frame (`second_pass.py`; with `recovery` on).
+    second_pass: SecondPassConfig = field(default_factory=SecondPassConfig)
 
     def __post_init__(self) -> None:
         if self.fit_shape not in FIT_SHAPE_MODES:
@@ -113,7 +118,8 @@ class TrackConfig:
 
 @dataclass(frozen=True, eq=False)
 class TrackResult:
-    """A finished run: the checkpoint's arrays plus where the outputs went (the joints: OUT/motion.npz)."""
+    """A finished run: its frames (the checkpoint's, with the second pass's poses where it ran) plus
+    where the outputs went (the joints: OUT/motion.npz)."""
 
     out_dir: Path
     frames: Checkpoint
@@ -253,7 +259,28 @@ def track(
         finally:
             if bar is not None:
                 bar.close()
-    return _finish(take, scene, out_dir, ck, identity or {}, time.perf_counter() - t_begin, save_vertices)
+    second = _second_pass(take, run, ck, extractor)  # not checkpointed: it depends on ck and the images only
+    return _finish(take, scene, out_dir, ck if second is None else second.checkpoint, identity or {},
+                   time.perf_counter() - t_begin, save_vertices, second)
+
+
+def _second_pass(take, run: FrameStep, ck: Checkpoint, extractor) -> SecondPassResult | None:
+    """The second pass over the frames `ck` still has looking lost (`second_pass.py`), or None where it is
+    off or there is nothing to track back from. Uses the caller's extractor, else prepares one."""
+    settings = run.config.second_pass
+    if not settings.enabled or len(ck) < 2 or not run.config.recovery:
+        return None
+    if not lost_stretches(ck.frame_indices, lost_flags(ck, run.loss), settings.margin, settings.max_frames):
+        return None
+    own = extractor is None
+    if own:
+        extractor = extractor_for_take(take, run.config.cues, camera_indices=list(run.scene.camera_ids))
+    try:
+        with opencv_threads(1):
+            return second_pass(take, run, ck, extractor)
+    finally:
+        if own:
+            extractor.close()
 
 
 def _open_checkpoint(out_dir: Path, scene: Scene, config: TrackConfig, start: int, stop: int,
@@ -532,9 +559,9 @@ def stage_ms_mean(stage_seconds: np.ndarray) -> dict:
 
 
 def _finish(take, scene: Scene, out_dir: Path, ck: Checkpoint, identity: dict, seconds: float,
-            save_vertices: bool = False) -> TrackResult:
+            save_vertices: bool = False, second: SecondPassResult | None = None) -> TrackResult:
     """Write motion.npz (`export.motion.write_motion`, with the posed vertices when `save_vertices`) and
-    diagnostics.json from the finished frames."""
+    diagnostics.json from the finished frames (after the second pass, `second`, where it ran)."""
     from skintrack.export.motion import write_motion
 
     cameras = scene.cameras
@@ -567,6 +594,8 @@ def _finish(take, scene: Scene, out_dir: Path, ck: Checkpoint, identity: dict, s
         # decode and cues run in the prefetch thread beside the rest; wait is the solve's wait for them.
         "stage_ms_mean": stage_ms_mean(ck.stage_seconds),
         "camera_names": [c.name for c in cameras],
+        # The frames the second pass tracked back over and those whose pose it gave (None: it did not run).
+        "second_pass": None if second is None else second.summary(),
     }
     write_json_atomic(out_dir / "diagnostics.json", diagnostics)
     return TrackResult(out_dir, ck, seconds)
