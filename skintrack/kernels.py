@@ -8,7 +8,8 @@ about 10 s compiling, one kernel after another on one core, in the middle of its
 `compile_ahead` looks up which of the kernels of a tracking run (`GROUPS`) the cache lacks and compiles
 those in other processes (`python -m skintrack.kernels NAME ...`, one per group, as many as there are
 cores), while the run opens its take and model and decimates the mesh; `CompileAhead.wait` then
-loads them before the first kernel is called. A warm cache costs one index lookup per kernel.
+loads them before the first kernel is called. With a warm cache the kernels are loaded from it in a
+thread meanwhile.
 
 The types must be the ones the run's calls produce, or the kernel is compiled again at its call:
 inputs a kernel only reads from a rig go in read-only (`readonly`), whichever importer made the rig
@@ -24,6 +25,7 @@ import os
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -130,10 +132,14 @@ class CompileAhead:
     kernels: tuple[Kernel, ...]
     processes: list
     started: float
+    loader: threading.Thread | None = None
 
     def wait(self) -> None:
         """Wait for the compiling processes, then load their kernels into this process (from numba's
         cache; a kernel a process failed to cache is compiled here, as its first call would have)."""
+        if self.loader is not None:
+            self.loader.join()
+            self.loader = None
         if not self.kernels:
             return
         failed = 0
@@ -159,11 +165,17 @@ def compile_ahead(groups: tuple[tuple[Kernel, ...], ...] = GROUPS, processes: in
     """Start compiling the kernels of `groups` that numba's cache lacks, in up to `processes` processes
     (default: the usable cores, at most one per group). Returns at once; call `wait()` before the
     kernels are used. Nothing is started when every kernel is cached (or where that cannot be told)."""
-    missing = [[k for k in group if is_cached(k) is False] for group in groups]
+    cached = {k.qualified: is_cached(k) for group in groups for k in group}
+    missing = [[k for k in group if cached[k.qualified] is False] for group in groups]
     missing = [g for g in missing if g]
     started = time.perf_counter()
     if not missing:
-        return CompileAhead((), [], started)
+        # All cached: loaded in a thread while the take opens (numba's first load also sets up its
+        # target, about 0.3 s that the first kernel call would otherwise spend).
+        ready = [k for group in groups for k in group if cached[k.qualified]]
+        loader = threading.Thread(target=_load, args=(ready,), name="load-kernels", daemon=True)
+        loader.start()
+        return CompileAhead((), [], started, loader)
     n = max(1, min(len(missing), processes or _usable_cores()))
     batches: list[list[Kernel]] = [[] for _ in range(n)]
     for i, group in enumerate(missing):
@@ -180,6 +192,15 @@ def compile_ahead(groups: tuple[tuple[Kernel, ...], ...] = GROUPS, processes: in
                                        stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=err, env=env),
                       err))
     return CompileAhead(tuple(k for b in batches for k in b), procs, started)
+
+
+def _load(kernels: list[Kernel]) -> None:
+    """Load `kernels` from numba's cache into this process (compiled here where one is not there after all)."""
+    for k in kernels:
+        try:
+            k.dispatcher().compile(k.signature())
+        except Exception as e:  # noqa: BLE001 -- a kernel not loaded here is compiled at its first call
+            log.debug("%s not loaded ahead (%s: %s)", k.qualified, type(e).__name__, e)
 
 
 def _usable_cores() -> int:

@@ -287,7 +287,9 @@ def _refine_from_heatmap(xy_norm: np.ndarray, heatmap: np.ndarray) -> np.ndarray
         conf = _sigmoid(heatmap[r0:r1, c0:c1, i].astype(np.float64))
         ssum = conf.sum()
         if conf.max() >= LMK_HEATMAP_MIN_CONF and ssum > 0:
-            rr, cc = np.mgrid[r0:r1, c0:c1]
+            # The window's cell indices broadcast (np.mgrid's arrays, without building them: most of
+            # this function's time was np.mgrid).
+            cc, rr = np.arange(c0, c1)[None, :], np.arange(r0, r1)[:, None]
             out[i, 0] = (cc * conf).sum() / hw / ssum
             out[i, 1] = (rr * conf).sum() / hh / ssum
     return out

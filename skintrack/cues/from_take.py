@@ -60,6 +60,18 @@ def chroma_fits(samples_bgr: list[list[np.ndarray]], config: CueConfig) -> tuple
     return True, f"the key colour frames every view (border share {listing})"
 
 
+def _chroma_fits_take(take: Take, config: CueConfig, camera_indices: list[int] | None) -> tuple[bool, str]:
+    """`chroma_fits` on the take's samples, the first camera's alone first: where its key does not fit,
+    the answer is no without decoding the other cameras' samples (in an ordinary room, half a second of
+    seeking through long-GOP HD videos)."""
+    idx = list(range(len(take.cameras))) if camera_indices is None else list(camera_indices)
+    first = sample_take_images(take, AUTO_SAMPLES, idx[:1])
+    fits, why = chroma_fits(first, config)
+    if not fits or len(idx) == 1:
+        return fits, why
+    return chroma_fits(first + sample_take_images(take, AUTO_SAMPLES, idx[1:]), config)
+
+
 def resolve_silhouettes(take: Take, config: CueConfig, camera_indices: list[int] | None = None) -> CueConfig:
     """`config` with an "auto" silhouette method made concrete for `take`, saying why in a log line.
 
@@ -73,7 +85,7 @@ def resolve_silhouettes(take: Take, config: CueConfig, camera_indices: list[int]
     if take.has_masks:
         chosen, why = "take", "the take has masks"
     else:
-        fits, why = chroma_fits(sample_take_images(take, AUTO_SAMPLES, camera_indices), config)
+        fits, why = _chroma_fits_take(take, config, camera_indices)
         if fits:
             chosen = "chroma"
         elif blazepose.available():

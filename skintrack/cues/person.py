@@ -178,6 +178,7 @@ class PersonSegmenter:
             result = None
         if result is None:
             return PersonView(np.zeros((h, w), np.uint8), np.full((33, 2), np.nan), np.zeros(33), 0.0)
-        mask = clean_mask(np.where(result.mask >= cfg.threshold, 255, 0).astype(np.uint8), cfg.cleanup)
+        # {0, 255} uint8 without np.where's int64 image (2 ms at 720 x 1280): the comparison's bools times 255.
+        mask = clean_mask(np.greater_equal(result.mask, cfg.threshold).view(np.uint8) * np.uint8(255), cfg.cleanup)
         landmarks = result.landmarks[:33].astype(np.float64)
         return PersonView(mask, landmarks[:, :2].copy(), landmarks[:, 3].copy(), float(result.pose_score))
