@@ -283,7 +283,7 @@ def _motion_run_frames(rf: RunFrames | None, n_frames: int) -> RunFrames | None:
     log.warning("diagnostics.json has %d frames, the motion %d: marking the first %d",
                 len(rf.frame_indices), n_frames, min(len(rf.frame_indices), n_frames))
     n = min(len(rf.frame_indices), n_frames)
-    return RunFrames(rf.frame_indices[:n], rf.recovered[:n], rf.lost[:n], rf.reasons[:n], rf.seconds[:n])
+    return rf.first(n)
 
 
 def _num(v: float, digits: int = 2):
@@ -323,6 +323,7 @@ def metrics_dict(ev: Evaluation) -> dict:
             "recovered_frames": [int(f) for f in np.flatnonzero(rf.recovered)],
             "lost_frames": [int(f) for f in lost],
             "lost_reasons": [rf.reasons[f] for f in lost],
+            "tracked_back_frames": [int(f) for f in np.flatnonzero(rf.tracked_back)],
         }
     if ev.keypoints is not None:
         k = ev.keypoints
@@ -492,6 +493,10 @@ def _tracking_text(ev: Evaluation) -> tuple[str, Table | None]:
     text = (f"From the run's own records (diagnostics.json, the tracker's loss test on its final estimates; "
             f"no ground truth): {rf.n_recovered} of {rf.lost.size} frames were recovered by the recovery "
             f"search{listed(rec)}, and {rf.n_lost} still look{'s' if rf.n_lost == 1 else ''} lost{listed(lost)}.")
+    back = np.flatnonzero(rf.tracked_back)
+    if back.size:
+        text += (f" {back.size} frame{'s' if back.size != 1 else ''} took {'their' if back.size != 1 else 'its'} pose "
+                 f"from the second pass, tracked backwards from a later well-tracked frame{listed(back)}.")
     if not lost.size:
         return text, None
     rows = tuple((str(f), str(rf.reasons[f])) for f in lost[:LOST_ROWS])

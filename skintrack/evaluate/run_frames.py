@@ -33,6 +33,8 @@ class RunFrames:
         lost: (F,) bool, the tracker's loss test still fires on the final estimate.
         reasons: (F,) why each lost frame looks lost (None where it does not).
         seconds: (F,) float64 wall time per frame.
+        tracked_back: (F,) bool, the frame's pose came from the second pass (tracked backwards from a
+            later well-tracked frame; diagnostics.json "second_pass"), all False where none ran.
     """
 
     frame_indices: np.ndarray
@@ -40,6 +42,20 @@ class RunFrames:
     lost: np.ndarray
     reasons: tuple[str | None, ...]
     seconds: np.ndarray
+    tracked_back: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        if self.tracked_back is None:
+            object.__setattr__(self, "tracked_back", np.zeros(len(self.frame_indices), dtype=bool))
+
+    def first(self, n: int) -> RunFrames:
+        """The flags of the first `n` frames."""
+        return RunFrames(self.frame_indices[:n], self.recovered[:n], self.lost[:n], self.reasons[:n],
+                         self.seconds[:n], self.tracked_back[:n])
+
+    @property
+    def n_tracked_back(self) -> int:
+        return int(np.sum(self.tracked_back))
 
     @property
     def n_recovered(self) -> int:
@@ -88,20 +104,23 @@ def read_run_frames(out_dir: str | Path) -> RunFrames | None:
 
     out_dir = Path(out_dir)
     try:
-        per_frame = json.loads((out_dir / DIAGNOSTICS_FILE).read_text(encoding="utf-8"))["per_frame"]
+        diagnostics = json.loads((out_dir / DIAGNOSTICS_FILE).read_text(encoding="utf-8"))
+        per_frame = diagnostics["per_frame"]
         frames = np.array([int(r["frame"]) for r in per_frame], dtype=np.int64)
         pde = np.array([[np.nan if v is None else float(v) for v in r["pde"]] for r in per_frame], dtype=np.float64)
         n_sil = np.array([np.sum(r["n_silhouette"]) for r in per_frame], dtype=np.float64)
         recovered = np.array([bool(r.get("recovered", False)) for r in per_frame], dtype=bool)
         seconds = np.array([float(r.get("seconds", np.nan)) for r in per_frame], dtype=np.float64)
-    except (OSError, ValueError, KeyError, TypeError) as e:
+        second = diagnostics.get("second_pass") or {}
+        tracked_back = np.isin(frames, np.asarray(second.get("frames_replaced", []), dtype=np.int64))
+    except (OSError, ValueError, KeyError, TypeError, AttributeError) as e:
         log.info("%s: no per-frame diagnostics (%s)", out_dir / DIAGNOSTICS_FILE, " ".join(str(e).split())[:120])
         return None
     n = len(frames)
     if n == 0:
-        return RunFrames(frames, recovered, np.zeros(0, bool), (), seconds)
+        return RunFrames(frames, recovered, np.zeros(0, bool), (), seconds, tracked_back)
     if pde.ndim != 2:
         pde = pde.reshape(n, -1)
     reasons = loss_reasons(pde, n_sil, _loss_config(out_dir))
     lost = np.array([r is not None for r in reasons], dtype=bool)
-    return RunFrames(frames, recovered, lost, reasons, seconds)
+    return RunFrames(frames, recovered, lost, reasons, seconds, tracked_back)

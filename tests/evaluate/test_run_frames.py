@@ -44,3 +44,22 @@ def test_a_run_without_diagnostics_has_no_flags(tmp_path):
     assert read_run_frames(tmp_path) is None
     (tmp_path / "diagnostics.json").write_text("{not json")
     assert read_run_frames(tmp_path) is None
+
+
+def test_frames_the_second_pass_gave_are_flagged_and_reported(tmp_path):
+    from skintrack.evaluate.report import Evaluation, _tracking_text
+
+    pde = [[3.0, 3.0]] * 8
+    _write_run(tmp_path / "run", pde, [False] * 8)
+    diagnostics = json.loads((tmp_path / "run" / "diagnostics.json").read_text())
+    diagnostics["second_pass"] = {"stretches": [[12, 15, 16]], "frames_replaced": [14, 15]}
+    (tmp_path / "run" / "diagnostics.json").write_text(json.dumps(diagnostics))
+    r = read_run_frames(tmp_path / "run")
+    assert r.tracked_back.tolist() == [False] * 4 + [True, True] + [False] * 2 and r.n_tracked_back == 2
+    assert r.first(5).tracked_back.tolist() == [False] * 4 + [True]
+    ev = Evaluation.__new__(Evaluation)
+    object.__setattr__(ev, "run_frames", r)
+    text, _ = _tracking_text(ev)
+    assert "2 frames took their pose from the second pass" in text and "(4–5)" in text
+    _write_run(tmp_path / "plain", pde, [False] * 8)  # no second pass: none flagged
+    assert not read_run_frames(tmp_path / "plain").tracked_back.any()
