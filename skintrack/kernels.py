@@ -185,13 +185,19 @@ def compile_ahead(groups: tuple[tuple[Kernel, ...], ...] = GROUPS, processes: in
     env = dict(os.environ)  # this skintrack, also where it is imported from a source tree, not installed
     package_root = str(Path(__file__).resolve().parent.parent)
     env["PYTHONPATH"] = os.pathsep.join(p for p in (package_root, env.get("PYTHONPATH", "")) if p)
-    procs = []
+    procs, ahead = [], []
     for batch in batches:
         err = tempfile.TemporaryFile()  # noqa: SIM115 -- closed by wait(); a file, not a pipe, never blocks
-        procs.append((subprocess.Popen([sys.executable, "-m", "skintrack.kernels", *(k.qualified for k in batch)],
-                                       stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=err, env=env),
-                      err))
-    return CompileAhead(tuple(k for b in batches for k in b), procs, started)
+        try:
+            procs.append((subprocess.Popen([sys.executable, "-m", "skintrack.kernels",
+                                            *(k.qualified for k in batch)],
+                                           stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=err, env=env),
+                          err))
+            ahead.extend(batch)
+        except OSError as e:  # no interpreter to start (an embedded one): the kernels compile at their calls
+            err.close()
+            log.info("numba kernels not compiled ahead (%s): they compile at their first call", e)
+    return CompileAhead(tuple(ahead), procs, started)
 
 
 def _load(kernels: list[Kernel]) -> None:

@@ -98,3 +98,16 @@ def test_a_run_after_compiling_ahead_compiles_no_kernel(tmp_path):
     # A kernel compiled at its call is one whose listed types differ from the call's (or one not listed).
     assert [n for n in compiled if n in listed] == [], "types in skintrack/kernels.py differ from the calls"
     assert [n for n in compiled if n not in listed] == [], "a kernel the run calls is not in skintrack/kernels.py"
+
+
+def test_without_an_interpreter_to_start_the_kernels_are_left_to_their_calls(monkeypatch):
+    import subprocess as sp
+
+    def no_interpreter(*args, **kwargs):
+        raise FileNotFoundError("no such interpreter")
+
+    monkeypatch.setattr(kernels, "is_cached", lambda kernel: False)
+    monkeypatch.setattr(sp, "Popen", no_interpreter)
+    ahead = kernels.compile_ahead()
+    assert ahead.processes == [] and ahead.kernels == ()
+    ahead.wait()  # nothing to wait for, nothing raised

@@ -114,11 +114,13 @@ def run_track(
 
     prepare_output_dir(out_dir)
 
-    compiling = compile_ahead()  # nothing to do once numba has cached the kernels
     take = open_take(take_path, truncate=truncate, max_image_side=config.max_image_side)
     if not take.fps:
         raise InputError('the take has no frame rate (image sequences): add "fps" to its take.json', take.path)
     model = load_model(model_path, spec_path)
+    # Once the inputs have been read (bad ones end the run before anything starts); nothing to do once
+    # numba has cached the kernels.
+    compiling = compile_ahead()
     RenderMesh.of_model(model, config.render_vertices)  # the solver's mesh decimated (or read) while they compile
     config = dataclasses.replace(config, cues=resolve_silhouettes(take, config.cues, camera_indices(take, config.cameras)))
     compiling.wait()
