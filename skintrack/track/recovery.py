@@ -86,8 +86,11 @@ def loss_reason(pde_history: np.ndarray, n_correspondences: np.ndarray | None,
     pde = np.asarray(pde_history, dtype=np.float64)
     if pde.ndim != 2 or pde.shape[0] == 0:
         raise InputError(f"pde_history must be (F, C) with F >= 1, got shape {pde.shape}")
+    # Only the latest frame and the `window` frames before it are read: a history of any length costs
+    # the same (a mean of every frame, per frame of a run, was quadratic: 125 s for 3000 frames).
+    recent = pde[-(config.window + 1):]
     with np.errstate(all="ignore"):
-        mean = np.array([np.nanmean(r) if np.any(np.isfinite(r)) else np.nan for r in pde])
+        mean = np.array([np.nanmean(r) if np.any(np.isfinite(r)) else np.nan for r in recent])
     latest = mean[-1]
     if np.isfinite(latest) and latest > config.pde_ceiling:
         return f"PDE {latest:.1f}% above the ceiling {config.pde_ceiling:.0f}%"
@@ -103,6 +106,7 @@ def loss_reason(pde_history: np.ndarray, n_correspondences: np.ndarray | None,
             n = n.sum(axis=1)
         if n.ndim != 1 or n.shape[0] != pde.shape[0]:
             raise InputError(f"n_correspondences must be (F,) or (F, C) with F = {pde.shape[0]}, got {n.shape}")
+        n = n[-(config.window + 1):]
         prev = n[max(0, len(n) - 1 - config.window):-1]
         if len(prev) >= config.min_history:
             med = float(np.median(prev))

@@ -97,6 +97,26 @@ def test_loss_bad_input():
         LossConfig(collapse_fraction=1.5)
 
 
+def test_a_long_run_is_judged_frame_by_frame_from_its_window_alone(rng):
+    """Each frame's test reads its `window` frames before it, so judging every frame of a long run costs
+    in proportion to its length (it was quadratic: 125 s for 3000 frames)."""
+    import time
+
+    from skintrack.track.recovery import loss_reason, loss_reasons
+
+    config = LossConfig()
+    pde = rng.uniform(2.0, 4.0, (2000, 4))
+    pde[1500] = 40.0
+    n = np.full(2000, 400)
+    t = time.perf_counter()
+    reasons = loss_reasons(pde, n, config)
+    assert time.perf_counter() - t < 20.0
+    assert [i for i, r in enumerate(reasons) if r] == [1500]
+    for i in (5, 700, 1500, 1999):
+        tail = slice(max(0, i - config.window), i + 1)
+        assert loss_reason(pde[: i + 1], n[: i + 1], config) == loss_reason(pde[tail], n[tail], config)
+
+
 def test_chains_and_mirroring(builtin_model, rng):
     m = builtin_model
     names = m.dof_names
