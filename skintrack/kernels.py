@@ -152,8 +152,7 @@ class CompileAhead:
                 failed += 1
                 log.warning("compiling numba kernels ahead failed (exit %d): %s", p.returncode, " ".join(last))
         waited = time.perf_counter()
-        for k in self.kernels:
-            k.dispatcher().compile(k.signature())
+        _load(self.kernels)
         log.info("compiled %d numba kernels ahead in %d processes: %.1f s (once after an install; numba caches "
                  "them)%s", len(self.kernels), len(self.processes), time.perf_counter() - self.started,
                  f", {failed} process(es) failed" if failed else "")
@@ -200,7 +199,7 @@ def compile_ahead(groups: tuple[tuple[Kernel, ...], ...] = GROUPS, processes: in
     return CompileAhead(tuple(ahead), procs, started)
 
 
-def _load(kernels: list[Kernel]) -> None:
+def _load(kernels) -> None:
     """Load `kernels` from numba's cache into this process (compiled here where one is not there after all)."""
     for k in kernels:
         try:

@@ -102,8 +102,7 @@ class _Collapses:
     """The mesh while half-edges are collapsed (its arrays and sets updated in place by `_collapse`).
 
     Attributes:
-        pos: (V, 3) float64 vertex positions (never moved).
-        points: the same as V 3-tuples of floats (for the per-triangle tests).
+        points: (V,) 3-tuples of floats, the vertex positions (never moved), for the per-triangle tests.
         pos_h: (V, 4) float64 the same, homogeneous.
         attr: (V, A) float64 per-vertex attributes, or None.
         Q: (V, 4, 4) float64 accumulated plane quadric of each vertex.
@@ -114,7 +113,6 @@ class _Collapses:
         alive: (V,) bool vertices not yet collapsed away.
     """
 
-    pos: np.ndarray
     points: list[tuple[float, float, float]]
     pos_h: np.ndarray
     attr: np.ndarray | None
@@ -209,9 +207,9 @@ def _start_collapses(pos: np.ndarray, tris: np.ndarray, used: np.ndarray, attr: 
         vf[c].add(t)
     alive = np.zeros(len(pos), dtype=bool)
     alive[used] = True
-    return _Collapses(pos=pos, points=[tuple(p) for p in pos.tolist()], pos_h=np.concatenate([pos, np.ones((len(pos), 1))], axis=1), attr=attr,
-                      Q=_plane_quadrics(pos, tris), faces=faces, face_alive=np.ones(len(faces), dtype=bool), vf=vf,
-                      version=np.zeros(len(pos), dtype=np.int64), alive=alive)
+    return _Collapses(points=[tuple(p) for p in pos.tolist()], pos_h=np.concatenate([pos, np.ones((len(pos), 1))], axis=1),
+                      attr=attr, Q=_plane_quadrics(pos, tris), faces=faces, face_alive=np.ones(len(faces), dtype=bool),
+                      vf=vf, version=np.zeros(len(pos), dtype=np.int64), alive=alive)
 
 
 def _edge_heap(state: _Collapses, edges: np.ndarray) -> list[tuple[float, int, int, int, int]]:

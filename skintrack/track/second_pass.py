@@ -163,10 +163,9 @@ def _track_back(take, run, ck: Checkpoint, stretch: Stretch, extractor) -> Check
     a `Checkpoint` of those frames in the order stepped (its first rows, the forward frames from the
     origin on, reversed, are the history the prediction and the loss test read, and are dropped)."""
     from skintrack.cues.from_take import masks_are_silhouettes
-    from skintrack.track.tracker import _consistent, _person_guides, step_frame
+    from skintrack.track.tracker import _box, _consistent, frame_cues, step_frame
 
     scene, config = run.scene, run.config
-    ids = list(scene.camera_ids)
     frames = {tf.index: tf for tf in take.frames(stretch.first, stretch.origin + 1,
                                                     masks=masks_are_silhouettes(take, config.cues))}
     o = int(_rows(ck, [stretch.origin])[0])
@@ -175,16 +174,10 @@ def _track_back(take, run, ck: Checkpoint, stretch: Stretch, extractor) -> Check
     backward_run = dataclasses.replace(run, start=stretch.origin)  # no first-frame solve on the way
     theta = ck.theta[o]
     views = scene.views(theta)
-    guided = config.cues.silhouette.method == "person"
 
     def cues_of(index: int, theta_guide: np.ndarray):
-        tf = frames[index]
-        masks = None if tf.masks is None else [tf.masks[i] for i in ids]
-        guides = _person_guides(scene, theta_guide) if guided else None
-        cues = extractor.process(index, [tf.images[i] for i in ids], masks, guides)
+        cues = frame_cues(run, extractor, frames[index], theta_guide)
         if config.consistent_silhouettes:
-            from skintrack.track.tracker import _box
-
             cues = _consistent(cues, scene.cameras, _box(scene, theta_guide), config)
         return cues
 
@@ -225,16 +218,19 @@ def switch_frame(forward_pde: np.ndarray, backward_pde: np.ndarray) -> int:
     return int(np.flatnonzero(cost == cost.min())[-1]) if np.any(np.isfinite(cost)) else len(f)
 
 
+def _frame_means(pde: np.ndarray) -> np.ndarray:
+    """(n,) mean over the cameras of (n, C) PDE, +inf for a frame no camera measured."""
+    with np.errstate(all="ignore"):
+        return np.array([np.nanmean(r) if np.any(np.isfinite(r)) else np.inf for r in pde])
+
+
 def _merge(ck: Checkpoint, backward: Checkpoint) -> tuple[Checkpoint, list[int]]:
     """`ck` with the frames of `backward` from its `switch_frame` on taken from it, and every backward
     frame's seconds added (the pass's time counts); and the frames taken."""
     order = np.argsort(backward.frame_indices)
     backward = _subset(backward, order)  # frame order
     rows = _rows(ck, backward.frame_indices)
-    with np.errstate(all="ignore"):
-        mine = np.array([np.nanmean(r) if np.any(np.isfinite(r)) else np.inf for r in ck.pde[rows]])
-        theirs = np.array([np.nanmean(r) if np.any(np.isfinite(r)) else np.inf for r in backward.pde])
-    win = np.arange(len(rows)) >= switch_frame(mine, theirs)
+    win = np.arange(len(rows)) >= switch_frame(_frame_means(ck.pde[rows]), _frame_means(backward.pde))
     out = {f.name: getattr(ck, f.name) for f in dataclasses.fields(ck)}
     for name in ("theta", "pde", "iterations", "cost", "n_flow", "n_silhouette", "recovered"):
         column = np.array(out[name], copy=True)

@@ -340,7 +340,6 @@ def _cue_stream(take, run: FrameStep, extractor, first_todo: int, stop: int, las
     (whose image starts the flow) to `stop`; runs in the prefetch thread. `resume_points`: a resumed
     run's KLT tracks as the interrupted run had them after its last finished frame, or None."""
     scene, config = run.scene, run.config
-    guided = config.cues.silhouette.method == "person"
     # The take's masks are read only where they are the silhouettes (the extractor's rule).
     frames = iter(take.frames(max(run.start, first_todo - 1), stop, masks=masks_are_silhouettes(take, config.cues)))
     while True:
@@ -349,9 +348,7 @@ def _cue_stream(take, run: FrameStep, extractor, first_todo: int, stop: int, las
         if tf is None:
             return
         t_cues = time.perf_counter()
-        masks = None if tf.masks is None else [tf.masks[i] for i in scene.camera_ids]
-        guides = _person_guides(scene, last.theta) if guided else None
-        cues = extractor.process(tf.index, [tf.images[i] for i in scene.camera_ids], masks, guides)
+        cues = frame_cues(run, extractor, tf, last.theta)
         if tf.index == first_todo - 1 and resume_points is not None:
             extractor.restore_flow(resume_points)
         if watch is not None:
@@ -359,6 +356,15 @@ def _cue_stream(take, run: FrameStep, extractor, first_todo: int, stop: int, las
         if config.consistent_silhouettes:
             cues = _consistent(cues, scene.cameras, last.box, config)
         yield tf, cues, {"decode": t_cues - t_decode, "cues": time.perf_counter() - t_cues}
+
+
+def frame_cues(run: FrameStep, extractor, tf, theta_guide: np.ndarray) -> FrameCues:
+    """`extractor`'s cues of take frame `tf` in the run's cameras; with person silhouettes the person
+    model is guided by the pose theta_guide (D,) (the last finished one, `_person_guides`)."""
+    scene = run.scene
+    masks = None if tf.masks is None else [tf.masks[i] for i in scene.camera_ids]
+    guides = _person_guides(scene, theta_guide) if run.config.cues.silhouette.method == "person" else None
+    return extractor.process(tf.index, [tf.images[i] for i in scene.camera_ids], masks, guides)
 
 
 def _track_frames(take, run: FrameStep, ck: Checkpoint, stop: int, out_dir: Path, extractor, bar,
