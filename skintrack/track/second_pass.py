@@ -122,15 +122,16 @@ def lost_stretches(frame_indices: np.ndarray, lost: np.ndarray, margin: int, max
     return out
 
 
-def second_pass(take, run, ck: Checkpoint, extractor) -> SecondPassResult:
+def second_pass(take, run, ck: Checkpoint, extractor, lost: np.ndarray | None = None) -> SecondPassResult:
     """Track backwards over the stretches `ck` (the forward pass) lost and keep the better pose per frame.
 
     Args:
         take: the opened take; run: the forward pass's `tracker.FrameStep`; extractor: a `CueExtractor`
             for the run's cameras (its flow restarts where frames are not adjacent).
+        lost: `lost_flags(ck, run.loss)` where the caller has them already.
     """
     t0 = time.perf_counter()
-    lost = lost_flags(ck, run.loss)
+    lost = lost_flags(ck, run.loss) if lost is None else np.asarray(lost, dtype=bool)
     stretches = lost_stretches(ck.frame_indices, lost, run.config.second_pass.margin,
                                run.config.second_pass.max_frames)
     merged, replaced = ck, []

@@ -270,14 +270,15 @@ def _second_pass(take, run: FrameStep, ck: Checkpoint, extractor) -> SecondPassR
     settings = run.config.second_pass
     if not settings.enabled or len(ck) < 2 or not run.config.recovery:
         return None
-    if not lost_stretches(ck.frame_indices, lost_flags(ck, run.loss), settings.margin, settings.max_frames):
+    lost = lost_flags(ck, run.loss)
+    if not lost_stretches(ck.frame_indices, lost, settings.margin, settings.max_frames):
         return None
     own = extractor is None
     if own:
         extractor = extractor_for_take(take, run.config.cues, camera_indices=list(run.scene.camera_ids))
     try:
         with opencv_threads(1):
-            return second_pass(take, run, ck, extractor)
+            return second_pass(take, run, ck, extractor, lost)
     finally:
         if own:
             extractor.close()
