@@ -150,6 +150,17 @@ class Camera:
         S = np.array([[sx, 0.0, 0.5 * sx - 0.5], [0.0, sy, 0.5 * sy - 0.5], [0.0, 0.0, 1.0]])
         return Camera(self.name, int(width), int(height), S @ self.K, self.dist, self.cam_from_world)
 
+    def fitted(self, width: int, height: int) -> "Camera":
+        """The camera for its images scaled by one factor to fit inside `width` x `height` and centred,
+        the rest of the frame padding (letterbox or pillarbox bars): s = min(width / self.width,
+        height / self.height), u' = s (u + 0.5) - 0.5 + (width - s self.width) / 2, and v' likewise.
+        With the aspect ratio unchanged it is `resized`.
+        """
+        s = min(width / self.width, height / self.height)
+        ox, oy = 0.5 * (width - s * self.width), 0.5 * (height - s * self.height)
+        S = np.array([[s, 0.0, 0.5 * s - 0.5 + ox], [0.0, s, 0.5 * s - 0.5 + oy], [0.0, 0.0, 1.0]])
+        return Camera(self.name, int(width), int(height), S @ self.K, self.dist, self.cam_from_world)
+
     # ----- projection -----
 
     def to_cam(self, points_world: np.ndarray) -> np.ndarray:

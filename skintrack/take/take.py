@@ -38,6 +38,8 @@ FPS_RTOL = 1e-3
 #: that is taken as the calibrated image resized (a warning) rather than refused: 1080 x 1920 videos
 #: of a 1088 x 1920 calibration (Pose2Sim's demo) differ by 0.7 %.
 SIZE_MISMATCH_RTOL = 0.03
+#: Largest median grey level (0-255) of a padding bar (`padding_bars`); the demo's black bars: 1-4.
+PAD_DARK = 16
 
 Problem = Callable[[str], None]
 
@@ -75,6 +77,12 @@ class _Source:
     @property
     def where(self) -> Path:
         return self.files.video if self.files.video is not None else self.files.images
+
+    def first_image(self) -> np.ndarray:
+        """The file's first frame, (H, W, 3) uint8 BGR at its own size (decoded on demand)."""
+        if self.video is not None:
+            return decode_nearest(self.video, [0])[0]
+        return next(read_images(self.images, 0, 1))[1]
 
     def frames(self, start: int, stop: int, on_problem: Problem, threads: bool,
                with_masks: bool = True, only: frozenset[int] | None = None) -> Iterator[tuple]:
@@ -308,28 +316,53 @@ def _probe(files: CameraFiles) -> _Source:
     return _Source(files, info, images, masks, width, height, n)
 
 
-def fit_image_size(camera: Camera, width: int, height: int, where: Path) -> Camera:
+def padding_bars(image: np.ndarray, camera: Camera) -> bool:
+    """Whether `image` (H, W, 3) uint8 shows `camera`'s calibrated image fitted into it with its aspect
+    ratio kept (`Camera.fitted`) and dark bars in the rest: every band of whole pixels outside the fitted
+    image (rows above and below it, or columns beside it) has a median of at most `PAD_DARK` and a mean of
+    at most twice that. False where the fit leaves less than one pixel on a side."""
+    height, width = image.shape[:2]
+    s = min(width / camera.width, height / camera.height)
+    pad_x, pad_y = int(0.5 * (width - s * camera.width)), int(0.5 * (height - s * camera.height))
+    if max(pad_x, pad_y) < 1:
+        return False
+    gray = image.mean(axis=2) if image.ndim == 3 else image
+    bands = ((gray[:pad_y], gray[height - pad_y:]) if pad_y >= pad_x else (gray[:, :pad_x], gray[:, width - pad_x:]))
+    return all(float(np.median(b)) <= PAD_DARK and float(b.mean()) <= 2 * PAD_DARK for b in bands)
+
+
+def fit_image_size(camera: Camera, width: int, height: int, where: Path,
+                   first_image: Callable[[], np.ndarray] | None = None) -> Camera:
     """`camera` for images of `width` x `height` read from `where`.
 
     The rule: images of the calibration's size use it as it is. Images that differ from it by at most
-    `SIZE_MISMATCH_RTOL` per axis are taken as the calibrated image resized to their size
-    (`Camera.resized`: the intrinsics scaled per axis, pixel centres kept at integers), with a warning.
+    `SIZE_MISMATCH_RTOL` per axis are taken, with a warning, as the calibrated image
+    - fitted into them, its aspect ratio kept, and centred (`Camera.fitted`), where the aspect ratios
+      differ and `first_image()` (the camera's first frame, (H, W, 3) uint8) shows dark padding bars where
+      the fit leaves them (`padding_bars`; Pose2Sim's demo: 1088 x 1920 calibrated, 1080 x 1920 videos with
+      7 black rows at the top and the bottom);
+    - otherwise resized to their size (`Camera.resized`: the intrinsics scaled per axis).
     Anything else is refused: calibrate at the videos' size.
     """
     if (camera.width, camera.height) == (width, height):
         return camera
     sx, sy = width / camera.width, height / camera.height
-    if max(abs(sx - 1.0), abs(sy - 1.0)) <= SIZE_MISMATCH_RTOL:
-        log.warning(
-            "%s: the images are %dx%d but camera %s's calibration is %dx%d; taking them as the calibrated "
-            "image resized (intrinsics scaled by %.4f, %.4f). Calibrate at the video's size if points "
-            "land off", where, width, height, camera.name, camera.width, camera.height, sx, sy,
+    if max(abs(sx - 1.0), abs(sy - 1.0)) > SIZE_MISMATCH_RTOL:
+        raise InputError(
+            f"image size {width}x{height} differs from the calibration's {camera.width}x{camera.height} "
+            f"for camera {camera.name}", where
         )
-        return camera.resized(width, height)
-    raise InputError(
-        f"image size {width}x{height} differs from the calibration's {camera.width}x{camera.height} "
-        f"for camera {camera.name}", where
-    )
+    common = f"{where}: the images are {width}x{height} but camera {camera.name}'s calibration is " \
+             f"{camera.width}x{camera.height}; "
+    if abs(sx - sy) > 1e-9 and first_image is not None and padding_bars(first_image(), camera):
+        s = min(sx, sy)
+        log.warning("%staking them as the calibrated image scaled by %.4f and centred between the dark bars "
+                    "of its first frame (%.1f px each side). Calibrate at the video's size if points land off",
+                    common, s, 0.5 * ((height - s * camera.height) if sx < sy else (width - s * camera.width)))
+        return camera.fitted(width, height)
+    log.warning("%staking them as the calibrated image resized (intrinsics scaled by %.4f, %.4f). Calibrate "
+                "at the video's size if points land off", common, sx, sy)
+    return camera.resized(width, height)
 
 
 def working_size(width: int, height: int, max_side: int | None) -> tuple[int, int] | None:
@@ -345,7 +378,8 @@ def open_take(path: str | Path, truncate: bool = False, max_image_side: int | No
     """Open the take in folder `path` (take.json manifest or EasyMocap layout; docs/take_format.md).
 
     Reads the calibration (image sizes from the videos/images where the calibration has none), probes
-    every camera's files and init.json, and checks them against each other. Decodes nothing.
+    every camera's files and init.json, and checks them against each other. Decodes nothing, except the first frame of a camera whose images
+    are not of its calibration's aspect ratio (`fit_image_size`).
 
     Args:
         path: the take folder.
@@ -366,7 +400,8 @@ def open_take(path: str | Path, truncate: bool = False, max_image_side: int | No
     sizes = {s.files.name: (s.width, s.height) for s in sources}
     cameras = read_calibration(layout.calibration, image_sizes=sizes)
     by_name = {c.name: c for c in cameras}
-    cameras = tuple(fit_image_size(by_name[s.files.name], s.width, s.height, s.where) for s in sources)
+    cameras = tuple(fit_image_size(by_name[s.files.name], s.width, s.height, s.where, s.first_image)
+                    for s in sources)
     if max_image_side is not None:
         if int(max_image_side) < 16:
             raise InputError(f"the working size must be at least 16 pixels, got {max_image_side}", layout.root)

@@ -13,7 +13,7 @@ from skintrack.camera.calibration import write_toml_calibration
 from skintrack.camera.camera import Camera
 from skintrack.errors import InputError
 from skintrack.take import open_take
-from skintrack.take.take import fit_image_size
+from skintrack.take.take import fit_image_size, padding_bars
 from tests.camera.test_qualisys import qca_text
 from tests.conftest import shared_path
 from tests.take.synthetic import cameras, decoded_frame, make_take
@@ -102,6 +102,74 @@ def test_a_video_slightly_smaller_than_its_calibration_is_resized_with_a_warning
         fit_image_size(cam, 1000, 1920, "v.mp4")
     assert fit_image_size(cam, 1088, 1920, "v.mp4") is cam
     assert isinstance(fitted, Camera)
+
+
+def _letterboxed(image: np.ndarray, width: int, height: int) -> np.ndarray:
+    """`image` scaled by one factor to fit `width` x `height`, centred between black bars."""
+    import cv2
+
+    s = min(width / image.shape[1], height / image.shape[0])
+    w, h = int(round(image.shape[1] * s)), int(round(image.shape[0] * s))
+    out = np.zeros((height, width, 3), np.uint8)
+    y, x = (height - h) // 2, (width - w) // 2
+    out[y:y + h, x:x + w] = cv2.resize(image, (w, h), interpolation=cv2.INTER_AREA)
+    return out
+
+
+def test_a_video_with_padding_bars_is_taken_as_the_calibrated_image_fitted_between_them(caplog):
+    cam = cameras(1, width=1088, height=1920)[0]
+    rng = np.random.default_rng(0)
+    calibrated = rng.integers(60, 200, (1920, 1088, 3), dtype=np.uint8)
+    video = _letterboxed(calibrated, 1080, 1920)
+    with caplog.at_level(logging.WARNING):
+        fitted = fit_image_size(cam, 1080, 1920, "v.mp4", lambda: video)
+    assert "centred between the dark bars" in caplog.text
+    s = 1080 / 1088
+    assert fitted.K[0, 0] == pytest.approx(cam.K[0, 0] * s) and fitted.K[1, 1] == pytest.approx(cam.K[1, 1] * s)
+    # The calibrated image's corners land on the corners of the fitted image, 7.06 px from the top and bottom.
+    pad = 0.5 * (1920 - 1920 * s)
+    corners = np.array([[-0.5, -0.5], [1087.5, 1919.5]])
+    rays = cam.unproject(corners, np.array([3.0, 3.0]))
+    np.testing.assert_allclose(fitted.project(rays), [[-0.5, pad - 0.5], [1079.5, 1919.5 - pad]], atol=1e-9)
+    # Without bars (the content reaches the top and bottom rows) the rule stays per-axis resizing.
+    caplog.clear()
+    with caplog.at_level(logging.WARNING):
+        stretched = fit_image_size(cam, 1080, 1920, "v.mp4", lambda: rng.integers(60, 200, (1920, 1080, 3),
+                                                                                   dtype=np.uint8))
+    assert "calibrated image resized" in caplog.text and stretched.K[1, 1] == pytest.approx(cam.K[1, 1])
+
+
+def test_padding_bars_need_every_band_dark():
+    cam = cameras(1, width=1088, height=1920)[0]
+    video = _letterboxed(np.full((1920, 1088, 3), 128, np.uint8), 1080, 1920)
+    assert padding_bars(video, cam)
+    video[:3] = 128  # the top band half lit
+    assert not padding_bars(video, cam)
+    assert not padding_bars(np.zeros((1920, 1088, 3), np.uint8), cam)  # the same aspect ratio: nothing to pad
+
+
+def test_the_shared_take_s_shrunk_videos_fit_their_registration():
+    """cam01 and cam02 are 1080 x 1920 videos of a 1088 x 1920 calibration; the shared README registered their
+    background against the calibrated images: video (u, v) = (0.9923 u' + 0.25, 0.9902 v' + 8.0) for cam01 and
+    (0.9925 u' - 0.35, 0.9910 v' + 9.4) for cam02. The fit between the black bars comes within 4 px of it over
+    the whole image, 3.8 px at the bottom rows (the per-axis resize: up to 10.8 px off there)."""
+    root = shared_path("real", "pose2sim_single")
+    take = open_take(root)
+    from skintrack.camera.calibration import read_calibration
+    from skintrack.take.layout import read_layout
+
+    calibrated = {c.name: c for c in read_calibration(read_layout(root).calibration)}
+    registration = {"cam01": (0.9923, 0.25, 0.9902, 8.0), "cam02": (0.9925, -0.35, 0.9910, 9.4)}
+    u, v = np.meshgrid(np.linspace(0, 1087, 12), np.linspace(0, 1919, 20))
+    pixels = np.column_stack([u.ravel(), v.ravel()])
+    for cam in take.cameras[:2]:
+        base = calibrated[cam.name]
+        au, bu, av, bv = registration[cam.name]
+        want = np.column_stack([au * pixels[:, 0] + bu, av * pixels[:, 1] + bv])
+        have = cam.project(base.unproject(pixels, np.full(len(pixels), 3.0)))
+        assert np.abs(have - want).max() < 4.0, cam.name
+        resized = base.resized(1080, 1920).project(base.unproject(pixels, np.full(len(pixels), 3.0)))
+        assert np.abs(resized - want).max() > 9.0
 
 
 def test_the_shared_pose2sim_take_opens():
