@@ -103,13 +103,23 @@ def rest_points(rig: Rig, bone_scales: np.ndarray, vertex_ids: np.ndarray | None
     return np.einsum("nk,...nki->...ni", weights, moved)
 
 
-def reshape_rig(rig: Rig, bone_scales: np.ndarray) -> Rig:
-    """`rig` with its rest skeleton and skin scaled by bone_scales (B, 3) (see the module docstring)."""
+def reshape_rig(rig: Rig, bone_scales: np.ndarray, vertex_ids: np.ndarray | None = None) -> Rig:
+    """`rig` with its rest skeleton and skin scaled by bone_scales (B, 3) (see the module docstring).
+
+    vertex_ids: (N,) int, or None for all. Given, only those vertices are scaled and the others keep
+    `rig`'s rest positions: a rig to evaluate those vertices alone (the shape fit's residuals), in the
+    time of N vertices.
+    """
     s = check_bone_scales(bone_scales, rig.n_bones)
     joints = rest_joints(rig, s)
     rest = rig.model_from_bone_rest.copy()
     rest[:, :3, 3] = joints
-    return dataclasses.replace(rig, model_from_bone_rest=rest, vertices_rest=rest_points(rig, s, joints=joints))
+    if vertex_ids is None:
+        vertices = rest_points(rig, s, joints=joints)
+    else:
+        vertices = np.array(rig.vertices_rest)
+        vertices[vertex_ids] = rest_points(rig, s, vertex_ids, joints=joints)
+    return dataclasses.replace(rig, model_from_bone_rest=rest, vertices_rest=vertices)
 
 
 def shaped_points(model, theta: np.ndarray, bone_scales: np.ndarray, vertex_ids: np.ndarray) -> np.ndarray:

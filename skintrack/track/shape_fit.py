@@ -32,7 +32,8 @@ from typing import Sequence
 import numpy as np
 
 from skintrack.errors import InputError
-from skintrack.model.shape import scale_groups, shaped_points
+from skintrack.model.body import BodyModel
+from skintrack.model.shape import reshape_rig, scale_groups, shaped_points
 from skintrack.track.correspondence import Correspondences
 from skintrack.track.lm import LMConfig, minimize_bounded_lm
 from skintrack.track.matching import silhouette_correspondences
@@ -216,7 +217,10 @@ def _residuals(base, groups, x, n_shape, world_from_model, cameras, corr: Corres
     """Stacked (silhouette, shape prior, pose prior) residuals at x = [group scales, theta] and their Jacobian."""
     q, theta = x[:n_shape], x[n_shape:]
     s = _expand(q, groups, base.n_bones)
-    model = base.reshaped(s)
+    unique, inverse = corr.unique_vertices
+    # Only the correspondences' vertices are read below: the others are left unscaled.
+    model = BodyModel(rig=reshape_rig(base.rig, s, unique), dofs=base.dofs, merges=base.merges, up_axis=base.up_axis,
+                      bone_scales=s, unscaled=base)
     points = model_points(model, theta, corr)
     r_sil, rows = point_residuals(points, world_from_model, cameras, corr, with_jacobian)
     ones, sigma_shape, theta0, sigma_pose = priors
@@ -227,7 +231,6 @@ def _residuals(base, groups, x, n_shape, world_from_model, cameras, corr: Corres
         return r, None
     n, p = r_sil.shape
     J_theta = theta_jacobian(model, theta, corr, rows)
-    unique, inverse = corr.unique_vertices
     dv = _shape_jacobian_points(base, theta, q, groups, unique)  # (U, 3, S)
     b = corr.bary
     dpoints = sum(b[:, m, None, None] * dv[inverse[:, m]] for m in range(3))  # (N, 3, S)

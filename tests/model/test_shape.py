@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from skintrack.model.load import load_model
-from skintrack.model.shape import rest_joints, rest_points, scale_groups, shaped_points
+from skintrack.model.shape import reshape_rig, rest_joints, rest_points, scale_groups, shaped_points
 
 
 @pytest.fixture(scope="module")
@@ -65,6 +65,16 @@ def test_shaped_points_equal_the_reshaped_model_and_are_affine(model, rng):
     # Scales are against the model as loaded, not compounded.
     twice = model.reshaped(shapes[0]).reshaped(shapes[1])
     assert twice.unscaled is model and np.allclose(twice.rig.vertices_rest, model.reshaped(shapes[1]).rig.vertices_rest)
+
+
+def test_reshaping_chosen_vertices_scales_those_alone(model, rng):
+    s = rng.uniform(0.8, 1.25, size=(model.n_bones, 3))
+    ids = rng.choice(model.n_vertices, 200, replace=False)
+    full, part = reshape_rig(model.rig, s), reshape_rig(model.rig, s, ids)
+    assert np.allclose(part.vertices_rest[ids], full.vertices_rest[ids], atol=1e-12)
+    others = np.setdiff1d(np.arange(model.n_vertices), ids)
+    assert np.array_equal(part.vertices_rest[others], model.rig.vertices_rest[others])
+    assert np.array_equal(part.model_from_bone_rest, full.model_from_bone_rest)
 
 
 def test_scale_groups_tie_sides_and_end_bones(model):
