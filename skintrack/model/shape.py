@@ -159,3 +159,54 @@ def shaped_points(model, theta: np.ndarray, bone_scales: np.ndarray, vertex_ids:
     rel = v_rest[:, :, None, :] - jn[:, bones, :]  # (P, N, K, 3)
     posed = np.einsum("nkij,pnkj->pnki", rot, rel) + heads[:, bones, :]
     return np.einsum("nk,pnki->pni", weights, posed)
+
+
+def shaped_points_jacobian(model, theta: np.ndarray, vertex_ids: np.ndarray) -> np.ndarray:
+    """d (posed vertices) / d (bone scales) of `model`'s shape-neutral rig at pose theta, exact.
+
+    The posed vertices are affine in the scales (module docstring), so this does not depend on the scales.
+    With A_k = R_k(theta) R_k0^T and, for an edge p -> c of the skeleton, L_c = R_p0^T (j_c - j_p):
+        d j'_c / d s_(b,a) = R_b0[:, a] L_c'[a]        (c' the child of b on the path to c; 0 off it)
+        d h'_c / d s_(b,a) = R_b(theta)[:, a] L_c'[a]  (posed heads, likewise)
+        d v'_i = sum_m w_im (d j'_m + [m = b] R_b0[:, a] l_ib[a]),  l_ib = R_b0^T (v_i - j_b)
+        d v_i  = sum_k w_ik (A_k (d v'_i - d j'_k) + d h'_k)
+
+    Args:
+        model: a `BodyModel` (its `shape_base` is what is scaled); theta: (D,) float64; vertex_ids: (N,) int.
+    Returns:
+        (N, 3, B, 3) float64: [n, :, b, a] = d v_n / d bone_scales[b, a], model frame.
+    """
+    base = model.shape_base
+    rig = base.rig
+    ids = np.asarray(vertex_ids, dtype=np.int64)
+    model_from_bone, _ = base.bone_transforms(np.asarray(theta, dtype=np.float64))
+    R_pose = model_from_bone[:, :3, :3]
+    R_rest = rig.model_from_bone_rest[:, :3, :3]
+    j = rig.model_from_bone_rest[:, :3, 3]
+    n_bones = rig.n_bones
+    # Per bone c, dJ[c] = d j'_c / d s and dH[c] = d h'_c / d s: (3 coordinates, B * 3 scales (b, a)).
+    dJ = np.zeros((n_bones, 3, 3 * n_bones))
+    dH = np.zeros((n_bones, 3, 3 * n_bones))
+    for c, p in enumerate(rig.parents):
+        if p < 0:
+            continue
+        local = R_rest[p].T @ (j[c] - j[p])  # (3,) L_c
+        dJ[c], dH[c] = dJ[p], dH[p]
+        dJ[c, :, 3 * p:3 * p + 3] = R_rest[p] * local  # [:, a] = R_p0[:, a] L_c[a]
+        dH[c, :, 3 * p:3 * p + 3] = R_pose[p] * local
+    A = R_pose @ np.swapaxes(R_rest, 1, 2)  # (B, 3, 3) A_k
+    bones, weights, v = rig.skin_bones[ids], rig.skin_weights[ids], rig.vertices_rest[ids]  # (N, K), (N, K), (N, 3)
+    n, rows = len(ids), np.arange(len(ids))
+    W = np.zeros((n, n_bones))  # dense skin weights: every sum over k below is W @ (per-bone array)
+    for k in range(bones.shape[1]):
+        np.add.at(W, (rows, bones[:, k]), weights[:, k])
+    dv_rest = (W @ dJ.reshape(n_bones, -1)).reshape(n, 3, 3 * n_bones)
+    local_v = np.einsum("nkji,nkj->nki", R_rest[bones], v[:, None, :] - j[bones])  # (N, K, 3) l_ik
+    cols = 3 * bones[:, :, None] + np.arange(3)  # (N, K, 3) the columns (b, a) of each influence
+    own = weights[:, :, None, None] * R_rest[bones] * local_v[:, :, None, :]  # (N, K, 3 j, 3 a)
+    for k in range(bones.shape[1]):
+        np.add.at(dv_rest, (rows[:, None, None], np.arange(3)[None, :, None], cols[:, k][:, None, :]), own[:, k])
+    blend = (W @ A.reshape(n_bones, 9)).reshape(n, 3, 3)  # sum_k w_ik A_k
+    dv = (blend @ dv_rest - (W @ (A @ dJ).reshape(n_bones, -1)).reshape(n, 3, -1)
+          + (W @ dH.reshape(n_bones, -1)).reshape(n, 3, -1))
+    return dv.reshape(n, 3, n_bones, 3)

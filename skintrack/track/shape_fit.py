@@ -7,7 +7,7 @@ objective is the solver's: silhouette correspondences (point-to-line, robust and
 weights) recomputed each round, then bounded LM with them held fixed, plus priors pulling the scales
 towards 1 and the pose towards its start. The pose part of the Jacobian is the model's analytic one; the
 shape part is exact too, because posed points are affine in the scales for a fixed pose
-(`skintrack.model.shape.shaped_points` evaluates them at unit steps of every scale at once).
+(`skintrack.model.shape.shaped_points_jacobian`).
 
 The frame should show the subject in an open pose (A- or T-pose: limbs apart from the body in every
 camera), as at the start of a session.
@@ -33,7 +33,7 @@ import numpy as np
 
 from skintrack.errors import InputError
 from skintrack.model.body import BodyModel
-from skintrack.model.shape import reshape_rig, scale_groups, shaped_points
+from skintrack.model.shape import reshape_rig, scale_groups, shaped_points_jacobian
 from skintrack.track.correspondence import Correspondences
 from skintrack.track.lm import LMConfig, minimize_bounded_lm
 from skintrack.track.matching import silhouette_correspondences
@@ -135,14 +135,9 @@ def _expand(q: np.ndarray, groups: Sequence[Sequence[int]], n_bones: int) -> np.
 
 
 def _shape_jacobian_points(model, theta, q: np.ndarray, groups, unique: np.ndarray) -> np.ndarray:
-    """d posed points / d q: (U, 3, 1 + 3 G), exact (points are affine in the bone scales)."""
-    s = _expand(q, groups, model.n_bones)
-    steps = np.repeat(s[None], 1 + 3 * len(groups), axis=0)
-    for g, bones in enumerate(groups):
-        for a in range(3):
-            steps[1 + 3 * g + a, list(bones), a] += 1.0
-    pts = shaped_points(model, theta, steps, unique)  # (1 + 3G, U, 3)
-    per_group = np.moveaxis(pts[1:] - pts[0], 0, -1)  # (U, 3, 3G): d points / d (group scale)
+    """d posed points / d q: (U, 3, 1 + 3 G), exact (`shaped_points_jacobian`: points are affine in the scales)."""
+    per_bone = shaped_points_jacobian(model, theta, unique)  # (U, 3, B, 3)
+    per_group = np.concatenate([per_bone[:, :, list(bones), :].sum(axis=2) for bones in groups], axis=-1)  # (U, 3, 3G)
     # s = u d: d/du = sum_g d/d(s_g) d_g, d/d(d_g) = u d/d(s_g).
     return np.concatenate([per_group @ q[1:][:, None], q[0] * per_group], axis=-1)
 
@@ -198,7 +193,7 @@ def fit_shape(
 
         def fun(xx, with_jacobian, sil_w=sil_w):
             return _residuals(base, groups, xx, n_shape, world_from_model, cameras, sil_w,
-                              (ones, sigma_shape, theta0, sigma_pose), with_jacobian)
+                              (ones, sigma_shape, theta0, sigma_pose), with_jacobian, fit_scales)
 
         result = minimize_bounded_lm(fun, x, lower, upper,
                                      LMConfig(max_iterations=config.inner_iterations,
@@ -213,14 +208,18 @@ def fit_shape(
 
 
 def _residuals(base, groups, x, n_shape, world_from_model, cameras, corr: Correspondences, priors,
-               with_jacobian: bool):
-    """Stacked (silhouette, shape prior, pose prior) residuals at x = [group scales, theta] and their Jacobian."""
+               with_jacobian: bool, fit_scales: bool = True):
+    """Stacked (silhouette, shape prior, pose prior) residuals at x = [group scales, theta] and their Jacobian.
+    Without `fit_scales` the scales are held at 1 (their bounds): the model as loaded, zero columns for them."""
     q, theta = x[:n_shape], x[n_shape:]
-    s = _expand(q, groups, base.n_bones)
     unique, inverse = corr.unique_vertices
-    # Only the correspondences' vertices are read below: the others are left unscaled.
-    model = BodyModel(rig=reshape_rig(base.rig, s, unique), dofs=base.dofs, merges=base.merges, up_axis=base.up_axis,
-                      bone_scales=s, unscaled=base)
+    if fit_scales:
+        s = _expand(q, groups, base.n_bones)
+        # Only the correspondences' vertices are read below: the others are left unscaled.
+        model = BodyModel(rig=reshape_rig(base.rig, s, unique), dofs=base.dofs, merges=base.merges,
+                          up_axis=base.up_axis, bone_scales=s, unscaled=base)
+    else:
+        model = base
     points = model_points(model, theta, corr)
     r_sil, rows = point_residuals(points, world_from_model, cameras, corr, with_jacobian)
     ones, sigma_shape, theta0, sigma_pose = priors
@@ -231,13 +230,13 @@ def _residuals(base, groups, x, n_shape, world_from_model, cameras, corr: Corres
         return r, None
     n, p = r_sil.shape
     J_theta = theta_jacobian(model, theta, corr, rows)
-    dv = _shape_jacobian_points(base, theta, q, groups, unique)  # (U, 3, S)
-    b = corr.bary
-    dpoints = sum(b[:, m, None, None] * dv[inverse[:, m]] for m in range(3))  # (N, 3, S)
-    J_q = np.einsum("npk,nks->nps", rows, dpoints)
     d = len(theta)
     J = np.zeros((len(r), n_shape + d))
-    J[: n * p, :n_shape] = J_q.reshape(n * p, n_shape)
+    if fit_scales:
+        dv = _shape_jacobian_points(base, theta, q, groups, unique)  # (U, 3, S)
+        b = corr.bary
+        dpoints = sum(b[:, m, None, None] * dv[inverse[:, m]] for m in range(3))  # (N, 3, S)
+        J[: n * p, :n_shape] = np.einsum("npk,nks->nps", rows, dpoints).reshape(n * p, n_shape)
     J[: n * p, n_shape:] = J_theta.reshape(n * p, d)
     J[n * p : n * p + n_shape, :n_shape] = J_shape_prior
     J[n * p + n_shape :, n_shape:] = J_pose_prior

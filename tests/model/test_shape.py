@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from skintrack.model.load import load_model
-from skintrack.model.shape import reshape_rig, rest_joints, rest_points, scale_groups, shaped_points
+from skintrack.model.shape import (reshape_rig, rest_joints, rest_points, scale_groups, shaped_points,
+                                   shaped_points_jacobian)
 
 
 @pytest.fixture(scope="module")
@@ -75,6 +76,24 @@ def test_reshaping_chosen_vertices_scales_those_alone(model, rng):
     others = np.setdiff1d(np.arange(model.n_vertices), ids)
     assert np.array_equal(part.vertices_rest[others], model.rig.vertices_rest[others])
     assert np.array_equal(part.model_from_bone_rest, full.model_from_bone_rest)
+
+
+@pytest.mark.parametrize("where", ["random", "rest"])
+def test_shaped_points_jacobian_matches_central_differences(model, rng, where):
+    theta = _random_pose(model, rng) if where == "random" else np.zeros(model.n_dofs)
+    ids = rng.choice(model.n_vertices, 150, replace=False)
+    s0 = rng.uniform(0.85, 1.2, size=(model.n_bones, 3)) if where == "random" else np.ones((model.n_bones, 3))
+    jac = shaped_points_jacobian(model, theta, ids)
+    h = 1e-6
+    steps = np.repeat(s0[None], 2 * model.n_bones * 3, axis=0)
+    for b in range(model.n_bones):
+        for a in range(3):
+            steps[2 * (3 * b + a), b, a] += h
+            steps[2 * (3 * b + a) + 1, b, a] -= h
+    pts = shaped_points(model, theta, steps, ids)  # (2 B 3, N, 3)
+    fd = ((pts[0::2] - pts[1::2]) / (2 * h)).reshape(model.n_bones, 3, len(ids), 3)
+    np.testing.assert_allclose(jac, np.transpose(fd, (2, 3, 0, 1)), atol=1e-8)
+    assert np.abs(jac).max() > 0.01
 
 
 def test_scale_groups_tie_sides_and_end_bones(model):
