@@ -150,6 +150,14 @@ class Camera:
         S = np.array([[sx, 0.0, 0.5 * sx - 0.5], [0.0, sy, 0.5 * sy - 0.5], [0.0, 0.0, 1.0]])
         return Camera(self.name, int(width), int(height), S @ self.K, self.dist, self.cam_from_world)
 
+    def shifted(self, du: float, dv: float) -> "Camera":
+        """The camera whose projections are this one's moved by (du, dv) pixels: the principal point
+        (cx, cy) becomes (cx + du, cy + dv); size, distortion and pose stay."""
+        K = np.array(self.K)
+        K[0, 2] += du
+        K[1, 2] += dv
+        return Camera(self.name, self.width, self.height, K, self.dist, self.cam_from_world)
+
     def fitted(self, width: int, height: int) -> "Camera":
         """The camera for its images scaled by one factor to fit inside `width` x `height` and centred,
         the rest of the frame padding (letterbox or pillarbox bars): s = min(width / self.width,

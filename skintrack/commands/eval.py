@@ -27,6 +27,11 @@ def register(subparsers) -> None:
                    help="check that camera CAM was left out of the tracking (track --cameras) and print its "
                         "score: the model's silhouette against silhouettes the tracker never saw. Every "
                         "camera the run did not use is reported as held out anyway")
+    p.add_argument("--held-out-as-calibrated", action="store_true",
+                   help="score held-out cameras with their calibration as it is. By default, where the run "
+                        "refined its cameras' principal points (track --refine-calibration), a held-out camera's "
+                        "is refined the same way against the tracked cameras, from its body keypoints in the "
+                        "frames the run used (its silhouettes stay unseen)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar over the re-measured frames")
     p.set_defaults(func=run)
 
@@ -35,7 +40,8 @@ def run(args: argparse.Namespace) -> int:
     from skintrack.evaluate.report import run_eval, table_text
 
     ev = run_eval(args.out, gt=args.gt, take=args.take, stride=args.stride, measure=not args.no_measure,
-                  video=args.video, keypoints=args.keypoints, progress=not args.no_progress)
+                  video=args.video, keypoints=args.keypoints, progress=not args.no_progress,
+                  refine_held=not args.held_out_as_calibrated)
     print(table_text(ev))
     if args.held_out is not None:
         from skintrack.errors import InputError

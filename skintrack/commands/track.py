@@ -14,7 +14,7 @@ from skintrack.track.recovery import RecoveryConfig
 from skintrack.track.second_pass import SecondPassConfig
 from skintrack.track.shape_fit import ShapeCheckConfig
 from skintrack.track.solver import SolverConfig
-from skintrack.track.tracker import FIT_SHAPE_MODES, TrackConfig
+from skintrack.track.tracker import FIT_SHAPE_MODES, REFINE_CALIBRATION_MODES, TrackConfig
 
 
 def add_tracking_options(p: argparse.ArgumentParser) -> None:
@@ -75,6 +75,14 @@ def add_tracking_options(p: argparse.ArgumentParser) -> None:
                         "A- or T-pose. The fitted shape is kept only where it lowers that frame's "
                         "PDE by a third against the model as loaded. Writes OUT/shape.json; the exports use the "
                         "fitted bone lengths")
+    g.add_argument("--refine-calibration", choices=REFINE_CALIBRATION_MODES, default=d_track.refine_calibration,
+                   metavar="auto|on|off",
+                   help="move each camera's principal point so that the body keypoints of the first "
+                        f"{d_track.refine_frames} frames agree across the views, for a calibration a few pixels off "
+                        "its videos (a cropped or re-encoded video, a camera nudged after calibrating). auto (the "
+                        "default): with person silhouettes; on: always (the person model, pip install "
+                        "'skintrack[person]'); off: never. Kept only where it lowers the keypoints' reprojection "
+                        "error by 15 %%; writes OUT/camera_offsets.json, which eval, view and the overlays apply")
     g.add_argument("--refine-start", type=int, default=d_track.first_frame_rounds, metavar="ROUNDS",
                    help="silhouette rounds refining the start placement at the first frame (default %(default)s: "
                         "take init.json as exact)")
@@ -130,6 +138,7 @@ def tracking_config(args: argparse.Namespace) -> TrackConfig:
         consistent_silhouettes=args.consistent_silhouettes,
         first_frame_rounds=args.refine_start,
         fit_shape=args.fit_shape,
+        refine_calibration=args.refine_calibration,
         floor_height=args.floor,
         render_vertices=args.render_vertices or None,
         max_image_side=args.working_size or None,

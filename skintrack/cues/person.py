@@ -182,3 +182,26 @@ class PersonSegmenter:
         mask = clean_mask(np.greater_equal(result.mask, cfg.threshold).view(np.uint8) * np.uint8(255), cfg.cleanup)
         landmarks = result.landmarks[:33].astype(np.float64)
         return PersonView(mask, landmarks[:, :2].copy(), landmarks[:, 3].copy(), float(result.pose_score))
+
+
+def detect_keypoints(take, camera_ids, start: int, stop: int, config: PersonConfig = PersonConfig()):
+    """Body keypoints of frames [start, stop) of `take` in the cameras `camera_ids`, each camera's person
+    tracked from frame to frame (one `PersonSegmenter` per camera, two cameras at a time in threads).
+
+    Returns:
+        keypoints_px: (F, C, 33, 2) float64, pixels of the take's images (NaN where none was found);
+        visibility: (F, C, 33) float64 in [0, 1].
+    """
+    from concurrent.futures import ThreadPoolExecutor
+
+    from skintrack.threads import opencv_threads
+
+    ids = [int(i) for i in camera_ids]
+    people = [PersonSegmenter(config) for _ in ids]
+    keypoints, visibility = [], []
+    with ThreadPoolExecutor(max_workers=2) as pool, opencv_threads(1):
+        for frame in take.frames(start, stop, masks=False):
+            views = list(pool.map(lambda k: people[k](frame.images[ids[k]]), range(len(ids))))
+            keypoints.append(np.stack([v.keypoints_px for v in views]))
+            visibility.append(np.stack([v.visibility for v in views]))
+    return np.array(keypoints, dtype=np.float64), np.array(visibility, dtype=np.float64)

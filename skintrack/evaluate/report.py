@@ -43,6 +43,76 @@ IMAGE_WIDTH = 480
 _SOURCE = {"take": "re-measured on the take", "motion.npz": "as the tracker recorded it in motion.npz"}
 
 
+@dataclass(frozen=True)
+class HeldOutOffset:
+    """A held-out camera's principal point refined against the tracked cameras (`refine_held_out`).
+
+    Attributes:
+        camera: its name; offset_px: (du, dv) pixels of its images, (0, 0) where not applied;
+        median_before_px, median_after_px: its keypoints' median distance from the points triangulated
+            from the tracked cameras, as calibrated and with the offset; points: keypoints used;
+        applied: whether the score uses it (`RefineConfig.min_gain`, `min_offset_px`).
+    """
+
+    camera: str
+    offset_px: tuple[float, float]
+    median_before_px: float
+    median_after_px: float
+    points: int
+    applied: bool
+
+
+def refine_held_out(take, out_dir: Path, person_config=None):
+    """(take, offsets): the cameras the run in `out_dir` did not track, each with its principal point moved
+    so that its body keypoints meet the points triangulated from the tracked cameras (as the run refined
+    them), over the frames the run refined its own from (`skintrack.camera.refine.offset_against`). Only
+    where the run refined its cameras (OUT/camera_offsets.json): a held-out camera gets the calibration
+    step the tracked ones had, and its silhouettes stay unseen. `take` and () otherwise."""
+    import json
+
+    from skintrack.camera.refine import OFFSETS_FILE, RefineConfig, offset_against
+    from skintrack.cues.person import PersonConfig, detect_keypoints
+
+    tracked = run_tracked_cameras(out_dir)
+    path = Path(out_dir) / OFFSETS_FILE
+    if not tracked or not path.is_file():
+        return take, ()
+    held = [c for c in take.camera_names if c not in tracked]
+    if not held:
+        return take, ()
+    try:
+        frames = [int(f) for f in json.loads(path.read_text(encoding="utf-8"))["frames"]]
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise InputError(f"not a camera offsets file ({type(e).__name__}: {e})", path) from None
+    if not frames:
+        return take, ()
+    names = take.camera_names
+    fixed = [names.index(c) for c in tracked if c in names]
+    ids = fixed + [names.index(c) for c in held]
+    keypoints, visibility = detect_keypoints(take, ids, frames[0], frames[-1] + 1,
+                                             person_config if person_config is not None else PersonConfig())
+    cfg = RefineConfig()
+    results, offsets = [], {}
+    fixed_cameras = [take.cameras[i] for i in fixed]
+    for j, name in enumerate(held):
+        col = len(fixed) + j
+        offset, before, after, n = offset_against(fixed_cameras, keypoints[:, :len(fixed)], visibility[:, :len(fixed)],
+                                                  take.cameras[names.index(name)], keypoints[:, col],
+                                                  visibility[:, col], cfg)
+        applied = bool(np.isfinite(before) and after <= (1.0 - cfg.min_gain) * before
+                       and np.linalg.norm(offset) >= cfg.min_offset_px)
+        results.append(HeldOutOffset(name, (float(offset[0]), float(offset[1])) if applied else (0.0, 0.0),
+                                     before, after, n, applied))
+        if applied:
+            offsets[name] = (float(offset[0]), float(offset[1]))
+        log.info("held-out camera %s: a principal point moved by (%+.1f, %+.1f) px brings its keypoints of frames "
+                 "%d-%d from %.1f to %.1f px (median over %d) of those triangulated from the tracked cameras: %s",
+                 name, offset[0], offset[1], frames[0], frames[-1], before, after, n,
+                 "refined" if applied else "not enough better, left as calibrated")
+    # The take's image pixels here are its files' (eval opens it at full size): the offsets apply as they are.
+    return (take.shifted(offsets) if offsets else take), tuple(results)
+
+
 @dataclass(frozen=True, eq=False)
 class Evaluation:
     """Everything `skintrack eval` reports.
@@ -61,6 +131,8 @@ class Evaluation:
         keypoints: the tracked joints against triangulated body keypoints, or None.
         held_out: cameras of the take that the tracking did not use (its config.json `cameras`): their
             rows score the model against silhouettes it never saw, and "all" leaves them out.
+        held_out_offsets: the principal points of held-out cameras refined against the tracked cameras
+            (`refine_held_out`), where the run refined its own.
         run_frames: the frames the tracker recovered and those its loss test still flags, from the
             run's diagnostics.json (row i is motion frame i), or None when the run has none.
         stride: the PDE was re-measured on every stride-th frame (and on the report's frames); 1 when
@@ -78,6 +150,7 @@ class Evaluation:
     images: tuple[FrameImages, ...]
     videos: tuple[Path, ...]
     held_out: tuple[str, ...] = ()
+    held_out_offsets: tuple[HeldOutOffset, ...] = ()
     keypoints: KeypointCheck | None = None
     run_frames: RunFrames | None = None
     stride: int = 1
@@ -148,6 +221,7 @@ def evaluate_output(
     model=None,
     keypoints: bool = False,
     progress: bool = True,
+    refine_held: bool = True,
 ) -> Evaluation:
     """Evaluate a tracker output (its directory); writes only the overlay videos (when `video`).
 
@@ -162,6 +236,8 @@ def evaluate_output(
         keypoints: also compare the tracked joints with body keypoints detected in every camera and
             triangulated (`skintrack.evaluate.keypoints`; needs the `person` extra and the take).
         progress: show a progress bar (stderr) over the frames of the re-measure pass.
+        refine_held: refine the principal points of held-out cameras as the run refined its own
+            (`refine_held_out`); False scores them as calibrated.
     """
     if stride < 1:
         raise InputError(f"stride must be >= 1, got {stride}")
@@ -176,6 +252,9 @@ def evaluate_output(
     if video and opened is None:
         raise InputError("--video needs the take (give --take)")
     silhouettes = run_silhouette_config(out_dir)
+    held_offsets = ()
+    if opened is not None and refine_held:
+        opened, held_offsets = refine_held_out(opened, out_dir, None if silhouettes is None else silhouettes.person)
     if keypoints and opened is None:
         raise InputError("the keypoint cross-check needs the take (give --take)")
     # Where the re-measure runs the person model on every frame anyway, the keypoint check shares its pass.
@@ -199,7 +278,8 @@ def evaluate_output(
     held_out = tuple(c for c in cams if tracked and c not in tracked) if pde.source == "take" else ()
     return Evaluation(motion, tuple(cams), pde.table, pde.iou, pde.source,
                       _summaries(pde.table, tuple(cams), pde.iou, held_out),
-                      joints, gt_path, tuple(pde.images), tuple(pde.videos), held_out, check,
+                      joints, gt_path, tuple(pde.images), tuple(pde.videos), held_out,
+                      tuple(o for o in held_offsets if o.camera in held_out), check,
                       _motion_run_frames(read_run_frames(out_dir), motion.n_frames),
                       stride if pde.source == "take" else 1)
 
@@ -215,12 +295,30 @@ def open_motion_take(motion: Motion, take: str | Path | None, without: str):
         log.warning("motion.npz names no take: %s", without)
         return None
     try:
-        return open_take(take_dir, truncate=True)
+        opened = open_take(take_dir, truncate=True)
     except InputError as e:
         if take is not None:
             raise
         log.warning("cannot open the motion's take (%s): %s", e, without)
         return None
+    return with_run_offsets(opened, Path(motion.path).parent)
+
+
+def with_run_offsets(take, out_dir: Path):
+    """`take` with the camera offsets the run refined and tracked with (OUT/camera_offsets.json,
+    `skintrack.camera.refine`), where it has them: eval, the overlays and the viewer then see the cameras
+    as the tracker did."""
+    from skintrack.camera.refine import OFFSETS_FILE, read_offsets
+
+    path = Path(out_dir) / OFFSETS_FILE
+    if not path.is_file():
+        return take
+    offsets = read_offsets(path)
+    known = {n: o for n, o in offsets.items() if n in take.camera_names}
+    if known:
+        log.info("cameras as the run refined them (%s): %s", path, ", ".join(
+            f"{n} ({o[0]:+.1f}, {o[1]:+.1f}) px" for n, o in known.items()))
+    return take.shifted(known)
 
 
 @dataclass(frozen=True, eq=False)
@@ -309,6 +407,10 @@ def metrics_dict(ev: Evaluation) -> dict:
             ],
             "cameras": list(ev.camera_names),
             "held_out": list(ev.held_out),
+            "held_out_offsets": {o.camera: {"offset_px": list(o.offset_px), "applied": o.applied,
+                                            "median_before_px": round(o.median_before_px, 2),
+                                            "median_after_px": round(o.median_after_px, 2), "keypoints": o.points}
+                                 for o in ev.held_out_offsets},
             "per_frame_percent": [[_num(v, 3) for v in row] for row in ev.pde],
         },
     }
@@ -365,6 +467,12 @@ def table_text(ev: Evaluation) -> str:
                      f"{'' if not np.isfinite(s.mean_iou) else f'{s.mean_iou:.3f}':>8}")
     if ev.held_out:
         lines.append(f"held out: {', '.join(ev.held_out)}, which the tracking did not use ('all' leaves them out)")
+        for o in ev.held_out_offsets:
+            lines.append(f"held-out camera {o.camera}: principal point "
+                         + (f"refined by ({o.offset_px[0]:+.1f}, {o.offset_px[1]:+.1f}) px" if o.applied
+                            else "as calibrated")
+                         + f" (its keypoints {o.median_before_px:.1f} -> {o.median_after_px:.1f} px from those of the "
+                           "tracked cameras; --held-out-as-calibrated scores it unrefined)")
     if ev.keypoints is not None:
         k = ev.keypoints
         lines.append("")

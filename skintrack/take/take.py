@@ -148,6 +148,26 @@ class Take:
         return tuple(c.name for c in self.cameras)
 
     @property
+    def source_sizes(self) -> tuple[tuple[int, int], ...]:
+        """(width, height) of each camera's files (videos or images), before any working size."""
+        return tuple((s.width, s.height) for s in self._sources)
+
+    def shifted(self, offsets_px: dict[str, tuple[float, float]]) -> "Take":
+        """This take with the named cameras' principal points moved by (du, dv), given in pixels of the
+        camera's files (scaled to the working size where the take is read at one; `Camera.shifted`).
+        Cameras not named stay as they are."""
+        unknown = set(offsets_px) - set(self.camera_names)
+        if unknown:
+            raise InputError(f"camera offsets for cameras the take does not have: {', '.join(sorted(unknown))}",
+                             self.path)
+        cameras = []
+        for cam, src in zip(self.cameras, self._sources):
+            du, dv = offsets_px.get(cam.name, (0.0, 0.0))
+            scale = cam.width / src.width
+            cameras.append(cam.shifted(scale * float(du), scale * float(dv)) if (du or dv) else cam)
+        return Take(self.path, tuple(cameras), self.fps, self.n_frames, self.init, self.layout, self._sources)
+
+    @property
     def image_sizes(self) -> tuple[tuple[int, int], ...]:
         """(width, height) per camera."""
         return tuple((c.width, c.height) for c in self.cameras)

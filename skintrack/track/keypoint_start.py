@@ -161,13 +161,15 @@ def fit_start_pose(model, triangulated: Triangulated, names: Sequence[str], up_w
 
 
 def keypoint_start_of_take(take, model, frame: int = 0, cue_config=None,
-                           up_world: np.ndarray = np.array([0.0, 0.0, 1.0])) -> KeypointStart:
+                           up_world: np.ndarray = np.array([0.0, 0.0, 1.0]), detections=None) -> KeypointStart:
     """`fit_start_pose` on the body keypoints the person segmentation finds in `frame` of an opened take.
 
     Args:
         take: an opened take; model: the subject; cue_config: its `CueConfig` (the person
             segmentation's thresholds), made to use the "person" method.
         up_world: (3,) unit world up.
+        detections: per camera the keypoints already found in `frame`, ((33, 2) pixels, (33,) visibility),
+            or None for a camera without; None: detect them here.
     """
     import dataclasses
 
@@ -175,14 +177,17 @@ def keypoint_start_of_take(take, model, frame: int = 0, cue_config=None,
     from skintrack.cues.from_take import cues_at_frame
     from skintrack.cues.person import KEYPOINT_NAMES
 
-    config = cue_config if cue_config is not None else CueConfig()
-    config = dataclasses.replace(config, flow=False,
-                                 silhouette=dataclasses.replace(config.silhouette, method="person"))
-    _, cues = cues_at_frame(take, frame, config)
-    views = [c.person for c in cues.cameras]
-    found = [v.found for v in views]
+    if detections is None:
+        config = cue_config if cue_config is not None else CueConfig()
+        config = dataclasses.replace(config, flow=False,
+                                     silhouette=dataclasses.replace(config.silhouette, method="person"))
+        _, cues = cues_at_frame(take, frame, config)
+        detections = [(c.person.keypoints_px, c.person.visibility) for c in cues.cameras]
+    none = (np.full((33, 2), np.nan), np.zeros(33))
+    detections = [d if d is not None else none for d in detections]
+    found = [bool(np.any(np.isfinite(d[0]) & (d[1][:, None] > 0))) for d in detections]
     log.info("keypoint start pose at frame %d: a person found in %d of %d cameras", frame, sum(found), len(found))
-    keypoints = np.stack([v.keypoints_px for v in views])
-    confidence = np.stack([v.visibility for v in views])
+    keypoints = np.stack([d[0] for d in detections])
+    confidence = np.stack([d[1] for d in detections])
     triangulated = triangulate_keypoints(take.cameras, keypoints, confidence)
     return fit_start_pose(model, triangulated, KEYPOINT_NAMES, up_world)

@@ -37,14 +37,16 @@ class StartPose:
     source: str
 
 
-def read_start(path: str | Path | None, take, model, frame: int = 0, cue_config=None, solver=None) -> StartPose:
+def read_start(path: str | Path | None, take, model, frame: int = 0, cue_config=None, solver=None,
+               detections=None) -> StartPose:
     """The start pose from `path` (init.json, a pose .npz, or "auto"), else the take's own init.json.
 
     "auto" (or no path and no init.json) finds the subject in `frame`: with person silhouettes, the
     model is fitted to the body keypoints triangulated from every camera (any pose,
     `skintrack.track.keypoint_start`); otherwise the rest-pose model is placed in the silhouettes
     (`skintrack.track.autoinit`). `cue_config` gives the silhouettes the run uses, `solver` its solver
-    settings (`SolverConfig`; the placement refines with them, with its own rounds).
+    settings (`SolverConfig`; the placement refines with them, with its own rounds). `detections`: the
+    body keypoints already found in `frame` (`refine_calibration`), which the keypoint start then uses.
     """
     if (path is None and take.init is None) or (path is not None and str(path) == "auto"):
         if path is None:
@@ -53,7 +55,7 @@ def read_start(path: str | Path | None, take, model, frame: int = 0, cue_config=
         if method == "person":
             from skintrack.track.keypoint_start import keypoint_start_of_take
 
-            ks = keypoint_start_of_take(take, model, frame=frame, cue_config=cue_config)
+            ks = keypoint_start_of_take(take, model, frame=frame, cue_config=cue_config, detections=detections)
             return StartPose(ks.world_from_model, ks.theta, "auto")
         from skintrack.track.autoinit import auto_initialise_take
 
@@ -93,6 +95,48 @@ def read_start(path: str | Path | None, take, model, frame: int = 0, cue_config=
     return StartPose(wfm, model.clip(theta), str(p))
 
 
+def refine_calibration(take, config: TrackConfig, start: int, out_dir: Path):
+    """(take, detections): the take with its tracked cameras' principal points refined
+    (`skintrack.camera.refine`) from the body keypoints of frames [start, start + config.refine_frames),
+    where `config.refine_calibration` asks for it ("auto": with person silhouettes); else the take as it
+    is. detections: every camera's keypoints at `start`, (C, 33, 2) pixels and (C, 33) visibility (None
+    for a camera not tracked), for the keypoint start pose; None where nothing was detected. Writes
+    OUT/camera_offsets.json whenever it looks (applied or not), and removes a stale one where it does not."""
+    from skintrack.camera.refine import OFFSETS_FILE, refine_principal_points, write_offsets
+
+    path = out_dir / OFFSETS_FILE
+    mode = config.refine_calibration
+    ids = camera_indices(take, config.cameras)
+    if mode == "off" or (mode == "auto" and config.cues.silhouette.method != "person") or len(ids) < 2:
+        path.unlink(missing_ok=True)
+        return take, None
+    import time
+
+    from skintrack.cues.person import detect_keypoints
+
+    t0 = time.perf_counter()
+    stop = min(take.n_frames, start + config.refine_frames)
+    keypoints, confidence = detect_keypoints(take, ids, start, stop, config.cues.silhouette.person)
+    cameras = [take.cameras[i] for i in ids]
+    refinement = refine_principal_points(cameras, keypoints, confidence)
+    sources = take.source_sizes
+    scales = [take.cameras[i].width / sources[i][0] for i in ids]
+    out_dir.mkdir(parents=True, exist_ok=True)
+    write_offsets(path, [c.name for c in cameras], scales, refinement, range(start, stop))
+    found = ", ".join(f"{c.name} ({o[0] / s:+.1f}, {o[1] / s:+.1f})"
+                      for c, o, s in zip(cameras, refinement.found_px, scales))
+    log.info("calibration refined from the keypoints of frames %d-%d in %.1f s: principal points moved by %s px; "
+             "median reprojection %.1f -> %.1f px (working size)%s", start, stop - 1, time.perf_counter() - t0,
+             found, refinement.median_before_px, refinement.median_after_px,
+             "" if refinement.applied else "; not enough better: the calibration is kept as it is")
+    detections = [None] * len(take.cameras)
+    for k, i in enumerate(ids):
+        detections[i] = (keypoints[0, k], confidence[0, k])
+    if refinement.applied:
+        take = take.shifted({c.name: (o[0] / s, o[1] / s) for c, o, s in zip(cameras, refinement.offsets_px, scales)})
+    return take, tuple(detections)
+
+
 def run_track(
     take_path: str | Path,
     model_path: str | Path,
@@ -124,7 +168,9 @@ def run_track(
     RenderMesh.of_model(model, config.render_vertices)  # the solver's mesh decimated (or read) while they compile
     config = dataclasses.replace(config, cues=resolve_silhouettes(take, config.cues, camera_indices(take, config.cameras)))
     compiling.wait()
-    start_pose = read_start(init_path, take, model, frame=start, cue_config=config.cues, solver=config.solver)
+    take, detections = refine_calibration(take, config, start, Path(out_dir))
+    start_pose = read_start(init_path, take, model, frame=start, cue_config=config.cues, solver=config.solver,
+                            detections=detections)
     identity = {
         "take": str(Path(take_path).resolve()),
         "model": str(model_path) if str(model_path) == "builtin" else str(Path(model_path).resolve()),

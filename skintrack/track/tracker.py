@@ -45,6 +45,8 @@ log = logging.getLogger(__name__)
 
 #: `TrackConfig.fit_shape` values.
 FIT_SHAPE_MODES = ("auto", "on", "off")
+#: `TrackConfig.refine_calibration` values.
+REFINE_CALIBRATION_MODES = ("auto", "on", "off")
 
 
 @dataclass(frozen=True)
@@ -72,6 +74,12 @@ class TrackConfig:
     #: Fit the subject's shape (per-bone scales, `shape_fit.py`) at the first frame (an open A- or T-pose): "on"
     #: always, "off" never, "auto" where the model disagrees with that frame (the rules: `shape_check`).
     fit_shape: str = "auto"
+    #: Move each camera's principal point so that the body keypoints of the first `refine_frames` frames agree
+    #: across the views (`skintrack.camera.refine`): "auto" with person silhouettes (real footage), "on" always
+    #: (needs the person model), "off" never. Kept only where it lowers the keypoints' reprojection error.
+    refine_calibration: str = "auto"
+    #: Frames whose keypoints the refinement uses, from the run's start.
+    refine_frames: int = 10
     #: Rounds, priors and bounds of that shape fit (`ShapeFitConfig`).
     shape_fit: ShapeFitConfig = field(default_factory=ShapeFitConfig)
     #: When the shape is fitted and a fitted shape kept (`ShapeCheckConfig`).
@@ -105,6 +113,11 @@ class TrackConfig:
     def __post_init__(self) -> None:
         if self.fit_shape not in FIT_SHAPE_MODES:
             raise InputError(f"fit_shape must be one of {', '.join(FIT_SHAPE_MODES)}, got {self.fit_shape!r}")
+        if self.refine_calibration not in REFINE_CALIBRATION_MODES:
+            raise InputError(f"refine_calibration must be one of {', '.join(REFINE_CALIBRATION_MODES)}, "
+                             f"got {self.refine_calibration!r}")
+        if self.refine_frames < 1:
+            raise InputError(f"refine_frames must be at least 1, got {self.refine_frames}")
         if self.prediction not in ("previous", "constant_velocity"):
             raise InputError(f"prediction must be 'previous' or 'constant_velocity', got {self.prediction!r}")
         if not (self.use_flow or self.use_silhouettes):

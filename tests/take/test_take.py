@@ -388,6 +388,27 @@ def test_a_working_size_resizes_frames_masks_and_cameras(tmp_path):
     assert len(cams) == 2
 
 
+def test_camera_offsets_are_given_in_the_files_pixels_and_scaled_to_the_working_size(tmp_path):
+    from skintrack.camera.refine import OFFSETS_FILE
+    from skintrack.evaluate.report import with_run_offsets
+
+    make_take(tmp_path / "take", n_cameras=2, n_frames=2)
+    full, small = open_take(tmp_path / "take"), open_take(tmp_path / "take", max_image_side=32)
+    point = np.array([[0.1, -0.05, 0.2]])
+    moved_full, moved_small = full.shifted({"02": (4.0, -2.0)}), small.shifted({"02": (4.0, -2.0)})
+    np.testing.assert_allclose(moved_full.cameras[1].project(point), full.cameras[1].project(point) + [4.0, -2.0])
+    np.testing.assert_allclose(moved_small.cameras[1].project(point), small.cameras[1].project(point) + [2.0, -1.0])
+    assert moved_full.cameras[0] is full.cameras[0] and moved_full.n_frames == full.n_frames
+    with pytest.raises(InputError, match="cameras the take does not have: 09"):
+        full.shifted({"09": (1.0, 1.0)})
+    # A run's OUT/camera_offsets.json is what eval and the viewer open the take with.
+    out = tmp_path / "out"
+    out.mkdir()
+    assert with_run_offsets(full, out) is full
+    (out / OFFSETS_FILE).write_text(json.dumps({"applied": True, "offsets_px": {"02": [4.0, -2.0]}}))
+    np.testing.assert_allclose(with_run_offsets(full, out).cameras[1].K, moved_full.cameras[1].K)
+
+
 def cv2_resize_back(image):
     import cv2
 
