@@ -126,7 +126,7 @@ def continuous_euler(R: np.ndarray, order: str) -> np.ndarray:
 
     same = distance(base[1:], base[:-1])  # (F - 1, ...): frame f's first solution to frame f - 1's
     swapped = distance(other[1:], base[:-1])
-    first = np.zeros_like(same[:1], dtype=bool)
+    first = np.zeros((1,) + same.shape[1:], dtype=bool)  # not same[:1]: empty for a single frame
     swap = np.concatenate([first, swapped < same])  # (F, ...)
     reset = np.concatenate([~first, swapped == same])
     frames = np.arange(base.shape[0]).reshape((-1,) + (1,) * (base.ndim - 2))

@@ -56,6 +56,15 @@ def test_continuous_euler_has_no_jumps(order):
     assert np.abs(np.diff(raw, axis=0)).max() > 1.0
 
 
+@pytest.mark.parametrize("shape", [(1,), (1, 4), (2, 3)])
+def test_continuous_euler_of_one_or_two_frames(shape, rng):
+    """A one-frame motion (track --stop 1) has nothing to be continuous with: its angles are the frame's."""
+    R = Rotation.random(int(np.prod(shape)), random_state=1).as_matrix().reshape(shape + (3, 3))
+    e = continuous_euler(R, "ZXY")
+    assert e.shape == shape + (3,)
+    assert np.allclose(matrix_from_euler(e, "ZXY"), R, atol=1e-9)
+
+
 def test_bad_order_and_up_axis():
     with pytest.raises(ValueError):
         matrix_from_euler(np.zeros(3), "XYX")
