@@ -190,12 +190,13 @@ OFFSETS_FILE = "camera_offsets.json"
 
 
 def write_offsets(path, camera_names: Sequence[str], scales: Sequence[float], refinement: PrincipalPointRefinement,
-                  frames: Sequence[int]) -> None:
+                  frames: Sequence[int], silhouette_check: dict | None = None) -> None:
     """Write OUT/camera_offsets.json (atomically): per camera its offset in pixels of its files.
 
     Args:
         camera_names: (C,) the refined cameras; scales: (C,) their working size over their files' size (the
-            refinement's pixels are the working size's); frames: the take frames the keypoints came from.
+            refinement's pixels are the working size's); frames: the take frames the keypoints came from;
+        silhouette_check: how the first frame's silhouettes judged it (`track.run.refine_calibration`), or None.
     """
     from skintrack.io_utils import write_json_atomic
 
@@ -211,6 +212,7 @@ def write_offsets(path, camera_names: Sequence[str], scales: Sequence[float], re
         "median_reprojection_px": {"before": round(refinement.median_before_px / float(np.mean(scales)), 3),
                                    "after": round(refinement.median_after_px / float(np.mean(scales)), 3)},
         "keypoints": {n: int(c) for n, c in zip(camera_names, refinement.points)},
+        "silhouette_check": silhouette_check,
         "pixels": "of each camera's video or images (before any working size); the principal point moves by it",
     })
 

@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import logging
 
-from skintrack.synth.take_writer import SynthConfig, synthesize
 
 log = logging.getLogger(__name__)
 
@@ -40,6 +39,7 @@ def register(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from skintrack.io_utils import prepare_output_dir
+    from skintrack.synth.take_writer import SynthConfig, synthesize
 
     prepare_output_dir(args.output, "take folder to write")
     config = SynthConfig(

@@ -77,12 +77,14 @@ def add_tracking_options(p: argparse.ArgumentParser) -> None:
                         "fitted bone lengths")
     g.add_argument("--refine-calibration", choices=REFINE_CALIBRATION_MODES, default=d_track.refine_calibration,
                    metavar="auto|on|off",
-                   help="move each camera's principal point so that the body keypoints of the first "
-                        f"{d_track.refine_frames} frames agree across the views, for a calibration a few pixels off "
-                        "its videos (a cropped or re-encoded video, a camera nudged after calibrating). auto (the "
-                        "default): with person silhouettes; on: always (the person model, pip install "
-                        "'skintrack[person]'); off: never. Kept only where it lowers the keypoints' reprojection "
-                        "error by 15 %%; writes OUT/camera_offsets.json, which eval, view and the overlays apply")
+                   help="move each camera's principal point so that the body keypoints of the first frames "
+                        f"(every {d_track.refine_step}nd of the first {d_track.refine_frames * d_track.refine_step}) "
+                        "agree across the views, for a calibration a few pixels off its videos (a cropped or "
+                        "re-encoded video, a camera nudged after calibrating). auto (the default): with person "
+                        "silhouettes; on: always (the person model, pip install 'skintrack[person]'); off: never. "
+                        "Kept only where it lowers the keypoints' reprojection error by 15 %% and the first "
+                        "frame's silhouettes fit better with it (the pose alone fitted both ways); writes "
+                        "OUT/camera_offsets.json, which eval, view and the overlays apply")
     g.add_argument("--refine-start", type=int, default=d_track.first_frame_rounds, metavar="ROUNDS",
                    help="silhouette rounds refining the start placement at the first frame (default %(default)s: "
                         "take init.json as exact)")

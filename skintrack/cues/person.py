@@ -184,13 +184,16 @@ class PersonSegmenter:
         return PersonView(mask, landmarks[:, :2].copy(), landmarks[:, 3].copy(), float(result.pose_score))
 
 
-def detect_keypoints(take, camera_ids, start: int, stop: int, config: PersonConfig = PersonConfig()):
-    """Body keypoints of frames [start, stop) of `take` in the cameras `camera_ids`, each camera's person
-    tracked from frame to frame (one `PersonSegmenter` per camera, two cameras at a time in threads).
+def detect_keypoints(take, camera_ids, start: int, stop: int, config: PersonConfig = PersonConfig(),
+                     first_views: bool = False, step: int = 1):
+    """Body keypoints of frames start, start + step, ... < stop of `take` in the cameras `camera_ids`, each
+    camera's person tracked from frame to frame (one `PersonSegmenter` per camera, two cameras at a time in
+    threads).
 
     Returns:
         keypoints_px: (F, C, 33, 2) float64, pixels of the take's images (NaN where none was found);
-        visibility: (F, C, 33) float64 in [0, 1].
+        visibility: (F, C, 33) float64 in [0, 1];
+        with `first_views`, also the C `PersonView`s of frame `start` (masks included).
     """
     from concurrent.futures import ThreadPoolExecutor
 
@@ -198,10 +201,12 @@ def detect_keypoints(take, camera_ids, start: int, stop: int, config: PersonConf
 
     ids = [int(i) for i in camera_ids]
     people = [PersonSegmenter(config) for _ in ids]
-    keypoints, visibility = [], []
+    keypoints, visibility, first = [], [], None
     with ThreadPoolExecutor(max_workers=2) as pool, opencv_threads(1):
-        for frame in take.frames(start, stop, masks=False):
+        for frame in take.frames(start, stop, masks=False, only=range(start, stop, step)):
             views = list(pool.map(lambda k: people[k](frame.images[ids[k]]), range(len(ids))))
+            first = views if first is None else first
             keypoints.append(np.stack([v.keypoints_px for v in views]))
             visibility.append(np.stack([v.visibility for v in views]))
-    return np.array(keypoints, dtype=np.float64), np.array(visibility, dtype=np.float64)
+    out = np.array(keypoints, dtype=np.float64), np.array(visibility, dtype=np.float64)
+    return (*out, first) if first_views else out

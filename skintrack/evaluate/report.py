@@ -89,8 +89,12 @@ def refine_held_out(take, out_dir: Path, person_config=None):
     names = take.camera_names
     fixed = [names.index(c) for c in tracked if c in names]
     ids = fixed + [names.index(c) for c in held]
+    step = frames[1] - frames[0] if len(frames) > 1 else 1
+    if frames != list(range(frames[0], frames[-1] + 1, step)):
+        raise InputError(f"camera offsets file lists frames {frames}, not evenly spaced", path)
     keypoints, visibility = detect_keypoints(take, ids, frames[0], frames[-1] + 1,
-                                             person_config if person_config is not None else PersonConfig())
+                                             person_config if person_config is not None else PersonConfig(),
+                                             step=step)
     cfg = RefineConfig()
     results, offsets = [], {}
     fixed_cameras = [take.cameras[i] for i in fixed]
@@ -106,8 +110,8 @@ def refine_held_out(take, out_dir: Path, person_config=None):
         if applied:
             offsets[name] = (float(offset[0]), float(offset[1]))
         log.info("held-out camera %s: a principal point moved by (%+.1f, %+.1f) px brings its keypoints of frames "
-                 "%d-%d from %.1f to %.1f px (median over %d) of those triangulated from the tracked cameras: %s",
-                 name, offset[0], offset[1], frames[0], frames[-1], before, after, n,
+                 "%s from %.1f to %.1f px (median over %d) of those triangulated from the tracked cameras: %s",
+                 name, offset[0], offset[1], ", ".join(map(str, frames)), before, after, n,
                  "refined" if applied else "not enough better, left as calibrated")
     # The take's image pixels here are its files' (eval opens it at full size): the offsets apply as they are.
     return (take.shifted(offsets) if offsets else take), tuple(results)

@@ -95,13 +95,26 @@ def read_start(path: str | Path | None, take, model, frame: int = 0, cue_config=
     return StartPose(wfm, model.clip(theta), str(p))
 
 
-def refine_calibration(take, config: TrackConfig, start: int, out_dir: Path):
-    """(take, detections): the take with its tracked cameras' principal points refined
-    (`skintrack.camera.refine`) from the body keypoints of frames [start, start + config.refine_frames),
-    where `config.refine_calibration` asks for it ("auto": with person silhouettes); else the take as it
-    is. detections: every camera's keypoints at `start`, (C, 33, 2) pixels and (C, 33) visibility (None
-    for a camera not tracked), for the keypoint start pose; None where nothing was detected. Writes
-    OUT/camera_offsets.json whenever it looks (applied or not), and removes a stale one where it does not."""
+#: The calibration refinement is kept where the first frame's silhouettes, the pose fitted alone, give a
+#: mean PDE at most this times the calibration's as it is (`refine_calibration`).
+REFINE_PDE_GAIN = 0.95
+#: Rounds of those two fits (a comparison: on the shared real take 25.3 % against 21.5 % after 10 rounds).
+REFINE_JUDGE_ROUNDS = 5
+
+
+def refine_calibration(take, model, init_path, config: TrackConfig, start: int, out_dir: Path):
+    """(take, start_pose): the take with its tracked cameras' principal points refined
+    (`skintrack.camera.refine`), and the start pose found with it, or (take, None) where nothing was looked
+    at (`config.refine_calibration` "off", or "auto" without person silhouettes) and the caller finds the
+    start pose.
+
+    The offsets come from the body keypoints of frames [start, start + config.refine_frames). A detector's
+    keypoints lean a little differently in every view (2-4 px on renders whose calibration is exact), so
+    the silhouettes judge: the start pose is found and the pose alone fitted to frame `start`'s silhouettes
+    (`fit_shape` without the scales) with the cameras as calibrated and as refined, and the refinement
+    is kept only where its mean PDE is at most `REFINE_PDE_GAIN` times the other's. Writes
+    OUT/camera_offsets.json whenever it looks (applied or not), and removes a stale one where it does not.
+    """
     from skintrack.camera.refine import OFFSETS_FILE, refine_principal_points, write_offsets
 
     path = out_dir / OFFSETS_FILE
@@ -115,26 +128,87 @@ def refine_calibration(take, config: TrackConfig, start: int, out_dir: Path):
     from skintrack.cues.person import detect_keypoints
 
     t0 = time.perf_counter()
-    stop = min(take.n_frames, start + config.refine_frames)
-    keypoints, confidence = detect_keypoints(take, ids, start, stop, config.cues.silhouette.person)
+    stop = min(take.n_frames, start + config.refine_frames * config.refine_step)
+    frames = range(start, stop, config.refine_step)
+    keypoints, confidence, first = detect_keypoints(take, ids, start, stop, config.cues.silhouette.person,
+                                                    first_views=True, step=config.refine_step)
     cameras = [take.cameras[i] for i in ids]
     refinement = refine_principal_points(cameras, keypoints, confidence)
-    sources = take.source_sizes
-    scales = [take.cameras[i].width / sources[i][0] for i in ids]
-    out_dir.mkdir(parents=True, exist_ok=True)
-    write_offsets(path, [c.name for c in cameras], scales, refinement, range(start, stop))
-    found = ", ".join(f"{c.name} ({o[0] / s:+.1f}, {o[1] / s:+.1f})"
-                      for c, o, s in zip(cameras, refinement.found_px, scales))
-    log.info("calibration refined from the keypoints of frames %d-%d in %.1f s: principal points moved by %s px; "
-             "median reprojection %.1f -> %.1f px (working size)%s", start, stop - 1, time.perf_counter() - t0,
-             found, refinement.median_before_px, refinement.median_after_px,
-             "" if refinement.applied else "; not enough better: the calibration is kept as it is")
     detections = [None] * len(take.cameras)
     for k, i in enumerate(ids):
         detections[i] = (keypoints[0, k], confidence[0, k])
+    sources = take.source_sizes
+    scales = [take.cameras[i].width / sources[i][0] for i in ids]
+    found = ", ".join(f"{c.name} ({o[0] / s:+.1f}, {o[1] / s:+.1f})"
+                      for c, o, s in zip(cameras, refinement.found_px, scales))
+    log.info("calibration: principal points moved by %s px bring the keypoints of frames %s from %.1f to "
+             "%.1f px (median, working size)%s", found, ", ".join(map(str, frames)), refinement.median_before_px,
+             refinement.median_after_px, "" if refinement.applied else ": not enough better, kept as calibrated")
+    shifted = take.shifted({c.name: (o[0] / s, o[1] / s) for c, o, s in zip(cameras, refinement.offsets_px, scales)})
+    check = None
+    chosen, start_pose = take, None
     if refinement.applied:
-        take = take.shifted({c.name: (o[0] / s, o[1] / s) for c, o, s in zip(cameras, refinement.offsets_px, scales)})
-    return take, tuple(detections)
+        masks = [v.mask for v in first] if config.cues.silhouette.method == "person" else None
+        check = _silhouettes_judge(take, shifted, model, init_path, config, start, ids, masks, detections)
+        if check["pde_refined"] <= REFINE_PDE_GAIN * check["pde_as_calibrated"]:
+            chosen, start_pose = shifted, check.pop("start_refined")
+        else:
+            start_pose = check.pop("start_as_calibrated")
+        check.pop("start_refined", None)
+        check.pop("start_as_calibrated", None)
+        check["kept"] = chosen is shifted
+        log.info("calibration refinement %s: frame %d's mean PDE with the pose fitted alone %.2f%% as calibrated, "
+                 "%.2f%% refined", "kept" if check["kept"] else "dropped (the silhouettes disagree)", start,
+                 check["pde_as_calibrated"], check["pde_refined"])
+    if refinement.applied and chosen is take:
+        import dataclasses as _dc
+
+        refinement = _dc.replace(refinement, offsets_px=np.zeros_like(refinement.offsets_px), applied=False)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    write_offsets(path, [c.name for c in cameras], scales, refinement, frames, check)
+    log.info("calibration refinement took %.1f s", time.perf_counter() - t0)
+    if start_pose is None:
+        start_pose = read_start(init_path, chosen, model, frame=start, cue_config=config.cues,
+                                solver=config.solver, detections=tuple(detections))
+    return chosen, start_pose
+
+
+def _silhouettes_judge(take, shifted, model, init_path, config: TrackConfig, frame: int, ids, masks, detections):
+    """The start pose and the mean PDE of the pose fitted alone to frame `frame`'s silhouettes, with the
+    cameras as calibrated and as refined (the two fits in threads): a dict of both."""
+    from skintrack.cues.border import BorderMap
+    from skintrack.threads import in_background
+    from skintrack.track.floor import FloorOccluder
+    from skintrack.track.shape_fit import fit_shape
+
+    if masks is None:
+        from skintrack.cues.from_take import cues_at_frame
+
+        _, cues = cues_at_frame(take, frame, dataclasses.replace(config.cues, flow=False), camera_indices=ids)
+        masks = [c.mask for c in cues.cameras]
+    borders = [BorderMap.from_mask(m) for m in masks]
+    solver = solver_for_take(take, config)
+    # The meshes once (they do not depend on the cameras), a scene per camera set from them.
+    base = Scene.of_cameras(model, [take.cameras[i] for i in ids], np.eye(4), config.render_vertices,
+                            config.floor_height)
+    import skintrack.track.keypoint_start  # noqa: F401  imported before the threads
+
+    def judged(t):
+        pose = read_start(init_path, t, model, frame=frame, cue_config=config.cues, solver=config.solver,
+                          detections=tuple(detections))
+        cameras = tuple(t.cameras[i] for i in ids)
+        floor = None if config.floor_height is None else FloorOccluder(cameras, config.floor_height)
+        scene = dataclasses.replace(base, cameras=cameras, world_from_model=pose.world_from_model, floor=floor)
+        fit = fit_shape(model, scene.cameras, pose.world_from_model, pose.theta, borders,
+                        dataclasses.replace(config.shape_fit, rounds=REFINE_JUDGE_ROUNDS), solver,
+                        mesh=scene.solve_mesh, floor=scene.floor, fit_scales=False)
+        return pose, float(np.nanmean(views_pde(scene.views(fit.theta), masks)))
+
+    with in_background(judged, take) as calibrated:
+        refined_pose, refined_pde = judged(shifted)
+    calibrated_pose, calibrated_pde = calibrated.result()
+    return {"pde_as_calibrated": round(calibrated_pde, 3), "pde_refined": round(refined_pde, 3),
+            "start_as_calibrated": calibrated_pose, "start_refined": refined_pose}
 
 
 def run_track(
@@ -168,9 +242,9 @@ def run_track(
     RenderMesh.of_model(model, config.render_vertices)  # the solver's mesh decimated (or read) while they compile
     config = dataclasses.replace(config, cues=resolve_silhouettes(take, config.cues, camera_indices(take, config.cameras)))
     compiling.wait()
-    take, detections = refine_calibration(take, config, start, Path(out_dir))
-    start_pose = read_start(init_path, take, model, frame=start, cue_config=config.cues, solver=config.solver,
-                            detections=detections)
+    take, start_pose = refine_calibration(take, model, init_path, config, start, Path(out_dir))
+    if start_pose is None:
+        start_pose = read_start(init_path, take, model, frame=start, cue_config=config.cues, solver=config.solver)
     identity = {
         "take": str(Path(take_path).resolve()),
         "model": str(model_path) if str(model_path) == "builtin" else str(Path(model_path).resolve()),

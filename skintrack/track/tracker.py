@@ -78,8 +78,9 @@ class TrackConfig:
     #: across the views (`skintrack.camera.refine`): "auto" with person silhouettes (real footage), "on" always
     #: (needs the person model), "off" never. Kept only where it lowers the keypoints' reprojection error.
     refine_calibration: str = "auto"
-    #: Frames whose keypoints the refinement uses, from the run's start.
-    refine_frames: int = 10
+    #: Frames whose keypoints the refinement uses, every `refine_step`-th from the run's start.
+    refine_frames: int = 5
+    refine_step: int = 2
     #: Rounds, priors and bounds of that shape fit (`ShapeFitConfig`).
     shape_fit: ShapeFitConfig = field(default_factory=ShapeFitConfig)
     #: When the shape is fitted and a fitted shape kept (`ShapeCheckConfig`).
@@ -116,8 +117,9 @@ class TrackConfig:
         if self.refine_calibration not in REFINE_CALIBRATION_MODES:
             raise InputError(f"refine_calibration must be one of {', '.join(REFINE_CALIBRATION_MODES)}, "
                              f"got {self.refine_calibration!r}")
-        if self.refine_frames < 1:
-            raise InputError(f"refine_frames must be at least 1, got {self.refine_frames}")
+        if self.refine_frames < 1 or self.refine_step < 1:
+            raise InputError(f"refine_frames and refine_step must be at least 1, got {self.refine_frames} and "
+                             f"{self.refine_step}")
         if self.prediction not in ("previous", "constant_velocity"):
             raise InputError(f"prediction must be 'previous' or 'constant_velocity', got {self.prediction!r}")
         if not (self.use_flow or self.use_silhouettes):

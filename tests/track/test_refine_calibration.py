@@ -32,15 +32,21 @@ def _median_reprojection(take, keypoints, visibility) -> float:
 @pytest.mark.skipif(not blazepose.available(), reason="ai-edge-litert (the 'person' extra) is not installed")
 def test_the_real_take_s_shifted_cameras_are_found_and_agree_after(tmp_path):
     """The shared Pose2Sim take: triangulated from the others, cam01's and cam03's keypoints land 17-18 px off
-    (1080 x 1920) consistently over the take. The refinement from frames 0-9 moves those two most, and the
+    (1080 x 1920) consistently over the take. The refinement from frames 0, 2, ..., 8 moves those two most, and the
     keypoints of later frames (20-29, not used to refine) then agree better across the views."""
     from skintrack.take.take import open_take
 
+    from skintrack.model.load import load_model
+
     take = open_take(shared_path("real", "pose2sim_single"), max_image_side=1280)
-    refined, detections = refine_calibration(take, _person_config(), 0, tmp_path)
-    assert len(detections) == 4 and detections[0][0].shape == (33, 2) and detections[0][1].shape == (33,)
+    model = load_model(shared_path("models", "anny_neutral.glb"))
+    refined, start_pose = refine_calibration(take, model, None, _person_config(), 0, tmp_path)
+    assert start_pose is not None and start_pose.theta.shape == (model.n_dofs,)
     data = json.loads((tmp_path / OFFSETS_FILE).read_text())
-    assert data["applied"] and data["frames"] == list(range(10))
+    assert data["applied"] and data["frames"] == [0, 2, 4, 6, 8]
+    # The first frame's silhouettes agree: the pose fitted alone fits them better with the refined cameras.
+    check = data["silhouette_check"]
+    assert check["kept"] and check["pde_refined"] < 0.95 * check["pde_as_calibrated"], check
     moved = {n: float(np.hypot(*v)) for n, v in data["offsets_px"].items()}
     assert sorted(moved, key=moved.get)[-2:] in (["cam01", "cam03"], ["cam03", "cam01"]), moved
     assert data["median_reprojection_px"]["after"] < 0.8 * data["median_reprojection_px"]["before"]
@@ -48,6 +54,24 @@ def test_the_real_take_s_shifted_cameras_are_found_and_agree_after(tmp_path):
     before, after = _median_reprojection(take, *later), _median_reprojection(refined, *later)
     assert after < 0.85 * before, (before, after)
     # Off, or with keyed silhouettes under auto: the cameras as calibrated, and no stale file left.
-    assert refine_calibration(take, _person_config(refine_calibration="off"), 0, tmp_path) == (take, None)
+    assert refine_calibration(take, model, None, _person_config(refine_calibration="off"), 0, tmp_path) == (take, None)
     assert not (tmp_path / OFFSETS_FILE).exists()
-    assert refine_calibration(take, TrackConfig(), 0, tmp_path) == (take, None)
+    assert refine_calibration(take, model, None, TrackConfig(), 0, tmp_path) == (take, None)
+
+
+@pytest.mark.skipif(not blazepose.available(), reason="ai-edge-litert (the 'person' extra) is not installed")
+def test_an_exact_calibration_is_kept_where_the_keypoints_lean(tmp_path):
+    """The shared walk is a render: its calibration is exact, but the detector's keypoints lean 3 px apart in
+    two of its views, which the keypoints alone would take for offsets. The first frame's silhouettes
+    disagree (the pose fitted alone: PDE 4.1 % as calibrated, 9.9 % moved), and the calibration stays."""
+    from skintrack.model.load import load_model
+    from skintrack.take.take import open_take
+
+    take = open_take(shared_path("takes", "walk_131_01"), max_image_side=1280)
+    model = load_model(shared_path("models", "anny_neutral.glb"))
+    chosen, start_pose = refine_calibration(take, model, None, _person_config(), 0, tmp_path)
+    data = json.loads((tmp_path / OFFSETS_FILE).read_text())
+    assert chosen is take and start_pose is not None
+    assert not data["applied"] and all(v == [0.0, 0.0] for v in data["offsets_px"].values())
+    assert data["silhouette_check"] is not None and not data["silhouette_check"]["kept"]
+    assert max(float(np.hypot(*v)) for v in data["found_px"].values()) > 2.0  # what the keypoints alone asked for
