@@ -38,13 +38,18 @@ def sample_take_images(take: Take, n_samples: int = 12,
 CHROMA_BORDER_MIN = 0.6
 #: Sample frames per camera the "auto" choice looks at.
 AUTO_SAMPLES = 3
+#: Where the first camera's first frame alone gives a border share below this, the key does not fit
+#: without sampling the take (the shared real take's cam01: 0.33; keyed renders 0.99-1.00).
+CHROMA_QUICK_MAX = 0.45
 
 
-def chroma_fits(samples_bgr: list[list[np.ndarray]], config: CueConfig) -> tuple[bool, str]:
+def chroma_fits(samples_bgr: list[list[np.ndarray]], config: CueConfig,
+                minimum: float = CHROMA_BORDER_MIN) -> tuple[bool, str]:
     """Whether a chroma key fits every camera of a take, and why (a short phrase for the log).
 
     Args:
         samples_bgr: per camera, (H, W, 3) uint8 BGR sample frames.
+        minimum: the border share every camera needs (`CHROMA_BORDER_MIN`).
     """
     fractions = []
     for c, samples in enumerate(samples_bgr):
@@ -55,7 +60,7 @@ def chroma_fits(samples_bgr: list[list[np.ndarray]], config: CueConfig) -> tuple
         fractions.append(float(np.median([keyed_border_fraction(im, key) for im in samples])))
     worst = int(np.argmin(fractions))
     listing = ", ".join(f"{f:.2f}" for f in fractions)
-    if fractions[worst] < CHROMA_BORDER_MIN:
+    if fractions[worst] < minimum:
         return False, f"the key colour frames too little of the views (border share {listing}, need {CHROMA_BORDER_MIN})"
     return True, f"the key colour frames every view (border share {listing})"
 
@@ -65,6 +70,10 @@ def _chroma_fits_take(take: Take, config: CueConfig, camera_indices: list[int] |
     the answer is no without decoding the other cameras' samples (in an ordinary room, half a second of
     seeking through long-GOP HD videos)."""
     idx = list(range(len(take.cameras))) if camera_indices is None else list(camera_indices)
+    # The first frame of the first camera alone, where it is clearly not keyed (nothing to seek to).
+    fits, why = chroma_fits(take.sample_images([0], idx[:1]), config, minimum=CHROMA_QUICK_MAX)
+    if not fits:
+        return False, why + " at the first camera's first frame"
     first = sample_take_images(take, AUTO_SAMPLES, idx[:1])
     fits, why = chroma_fits(first, config)
     if not fits or len(idx) == 1:

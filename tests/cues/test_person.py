@@ -138,14 +138,26 @@ def test_auto_silhouettes_choose_chroma_in_a_chroma_room_and_person_elsewhere(rn
     fits, why = from_take.chroma_fits(office, CueConfig())
     assert not fits and ("camera 1" in why or "too little" in why)
 
+    views = {"now": office}
+    sampled = []
+
     class FakeTake:
         path, has_masks, cameras = Path("t"), False, (None, None)
 
-    monkeypatch.setattr(from_take, "sample_take_images", lambda take, n, idx=None: office)
+        def sample_images(self, frames, idx=None):  # the first frame, for the quick look
+            return [[views["now"][c][0]] for c in (idx if idx is not None else range(2))]
+
+    def samples(take, n, idx=None):
+        sampled.append(idx)
+        return views["now"] if idx is None else [views["now"][c] for c in idx]
+
+    monkeypatch.setattr(from_take, "sample_take_images", samples)
     resolved = from_take.resolve_silhouettes(FakeTake(), CueConfig())
     assert resolved.silhouette.method == ("person" if blazepose.available() else "chroma")
-    monkeypatch.setattr(from_take, "sample_take_images", lambda take, n, idx=None: room)
+    assert sampled == []  # the first camera's first frame alone said no: nothing sampled over the take
+    views["now"] = room
     assert from_take.resolve_silhouettes(FakeTake(), CueConfig()).silhouette.method == "chroma"
+    assert sampled == [[0], [1]]
     FakeTake.has_masks = True
     assert from_take.resolve_silhouettes(FakeTake(), CueConfig()).silhouette.method == "take"
 
