@@ -20,7 +20,7 @@ from skintrack.evaluate.silhouette import pde_from_counts
 from skintrack.io_utils import write_json_atomic
 from skintrack.kernels import compile_ahead
 from skintrack.take.init import read_init
-from skintrack.threads import opencv_threads
+from skintrack.threads import in_background, opencv_threads
 from skintrack.track.scene import Scene, camera_indices
 from skintrack.track.shape_fit import ShapeCheckConfig
 from skintrack.track.tracker import TrackConfig, TrackResult, solver_for_take, track
@@ -102,7 +102,24 @@ REFINE_PDE_GAIN = 0.95
 REFINE_JUDGE_ROUNDS = 5
 
 
-def refine_calibration(take, model, init_path, config: TrackConfig, start: int, out_dir: Path):
+def refinement_keypoints(take, config: TrackConfig, start: int):
+    """What `refine_calibration` works from: (frames, keypoints (F, C, 33, 2), visibility (F, C, 33), frame
+    `start`'s C `PersonView`s) of the tracked cameras, or None where it does not look
+    (`config.refine_calibration` "off", "auto" without person silhouettes, fewer than 2 cameras). The
+    person model's work: it runs in a thread while the model is read."""
+    mode = config.refine_calibration
+    ids = camera_indices(take, config.cameras)
+    if mode == "off" or (mode == "auto" and config.cues.silhouette.method != "person") or len(ids) < 2:
+        return None
+    from skintrack.cues.person import detect_keypoints
+
+    stop = min(take.n_frames, start + config.refine_frames * config.refine_step)
+    keypoints, visibility, first = detect_keypoints(take, ids, start, stop, config.cues.silhouette.person,
+                                                    first_views=True, step=config.refine_step)
+    return range(start, stop, config.refine_step), keypoints, visibility, first
+
+
+def refine_calibration(take, model, init_path, config: TrackConfig, start: int, out_dir: Path, found=None):
     """(take, start_pose): the take with its tracked cameras' principal points refined
     (`skintrack.camera.refine`), and the start pose found with it, or (take, None) where nothing was looked
     at (`config.refine_calibration` "off", or "auto" without person silhouettes) and the caller finds the
@@ -114,24 +131,21 @@ def refine_calibration(take, model, init_path, config: TrackConfig, start: int, 
     (`fit_shape` without the scales) with the cameras as calibrated and as refined, and the refinement
     is kept only where its mean PDE is at most `REFINE_PDE_GAIN` times the other's. Writes
     OUT/camera_offsets.json whenever it looks (applied or not), and removes a stale one where it does not.
+    `found`: `refinement_keypoints`'s result if already computed.
     """
     from skintrack.camera.refine import OFFSETS_FILE, refine_principal_points, write_offsets
 
     path = out_dir / OFFSETS_FILE
-    mode = config.refine_calibration
-    ids = camera_indices(take, config.cameras)
-    if mode == "off" or (mode == "auto" and config.cues.silhouette.method != "person") or len(ids) < 2:
+    if found is None:
+        found = refinement_keypoints(take, config, start)
+    if found is None:
         path.unlink(missing_ok=True)
         return take, None
     import time
 
-    from skintrack.cues.person import detect_keypoints
-
     t0 = time.perf_counter()
-    stop = min(take.n_frames, start + config.refine_frames * config.refine_step)
-    frames = range(start, stop, config.refine_step)
-    keypoints, confidence, first = detect_keypoints(take, ids, start, stop, config.cues.silhouette.person,
-                                                    first_views=True, step=config.refine_step)
+    frames, keypoints, confidence, first = found
+    ids = camera_indices(take, config.cameras)
     cameras = [take.cameras[i] for i in ids]
     refinement = refine_principal_points(cameras, keypoints, confidence)
     detections = [None] * len(take.cameras)
@@ -235,14 +249,16 @@ def run_track(
     take = open_take(take_path, truncate=truncate, max_image_side=config.max_image_side)
     if not take.fps:
         raise InputError('the take has no frame rate (image sequences): add "fps" to its take.json', take.path)
-    model = load_model(model_path, spec_path)
-    # Once the inputs have been read (bad ones end the run before anything starts); nothing to do once
-    # numba has cached the kernels.
-    compiling = compile_ahead()
-    RenderMesh.of_model(model, config.render_vertices)  # the solver's mesh decimated (or read) while they compile
     config = dataclasses.replace(config, cues=resolve_silhouettes(take, config.cues, camera_indices(take, config.cameras)))
-    compiling.wait()
-    take, start_pose = refine_calibration(take, model, init_path, config, start, Path(out_dir))
+    # The calibration refinement's keypoints (the person model, outside the GIL) while the model is read.
+    with in_background(refinement_keypoints, take, config, start) as detecting:
+        model = load_model(model_path, spec_path)
+        # Once the inputs have been read (bad ones end the run before anything starts); nothing to do once
+        # numba has cached the kernels.
+        compiling = compile_ahead()
+        RenderMesh.of_model(model, config.render_vertices)  # the solver's mesh decimated (or read) while they compile
+        compiling.wait()
+    take, start_pose = refine_calibration(take, model, init_path, config, start, Path(out_dir), detecting.result())
     if start_pose is None:
         start_pose = read_start(init_path, take, model, frame=start, cue_config=config.cues, solver=config.solver)
     identity = {
