@@ -438,6 +438,11 @@ class OneEuroFilter:
 AUX_MIN_CUTOFF, AUX_BETA, AUX_D_CUTOFF = 0.01, 10.0, 1.0
 
 
+#: Length of `Tracker.state()`: has-ROI flag, the ROI (cu, cv, size, rotation), then the alignment points'
+#: one-euro filter (has-state flag, x_raw, x, dx: (2, 2) each).
+TRACKER_STATE_SIZE = 5 + 1 + 12
+
+
 class Tracker:
     """Detect once, then follow the person with the previous frame's landmarks.
 
@@ -458,6 +463,29 @@ class Tracker:
     def reset(self):
         self.roi = None
         self._aux.reset()
+
+    def state(self) -> np.ndarray:
+        """(TRACKER_STATE_SIZE,) float64 everything the next frame depends on (a checkpoint keeps it)."""
+        out = np.zeros(TRACKER_STATE_SIZE)
+        if self.roi is not None:
+            out[0], out[1:5] = 1.0, tuple(self.roi)
+        f = self._aux
+        if f.x is not None:
+            out[5] = 1.0
+            out[6:18] = np.concatenate([np.reshape(f.x_raw, -1), np.reshape(f.x, -1), np.reshape(f.dx, -1)])
+        return out
+
+    def restore(self, state: np.ndarray) -> None:
+        """Take up `state()` of an earlier tracker: the next frame is then followed as that one would."""
+        state = np.asarray(state, dtype=np.float64).reshape(-1)
+        if state.shape != (TRACKER_STATE_SIZE,) or not np.all(np.isfinite(state)):
+            raise ValueError(f"a person tracker state is {TRACKER_STATE_SIZE} finite values, got {state.shape}")
+        self.roi = Roi(*(float(v) for v in state[1:5])) if state[0] else None
+        self._aux.reset()
+        if state[5]:
+            f = self._aux
+            f.x_raw, f.x, f.dx = (state[6:10].reshape(2, 2).copy(), state[10:14].reshape(2, 2).copy(),
+                                  state[14:18].reshape(2, 2).copy())
 
     def __call__(self, image_bgr: np.ndarray) -> PoseResult | None:
         roi = self.roi if self.roi is not None else detect(self.models, image_bgr, self.min_detection_score)

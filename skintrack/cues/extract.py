@@ -63,6 +63,8 @@ class CameraCues:
             else None.
         klt_points: (K, 2) float32 the KLT points live after this frame (the next frame's tracks start
             there; a checkpoint keeps them), None with flow off.
+        person_state: the person segmenter's state after this frame (`PersonSegmenter.state`; a checkpoint
+            keeps it), None without the "person" method.
     """
 
     mask: np.ndarray
@@ -70,6 +72,7 @@ class CameraCues:
     flow: FlowTracks | None
     person: PersonView | None = None
     klt_points: np.ndarray | None = None
+    person_state: np.ndarray | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -136,6 +139,16 @@ class CueExtractor:
         for tracker, p in zip(self._trackers, points):
             tracker.restore(p)
 
+    def restore_people(self, states: Sequence[np.ndarray]) -> None:
+        """Give every camera's person segmenter the state it had after the frame just processed
+        (`CameraCues.person_state` of an earlier run at that frame), as `restore_flow` does for the tracks."""
+        if self._people is None:
+            return
+        if len(states) != self.n_cameras:
+            raise InputError(f"got person states for {len(states)} cameras, expected {self.n_cameras}")
+        for person, st in zip(self._people, states):
+            person.restore(st)
+
     def close(self) -> None:
         self._pool.shutdown(wait=True)
 
@@ -190,9 +203,10 @@ class CueExtractor:
         self, c: int, image_bgr: np.ndarray, background: CameraBackground, given: np.ndarray | None, guide=None
     ) -> CameraCues:
         cfg = self.config
-        person = None
+        person = state = None
         if self._people is not None and given is None:
             person = self._people[c](image_bgr, guide)
+            state = self._people[c].state()
             mask = person.mask
         else:
             mask = silhouette(image_bgr, background, cfg.silhouette, given)
@@ -201,4 +215,4 @@ class CueExtractor:
         if cfg.flow:
             flow = self._trackers[c].step(cv2.cvtColor(image_bgr, cv2.COLOR_BGR2GRAY), mask)
             points = self._trackers[c].points
-        return CameraCues(mask=mask, border=border, flow=flow, person=person, klt_points=points)
+        return CameraCues(mask=mask, border=border, flow=flow, person=person, klt_points=points, person_state=state)

@@ -152,6 +152,24 @@ class PersonSegmenter:
         if self._tracker is not None:
             self._tracker.reset()
 
+    def state(self) -> np.ndarray:
+        """(blazepose.TRACKER_STATE_SIZE,) float64 where the person is followed from (`blazepose.Tracker.state`;
+        zeros before the first frame)."""
+        return np.zeros(blazepose.TRACKER_STATE_SIZE) if self._tracker is None else self._tracker.state()
+
+    def restore(self, state: np.ndarray) -> None:
+        """Follow the person from an earlier segmenter's `state()` (a resumed run)."""
+        self._ensure_tracker()
+        self._tracker.restore(state)
+
+    def _ensure_tracker(self) -> None:
+        if self._tracker is None:
+            if self._models is None:
+                self._models = blazepose.load()
+            cfg = self.config
+            self._tracker = blazepose.Tracker(self._models, min_detection_score=cfg.min_detection_score,
+                                              min_pose_score=cfg.min_pose_score)
+
     def __call__(self, image_bgr: np.ndarray, guide: PersonGuide | None = None) -> PersonView:
         """The person in `image_bgr` ((H, W, 3) uint8 BGR), the frame after the previous call's.
 
@@ -163,11 +181,7 @@ class PersonSegmenter:
                 for this frame: an empty mask, which leaves this camera out of the frame's silhouettes.
         """
         cfg = self.config
-        if self._tracker is None:
-            if self._models is None:
-                self._models = blazepose.load()
-            self._tracker = blazepose.Tracker(self._models, min_detection_score=cfg.min_detection_score,
-                                              min_pose_score=cfg.min_pose_score)
+        self._ensure_tracker()
         if guide is not None and (self._tracker.roi is None or wandered(self._tracker.roi, guide.roi)):
             self._tracker.reset()
             self._tracker.roi = guide.roi

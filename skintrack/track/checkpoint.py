@@ -64,6 +64,8 @@ class Checkpoint:
         flow_points: per camera, (K_c, 2) float32 the KLT points live after the last finished frame, or
             None (flow off, or a checkpoint written before they were kept): with them a resumed run
             tracks the next frame as the uninterrupted run did.
+        person_states: (C, S) float64 each camera's person segmenter state after the last finished frame
+            (`PersonSegmenter.state`), or None (no person silhouettes, or an older checkpoint).
     """
 
     fingerprint: str
@@ -78,6 +80,7 @@ class Checkpoint:
     recovered: np.ndarray
     flow_points: tuple[np.ndarray, ...] | None = None
     stage_seconds: np.ndarray | None = None
+    person_states: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         if self.stage_seconds is None:
@@ -93,9 +96,10 @@ class Checkpoint:
         return int(self.frame_indices.shape[0])
 
     def appended(self, frame_index: int, theta, pde, iterations, cost, n_flow, n_silhouette, seconds,
-                 recovered: bool = False, flow_points=None, stages: dict | None = None):
+                 recovered: bool = False, flow_points=None, stages: dict | None = None, person_states=None):
         """A new checkpoint with one more finished frame (`flow_points`: its cameras' KLT points after it;
-        `stages`: its seconds by stage name, `STAGES`)."""
+        `stages`: its seconds by stage name, `STAGES`; `person_states`: its cameras' person segmenter
+        states after it)."""
         row = np.array([np.nan if stages is None else float(stages.get(name, 0.0)) for name in STAGES])
         return Checkpoint(
             self.fingerprint,
@@ -110,6 +114,7 @@ class Checkpoint:
             np.append(self.recovered, bool(recovered)),
             None if flow_points is None else tuple(np.asarray(p, np.float32).reshape(-1, 2) for p in flow_points),
             np.vstack([self.stage_seconds, row[None]]),
+            None if person_states is None else np.asarray(person_states, dtype=np.float64),
         )
 
     def first(self, n: int) -> "Checkpoint":
@@ -118,7 +123,7 @@ class Checkpoint:
                           self.iterations[:n], self.cost[:n], self.n_flow[:n], self.n_silhouette[:n],
                           self.seconds[:n], self.recovered[:n],
                           self.flow_points if n >= len(self) else None,  # the points of frame n-1 are gone
-                          self.stage_seconds[:n])
+                          self.stage_seconds[:n], self.person_states if n >= len(self) else None)
 
     def save(self, out_dir: Path) -> None:
         flow = {}
@@ -128,6 +133,8 @@ class Checkpoint:
             for c, p in enumerate(self.flow_points):
                 padded[c, :len(p)] = p
             flow = {"flow_points": padded, "flow_counts": np.array([len(p) for p in self.flow_points], np.int64)}
+        if self.person_states is not None:
+            flow["person_states"] = self.person_states
         save_npz_atomic(
             Path(out_dir) / CHECKPOINT_NAME,
             fingerprint=np.array(self.fingerprint),
@@ -162,8 +169,10 @@ def load_checkpoint(out_dir: Path, fp: str) -> Checkpoint | None:
             stages = z["stage_seconds"] if "stage_seconds" in z.files else None
             if stages is not None and stages.shape != (len(z["frame_indices"]), len(STAGES)):
                 stages = None  # another version's stages
+            people = z["person_states"] if "person_states" in z.files else None
             ck = Checkpoint(str(z["fingerprint"]), z["frame_indices"], z["theta"], z["pde"], z["iterations"],
-                            z["cost"], z["n_flow"], z["n_silhouette"], z["seconds"], z["recovered"], flow, stages)
+                            z["cost"], z["n_flow"], z["n_silhouette"], z["seconds"], z["recovered"], flow, stages,
+                            people)
     except (OSError, KeyError, ValueError) as e:
         raise InputError(f"unreadable checkpoint ({e}); delete it to start over", path) from None
     if ck.fingerprint != fp:

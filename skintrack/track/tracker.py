@@ -351,10 +351,11 @@ class _LastFinished:
 
 
 def _cue_stream(take, run: FrameStep, extractor, first_todo: int, stop: int, last: _LastFinished, watch,
-                resume_points):
+                resume_points, resume_people=None):
     """Yield (take frame, its `FrameCues`, {"decode": s, "cues": s}) from the frame before `first_todo`
-    (whose image starts the flow) to `stop`; runs in the prefetch thread. `resume_points`: a resumed
-    run's KLT tracks as the interrupted run had them after its last finished frame, or None."""
+    (whose image starts the flow) to `stop`; runs in the prefetch thread. `resume_points`,
+    `resume_people`: a resumed run's KLT tracks and person segmenter states as the interrupted run had
+    them after its last finished frame, or None."""
     scene, config = run.scene, run.config
     # The take's masks are read only where they are the silhouettes (the extractor's rule).
     frames = iter(take.frames(max(run.start, first_todo - 1), stop, masks=masks_are_silhouettes(take, config.cues)))
@@ -367,6 +368,8 @@ def _cue_stream(take, run: FrameStep, extractor, first_todo: int, stop: int, las
         cues = frame_cues(run, extractor, tf, last.theta)
         if tf.index == first_todo - 1 and resume_points is not None:
             extractor.restore_flow(resume_points)
+        if tf.index == first_todo - 1 and resume_people is not None:
+            extractor.restore_people(resume_people)
         if watch is not None:
             watch.add(cues)
         if config.consistent_silhouettes:
@@ -401,21 +404,29 @@ def _track_frames(take, run: FrameStep, ck: Checkpoint, stop: int, out_dir: Path
     resume_points = ck.flow_points if len(ck) and run.config.cues.flow else None
     if len(ck) and run.config.cues.flow and resume_points is None:
         log.info("the checkpoint has no KLT tracks (an older run): flow restarts at frame %d", first_todo)
+    person = run.config.cues.silhouette.method == "person"
+    resume_people = ck.person_states if len(ck) and person else None
+    if len(ck) and person and resume_people is None:
+        log.info("the checkpoint has no person tracker states (an older run): the person model restarts at "
+                 "frame %d", first_todo)
     watch = _sync_watch(take, run.scene.cameras, run.config, run.start, first_todo, stop)
     # The extractor runs the cameras in threads: OpenCV's own would only add CPU time beside them.
     with cue_source as extractor, opencv_threads(1):
         t0 = last_save = time.perf_counter()
-        for tf, cues, stages in one_ahead(_cue_stream(take, run, extractor, first_todo, stop, last, watch, resume_points)):
+        for tf, cues, stages in one_ahead(_cue_stream(take, run, extractor, first_todo, stop, last, watch, resume_points,
+                                                      resume_people)):
             if tf.index < first_todo:
                 continue  # decoded only to start the flow from the last finished frame
             stages["wait"] = time.perf_counter() - t0
             record = step_frame(run, ck, tf.index, cues, views, views_theta, stages)
             views, views_theta = record.views, record.solution.theta
             points = [c.klt_points for c in cues.cameras]
+            people = [c.person_state for c in cues.cameras]
             sol = record.solution
             ck = ck.appended(tf.index, sol.theta, record.pde, sol.iterations, sol.cost, sol.n_flow, sol.n_silhouette,
                              time.perf_counter() - t0, record.recovered,
-                             flow_points=None if any(p is None for p in points) else points, stages=stages)
+                             flow_points=None if any(p is None for p in points) else points, stages=stages,
+                             person_states=None if any(p is None for p in people) else np.stack(people))
             last.update(sol.theta)
             # Every frame while the checkpoint is small; then at most once a second, as rewriting it
             # costs time in proportion to the frames done (25 ms at 12,600 frames).

@@ -75,3 +75,30 @@ def test_an_exact_calibration_is_kept_where_the_keypoints_lean(tmp_path):
     assert not data["applied"] and all(v == [0.0, 0.0] for v in data["offsets_px"].values())
     assert data["silhouette_check"] is not None and not data["silhouette_check"]["kept"]
     assert max(float(np.hypot(*v)) for v in data["found_px"].values()) > 2.0  # what the keypoints alone asked for
+
+
+@pytest.mark.skipif(not blazepose.available(), reason="ai-edge-litert (the 'person' extra) is not installed")
+def test_a_resumed_real_take_equals_the_uninterrupted_run(tmp_path):
+    """Person silhouettes follow the man from frame to frame (the landmark model's square, smoothed): the
+    checkpoint keeps that state beside the KLT tracks, so a run stopped and resumed gives the same motion
+    (it differed by up to 1.7 rad from the first resumed frame on before)."""
+    from skintrack.export.motion import read_motion
+    from skintrack.track.checkpoint import load_checkpoint
+    from skintrack.track.run import run_track
+
+    take, model = shared_path("real", "pose2sim_single"), shared_path("models", "anny_neutral.glb")
+    run_track(take, model, tmp_path / "whole", stop=14, progress=False)
+    run_track(take, model, tmp_path / "resumed", stop=7, progress=False)
+    ck = load_checkpoint(tmp_path / "resumed", _fingerprint_of(tmp_path / "resumed"))
+    assert ck.person_states is not None and ck.person_states.shape[0] == 4 and np.all(ck.person_states[:, 0] == 1)
+    run_track(take, model, tmp_path / "resumed", stop=14, progress=False)
+    whole, resumed = read_motion(tmp_path / "whole"), read_motion(tmp_path / "resumed")
+    assert resumed.theta.shape == whole.theta.shape == (14, whole.theta.shape[1])
+    assert np.abs(resumed.theta - whole.theta).max() <= 1e-9
+
+
+def _fingerprint_of(out_dir) -> str:
+    import numpy as _np
+
+    with _np.load(out_dir / "checkpoint.npz") as z:
+        return str(z["fingerprint"])
