@@ -142,6 +142,8 @@ class Take:
         self.init = init
         self.layout = layout
         self._sources = sources
+        #: The cameras as the calibration gives them (before any `shifted`).
+        self.calibrated_cameras = cameras
 
     @property
     def camera_names(self) -> tuple[str, ...]:
@@ -165,7 +167,9 @@ class Take:
             du, dv = offsets_px.get(cam.name, (0.0, 0.0))
             scale = cam.width / src.width
             cameras.append(cam.shifted(scale * float(du), scale * float(dv)) if (du or dv) else cam)
-        return Take(self.path, tuple(cameras), self.fps, self.n_frames, self.init, self.layout, self._sources)
+        moved = Take(self.path, tuple(cameras), self.fps, self.n_frames, self.init, self.layout, self._sources)
+        moved.calibrated_cameras = self.calibrated_cameras
+        return moved
 
     @property
     def image_sizes(self) -> tuple[tuple[int, int], ...]:

@@ -409,7 +409,10 @@ def _track_frames(take, run: FrameStep, ck: Checkpoint, stop: int, out_dir: Path
     if len(ck) and person and resume_people is None:
         log.info("the checkpoint has no person tracker states (an older run): the person model restarts at "
                  "frame %d", first_todo)
-    watch = _sync_watch(take, run.scene.cameras, run.config, run.start, first_todo, stop)
+    # The cameras as calibrated: a refinement of the principal points (`run.refine_calibration`) may have
+    # taken a camera's lag for a shift, which these still show.
+    calibrated = getattr(take, "calibrated_cameras", take.cameras)
+    watch = _sync_watch(take, [calibrated[i] for i in run.scene.camera_ids], run.config, run.start, first_todo, stop)
     # The extractor runs the cameras in threads: OpenCV's own would only add CPU time beside them.
     with cue_source as extractor, opencv_threads(1):
         t0 = last_save = time.perf_counter()

@@ -399,6 +399,8 @@ def test_camera_offsets_are_given_in_the_files_pixels_and_scaled_to_the_working_
     np.testing.assert_allclose(moved_full.cameras[1].project(point), full.cameras[1].project(point) + [4.0, -2.0])
     np.testing.assert_allclose(moved_small.cameras[1].project(point), small.cameras[1].project(point) + [2.0, -1.0])
     assert moved_full.cameras[0] is full.cameras[0] and moved_full.n_frames == full.n_frames
+    # The calibration as read stays at hand (the sync watch looks with it: a lag can pass for a shift).
+    assert moved_full.calibrated_cameras is full.cameras and full.shifted({}).calibrated_cameras is full.cameras
     with pytest.raises(InputError, match="cameras the take does not have: 09"):
         full.shifted({"09": (1.0, 1.0)})
     # A run's OUT/camera_offsets.json is what eval and the viewer open the take with.
