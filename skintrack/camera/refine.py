@@ -149,7 +149,7 @@ def refine_principal_points(cameras: Sequence, keypoints_px: np.ndarray, confide
 
 def offset_against(fixed: Sequence, fixed_keypoints_px: np.ndarray, fixed_confidence: np.ndarray, camera,
                    keypoints_px: np.ndarray, confidence: np.ndarray,
-                   config: RefineConfig = RefineConfig()) -> tuple[np.ndarray, float, float, int]:
+                   config: RefineConfig = RefineConfig()) -> tuple[np.ndarray, float, float, int, float]:
     """One camera's image offset against cameras held as they are: the median, over the keypoints, of its
     observation minus the projection of the point triangulated from the fixed cameras alone (no gauge to
     remove: they fix it). For a camera left out of a tracking run (a held-out check).
@@ -161,7 +161,8 @@ def offset_against(fixed: Sequence, fixed_keypoints_px: np.ndarray, fixed_confid
     Returns:
         offset: (2,) float64 pixels (zeros where fewer than `config.min_points` keypoints were usable);
         median_before_px, median_after_px: its keypoints' median distance from the projections without and
-        with the offset; points: the keypoints used.
+        with the offset; points: the keypoints used; floor_px: the fixed cameras' own median reprojection
+        error (how well the detector's keypoints agree where the calibration is taken as right).
     """
     kp = np.asarray(fixed_keypoints_px, dtype=np.float64)
     n_cam = len(fixed)
@@ -172,17 +173,19 @@ def offset_against(fixed: Sequence, fixed_keypoints_px: np.ndarray, fixed_confid
     own = np.asarray(keypoints_px, dtype=np.float64).reshape(-1, 2)
     sure = np.asarray(confidence, dtype=np.float64).reshape(-1) >= config.min_confidence
     rows = sure & np.all(np.isfinite(own), axis=1) & np.all(np.isfinite(tri.points_world), axis=1)
+    finite = np.isfinite(tri.reprojection_px)
+    floor = float(np.median(tri.reprojection_px[finite])) if np.any(finite) else float("nan")
     if rows.sum() == 0:
-        return np.zeros(2), float("nan"), float("nan"), 0
+        return np.zeros(2), float("nan"), float("nan"), 0, floor
     projected = camera.project(tri.points_world[rows])
     ok = np.all(np.isfinite(projected), axis=1)
     residual = own[rows][ok] - projected[ok]
     before = float(np.median(np.linalg.norm(residual, axis=1))) if len(residual) else float("nan")
     if len(residual) < config.min_points:
-        return np.zeros(2), before, before, int(len(residual))
+        return np.zeros(2), before, before, int(len(residual)), floor
     offset = np.median(residual, axis=0)
     after = float(np.median(np.linalg.norm(residual - offset, axis=1)))
-    return offset, before, after, int(len(residual))
+    return offset, before, after, int(len(residual)), floor
 
 
 #: The file a tracking run writes its camera offsets to, in its output folder.

@@ -29,9 +29,10 @@ def register(subparsers) -> None:
                         "camera the run did not use is reported as held out anyway")
     p.add_argument("--held-out-as-calibrated", action="store_true",
                    help="score held-out cameras with their calibration as it is. By default, where the run "
-                        "refined its cameras' principal points (track --refine-calibration), a held-out camera's "
-                        "is refined the same way against the tracked cameras, from its body keypoints in the "
-                        "frames the run used (its silhouettes stay unseen)")
+                        "looked at its cameras' principal points (track --refine-calibration), a held-out camera's "
+                        "is refined against the tracked cameras from its body keypoints in the frames the run "
+                        "used, kept where the tracked model fits its silhouette of the run's first frame better "
+                        "(its other frames' silhouettes stay unseen)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar over the re-measured frames")
     p.set_defaults(func=run)
 

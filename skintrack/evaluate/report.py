@@ -62,16 +62,31 @@ class HeldOutOffset:
     applied: bool
 
 
-def refine_held_out(take, out_dir: Path, person_config=None):
+def _first_frame_pde(model, motion, camera, mask) -> float:
+    """PDE (percent) of `model` posed at the motion's first frame in `camera` against `mask` (H, W)."""
+    from skintrack.track.scene import Scene
+    from skintrack.track.views import views_pde
+
+    scene = Scene.of_cameras(model, [camera], motion.world_from_model)
+    return float(views_pde(scene.views(motion.theta[0]), [mask])[0])
+
+
+def refine_held_out(take, out_dir: Path, person_config=None, motion=None, model=None):
     """(take, offsets): the cameras the run in `out_dir` did not track, each with its principal point moved
     so that its body keypoints meet the points triangulated from the tracked cameras (as the run refined
     them), over the frames the run refined its own from (`skintrack.camera.refine.offset_against`). Only
-    where the run refined its cameras (OUT/camera_offsets.json): a held-out camera gets the calibration
-    step the tracked ones had, and its silhouettes stay unseen. `take` and () otherwise."""
+    where the run looked at its own (OUT/camera_offsets.json): a held-out camera gets the calibration step
+    the tracked ones had. The offset proposed by the keypoints (`RefineConfig.min_gain`, `min_offset_px`) is
+    kept only where the tracked model at the run's first frame (`motion`, `model`) fits the camera's
+    silhouette of that frame better with it (PDE at most `REFINE_PDE_GAIN` times): the detector's keypoints
+    lean differently in a view the tracked cameras do not share (on a render with an exact calibration a
+    held-out camera's asked for 5-6 px, which dropped its IoU from 0.94 to 0.75). Its other frames'
+    silhouettes stay unseen. Without `motion` the keypoints alone decide. `take` and () otherwise."""
     import json
 
     from skintrack.camera.refine import OFFSETS_FILE, RefineConfig, offset_against
     from skintrack.cues.person import PersonConfig, detect_keypoints
+    from skintrack.track.run import REFINE_PDE_GAIN
 
     tracked = run_tracked_cameras(out_dir)
     path = Path(out_dir) / OFFSETS_FILE
@@ -92,27 +107,37 @@ def refine_held_out(take, out_dir: Path, person_config=None):
     step = frames[1] - frames[0] if len(frames) > 1 else 1
     if frames != list(range(frames[0], frames[-1] + 1, step)):
         raise InputError(f"camera offsets file lists frames {frames}, not evenly spaced", path)
-    keypoints, visibility = detect_keypoints(take, ids, frames[0], frames[-1] + 1,
-                                             person_config if person_config is not None else PersonConfig(),
-                                             step=step)
+    keypoints, visibility, first = detect_keypoints(take, ids, frames[0], frames[-1] + 1,
+                                                    person_config if person_config is not None else PersonConfig(),
+                                                    step=step, first_views=True)
+    if motion is not None and motion.n_frames == 0:
+        first = None  # the run's refinement looked at its first frame, the motion's first (config.json start)
     cfg = RefineConfig()
     results, offsets = [], {}
     fixed_cameras = [take.cameras[i] for i in fixed]
     for j, name in enumerate(held):
         col = len(fixed) + j
-        offset, before, after, n = offset_against(fixed_cameras, keypoints[:, :len(fixed)], visibility[:, :len(fixed)],
-                                                  take.cameras[names.index(name)], keypoints[:, col],
-                                                  visibility[:, col], cfg)
+        offset, before, after, n, floor = offset_against(fixed_cameras, keypoints[:, :len(fixed)],
+                                                         visibility[:, :len(fixed)], take.cameras[names.index(name)],
+                                                         keypoints[:, col], visibility[:, col], cfg)
         applied = bool(np.isfinite(before) and after <= (1.0 - cfg.min_gain) * before
                        and np.linalg.norm(offset) >= cfg.min_offset_px)
+        judged = None
+        if applied and motion is not None and model is not None and first is not None:
+            cam = take.cameras[names.index(name)]
+            pde = [_first_frame_pde(model, motion, c, first[col].mask) for c in (cam, cam.shifted(*offset))]
+            judged = pde
+            applied = bool(pde[1] <= REFINE_PDE_GAIN * pde[0])
         results.append(HeldOutOffset(name, (float(offset[0]), float(offset[1])) if applied else (0.0, 0.0),
                                      before, after, n, applied))
         if applied:
             offsets[name] = (float(offset[0]), float(offset[1]))
         log.info("held-out camera %s: a principal point moved by (%+.1f, %+.1f) px brings its keypoints of frames "
-                 "%s from %.1f to %.1f px (median over %d) of those triangulated from the tracked cameras: %s",
+                 "%s from %.1f to %.1f px (median over %d) of those triangulated from the tracked cameras%s: %s",
                  name, offset[0], offset[1], ", ".join(map(str, frames)), before, after, n,
-                 "refined" if applied else "not enough better, left as calibrated")
+                 "" if judged is None else f"; the first frame's silhouette PDE {judged[0]:.2f}% as calibrated, "
+                                           f"{judged[1]:.2f}% moved",
+                 "refined" if applied else "left as calibrated")
     # The take's image pixels here are its files' (eval opens it at full size): the offsets apply as they are.
     return (take.shifted(offsets) if offsets else take), tuple(results)
 
@@ -258,7 +283,8 @@ def evaluate_output(
     silhouettes = run_silhouette_config(out_dir)
     held_offsets = ()
     if opened is not None and refine_held:
-        opened, held_offsets = refine_held_out(opened, out_dir, None if silhouettes is None else silhouettes.person)
+        opened, held_offsets = refine_held_out(opened, out_dir, None if silhouettes is None else silhouettes.person,
+                                               motion, model)
     if keypoints and opened is None:
         raise InputError("the keypoint cross-check needs the take (give --take)")
     # Where the re-measure runs the person model on every frame anyway, the keypoint check shares its pass.
