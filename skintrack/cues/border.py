@@ -18,7 +18,7 @@ import cv2
 import numba
 import numpy as np
 
-from skintrack.cues.cleanup import grown_box, mask_box
+from skintrack.cues.cleanup import grown_box, mask_box, nonzero_pixels
 from skintrack.errors import InputError
 
 _CROSS = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
@@ -121,7 +121,7 @@ class BorderMap:
         crop = np.where(mask[y0:y1, x0:x1] != 0, 255, 0).astype(np.uint8)
         inner = cv2.erode(crop, _CROSS, borderType=cv2.BORDER_REPLICATE)
         edge = cv2.subtract(crop, inner)
-        vs, us = np.nonzero(edge)
+        vs, us = nonzero_pixels(edge)
         smooth = cv2.GaussianBlur(crop.astype(np.float32) * (1.0 / 255.0), (0, 0), normal_sigma_px, borderType=cv2.BORDER_REPLICATE)
         gu, gv = _sobel_at(smooth, vs, us)
         norm = np.hypot(gu, gv)

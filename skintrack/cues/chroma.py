@@ -17,6 +17,7 @@ from typing import Sequence
 import cv2
 import numpy as np
 
+from skintrack.cues.cleanup import nonzero_pixels
 from skintrack.errors import InputError
 
 #: Hue units per degree on OpenCV's full-range 8-bit HLS scale.
@@ -337,7 +338,7 @@ def chroma_foreground(image_bgr: np.ndarray, key: ChromaKey) -> np.ndarray:
     hls = to_hls(image_bgr)
     background = _in_ranges(hls, key.ranges(HUE_CONVERSION_TOLERANCE))
     edge = cv2.bitwise_and(background, cv2.bitwise_not(_in_ranges(hls, key.ranges(-HUE_CONVERSION_TOLERANCE))))
-    rows, cols = np.nonzero(edge)
+    rows, cols = nonzero_pixels(edge)
     if rows.size:
         hue = exact_hue_deg(image_bgr[rows, cols])
         distance = np.abs((hue - key.hue_deg + 180.0) % 360.0 - 180.0)

@@ -10,6 +10,16 @@ import numpy as np
 from skintrack.errors import InputError
 
 
+def nonzero_pixels(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(rows, cols) int64 of the nonzero pixels of `mask` (H, W) uint8, in row-major order: np.nonzero's
+    result, from OpenCV's scan (0.14 against 2.7 ms on a sparse 1034 x 778 mask)."""
+    points = cv2.findNonZero(np.ascontiguousarray(mask))
+    if points is None:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    points = points.reshape(-1, 2)
+    return points[:, 1].astype(np.int64), points[:, 0].astype(np.int64)
+
+
 @dataclass(frozen=True)
 class CleanupConfig:
     """Clean-up of a raw foreground mask.

@@ -12,7 +12,7 @@ from skintrack.cues.chroma import (
     chroma_foreground,
     estimate_chroma_key,
 )
-from skintrack.cues.cleanup import CleanupConfig, clean_mask, fill_small_holes, keep_components
+from skintrack.cues.cleanup import CleanupConfig, clean_mask, fill_small_holes, keep_components, nonzero_pixels
 from skintrack.cues.silhouette import SilhouetteConfig, prepare_background, silhouette
 from skintrack.errors import InputError
 from tests.conftest import shared_path
@@ -250,3 +250,13 @@ def test_mask_box_and_grown_box_clip_to_the_image():
     assert grown_box(box, 10, mask.shape) == (40, 0, 60, 22)  # and at the top
     assert grown_box(box, 0, (40, 60, 3)) == (50, 5, 58, 12)  # an image's (H, W, 3) shape
     assert mask_box(np.zeros((4, 4), np.uint8))[2:] == (0, 0)
+
+
+def test_nonzero_pixels_are_numpys_in_its_order(rng):
+    mask = np.zeros((61, 83), np.uint8)
+    mask.flat[rng.integers(0, mask.size, 400)] = rng.integers(1, 256, 400).astype(np.uint8)
+    for m in (mask, mask[5:50, 7:70], np.zeros((4, 5), np.uint8), np.full((3, 2), 255, np.uint8)):
+        rows, cols = nonzero_pixels(m)
+        want = np.nonzero(m)
+        assert np.array_equal(rows, want[0]) and np.array_equal(cols, want[1])
+        assert rows.dtype == np.int64 and cols.dtype == np.int64
