@@ -126,37 +126,32 @@ class Camera:
         world2_from_world = np.asarray(world2_from_world, dtype=np.float64)
         return self.with_cam_from_world(self.cam_from_world @ np.linalg.inv(world2_from_world))
 
+    def _image_mapped(self, width: int, height: int, sx: float, sy: float, ox: float = 0.0,
+                      oy: float = 0.0) -> "Camera":
+        """The camera for its images mapped to `width` x `height` by u' = sx (u + 0.5) - 0.5 + ox and
+        v' = sy (v + 0.5) - 0.5 + oy (pixel centres at integer coordinates): what every change of the
+        images below is."""
+        S = np.array([[sx, 0.0, 0.5 * sx - 0.5 + ox], [0.0, sy, 0.5 * sy - 0.5 + oy], [0.0, 0.0, 1.0]])
+        return Camera(self.name, int(width), int(height), S @ self.K, self.dist, self.cam_from_world)
+
     def scaled(self, factor: float) -> "Camera":
         """The camera for images resized by `factor` (e.g. 0.5 for half resolution).
 
         Pixel centres stay at integer coordinates: u' = factor (u + 0.5) - 0.5.
         """
-        S = np.array([[factor, 0.0, 0.5 * factor - 0.5], [0.0, factor, 0.5 * factor - 0.5], [0.0, 0.0, 1.0]])
-        return Camera(
-            self.name,
-            int(round(self.width * factor)),
-            int(round(self.height * factor)),
-            S @ self.K,
-            self.dist,
-            self.cam_from_world,
-        )
+        return self._image_mapped(round(self.width * factor), round(self.height * factor), factor, factor)
 
     def resized(self, width: int, height: int) -> "Camera":
         """The camera for its images resized to exactly `width` x `height` (each axis by its own factor).
 
         Pixel centres stay at integer coordinates: u' = sx (u + 0.5) - 0.5, v' = sy (v + 0.5) - 0.5.
         """
-        sx, sy = width / self.width, height / self.height
-        S = np.array([[sx, 0.0, 0.5 * sx - 0.5], [0.0, sy, 0.5 * sy - 0.5], [0.0, 0.0, 1.0]])
-        return Camera(self.name, int(width), int(height), S @ self.K, self.dist, self.cam_from_world)
+        return self._image_mapped(width, height, width / self.width, height / self.height)
 
     def shifted(self, du: float, dv: float) -> "Camera":
         """The camera whose projections are this one's moved by (du, dv) pixels: the principal point
         (cx, cy) becomes (cx + du, cy + dv); size, distortion and pose stay."""
-        K = np.array(self.K)
-        K[0, 2] += du
-        K[1, 2] += dv
-        return Camera(self.name, self.width, self.height, K, self.dist, self.cam_from_world)
+        return self._image_mapped(self.width, self.height, 1.0, 1.0, du, dv)
 
     def fitted(self, width: int, height: int) -> "Camera":
         """The camera for its images scaled by one factor to fit inside `width` x `height` and centred,
@@ -165,9 +160,7 @@ class Camera:
         With the aspect ratio unchanged it is `resized`.
         """
         s = min(width / self.width, height / self.height)
-        ox, oy = 0.5 * (width - s * self.width), 0.5 * (height - s * self.height)
-        S = np.array([[s, 0.0, 0.5 * s - 0.5 + ox], [0.0, s, 0.5 * s - 0.5 + oy], [0.0, 0.0, 1.0]])
-        return Camera(self.name, int(width), int(height), S @ self.K, self.dist, self.cam_from_world)
+        return self._image_mapped(width, height, s, s, 0.5 * (width - s * self.width), 0.5 * (height - s * self.height))
 
     # ----- projection -----
 

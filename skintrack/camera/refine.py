@@ -47,6 +47,10 @@ class RefineConfig:
     min_offset_px: float = 2.0
     #: Fewest keypoints a camera needs for an offset of its own (else it keeps 0).
     min_points: int = 20
+    #: Where silhouettes judge offsets the keypoints proposed (`track.run.refine_calibration`,
+    #: `evaluate.report.refine_held_out`), they are kept where the PDE with them is at most this times the
+    #: PDE without.
+    pde_gain: float = 0.95
 
 
 @dataclass(frozen=True, eq=False)
@@ -149,7 +153,7 @@ def refine_principal_points(cameras: Sequence, keypoints_px: np.ndarray, confide
 
 def offset_against(fixed: Sequence, fixed_keypoints_px: np.ndarray, fixed_confidence: np.ndarray, camera,
                    keypoints_px: np.ndarray, confidence: np.ndarray,
-                   config: RefineConfig = RefineConfig()) -> tuple[np.ndarray, float, float, int, float]:
+                   config: RefineConfig = RefineConfig()) -> tuple[np.ndarray, float, float, int]:
     """One camera's image offset against cameras held as they are: the median, over the keypoints, of its
     observation minus the projection of the point triangulated from the fixed cameras alone (no gauge to
     remove: they fix it). For a camera left out of a tracking run (a held-out check).
@@ -161,8 +165,7 @@ def offset_against(fixed: Sequence, fixed_keypoints_px: np.ndarray, fixed_confid
     Returns:
         offset: (2,) float64 pixels (zeros where fewer than `config.min_points` keypoints were usable);
         median_before_px, median_after_px: its keypoints' median distance from the projections without and
-        with the offset; points: the keypoints used; floor_px: the fixed cameras' own median reprojection
-        error (how well the detector's keypoints agree where the calibration is taken as right).
+        with the offset; points: the keypoints used.
     """
     kp = np.asarray(fixed_keypoints_px, dtype=np.float64)
     n_cam = len(fixed)
@@ -173,19 +176,17 @@ def offset_against(fixed: Sequence, fixed_keypoints_px: np.ndarray, fixed_confid
     own = np.asarray(keypoints_px, dtype=np.float64).reshape(-1, 2)
     sure = np.asarray(confidence, dtype=np.float64).reshape(-1) >= config.min_confidence
     rows = sure & np.all(np.isfinite(own), axis=1) & np.all(np.isfinite(tri.points_world), axis=1)
-    finite = np.isfinite(tri.reprojection_px)
-    floor = float(np.median(tri.reprojection_px[finite])) if np.any(finite) else float("nan")
     if rows.sum() == 0:
-        return np.zeros(2), float("nan"), float("nan"), 0, floor
+        return np.zeros(2), float("nan"), float("nan"), 0
     projected = camera.project(tri.points_world[rows])
     ok = np.all(np.isfinite(projected), axis=1)
     residual = own[rows][ok] - projected[ok]
     before = float(np.median(np.linalg.norm(residual, axis=1))) if len(residual) else float("nan")
     if len(residual) < config.min_points:
-        return np.zeros(2), before, before, int(len(residual)), floor
+        return np.zeros(2), before, before, int(len(residual))
     offset = np.median(residual, axis=0)
     after = float(np.median(np.linalg.norm(residual - offset, axis=1)))
-    return offset, before, after, int(len(residual)), floor
+    return offset, before, after, int(len(residual))
 
 
 #: The file a tracking run writes its camera offsets to, in its output folder.
@@ -220,8 +221,25 @@ def write_offsets(path, camera_names: Sequence[str], scales: Sequence[float], re
     })
 
 
-def read_offsets(path) -> dict[str, tuple[float, float]]:
-    """The applied offsets of a camera_offsets.json ({} where not applied), pixels of the cameras' files.
+@dataclass(frozen=True)
+class RunOffsets:
+    """What a run's camera_offsets.json says.
+
+    Attributes:
+        offsets_px: the applied offsets, camera name -> (du, dv) pixels of its files ({} where not applied).
+        frames: the take frames the keypoints came from, evenly spaced.
+    """
+
+    offsets_px: dict[str, tuple[float, float]]
+    frames: tuple[int, ...]
+
+    @property
+    def step(self) -> int:
+        return self.frames[1] - self.frames[0] if len(self.frames) > 1 else 1
+
+
+def read_offsets(path) -> RunOffsets:
+    """A run's camera_offsets.json (`write_offsets`).
 
     Raises:
         InputError: the file is not such a document.
@@ -232,8 +250,12 @@ def read_offsets(path) -> dict[str, tuple[float, float]]:
     p = Path(path)
     try:
         data = json.loads(p.read_text(encoding="utf-8"))
-        if not data.get("applied", False):
-            return {}
-        return {str(n): (float(v[0]), float(v[1])) for n, v in data["offsets_px"].items()}
+        offsets = ({str(n): (float(v[0]), float(v[1])) for n, v in data["offsets_px"].items()}
+                   if data.get("applied", False) else {})
+        frames = tuple(int(f) for f in data.get("frames", ()))
     except (OSError, ValueError, KeyError, TypeError, IndexError, AttributeError) as e:
         raise InputError(f"not a camera offsets file ({type(e).__name__}: {e})", p) from None
+    found = RunOffsets(offsets, frames)
+    if frames and (found.step < 1 or frames != tuple(range(frames[0], frames[-1] + 1, found.step))):
+        raise InputError(f"camera offsets file lists frames {list(frames)}, not evenly spaced", p)
+    return found

@@ -78,38 +78,28 @@ def refine_held_out(take, out_dir: Path, person_config=None, motion=None, model=
     where the run looked at its own (OUT/camera_offsets.json): a held-out camera gets the calibration step
     the tracked ones had. The offset proposed by the keypoints (`RefineConfig.min_gain`, `min_offset_px`) is
     kept only where the tracked model at the run's first frame (`motion`, `model`) fits the camera's
-    silhouette of that frame better with it (PDE at most `REFINE_PDE_GAIN` times): the detector's keypoints
+    silhouette of that frame better with it (PDE at most `RefineConfig.pde_gain` times): the detector's keypoints
     lean differently in a view the tracked cameras do not share (on a render with an exact calibration a
     held-out camera's asked for 5-6 px, which dropped its IoU from 0.94 to 0.75). Its other frames'
     silhouettes stay unseen. Without `motion` the keypoints alone decide. `take` and () otherwise."""
-    import json
-
-    from skintrack.camera.refine import OFFSETS_FILE, RefineConfig, offset_against
+    from skintrack.camera.refine import OFFSETS_FILE, RefineConfig, offset_against, read_offsets
     from skintrack.cues.person import PersonConfig, detect_keypoints
-    from skintrack.track.run import REFINE_PDE_GAIN
 
     tracked = run_tracked_cameras(out_dir)
     path = Path(out_dir) / OFFSETS_FILE
     if not tracked or not path.is_file():
         return take, ()
     held = [c for c in take.camera_names if c not in tracked]
-    if not held:
-        return take, ()
-    try:
-        frames = [int(f) for f in json.loads(path.read_text(encoding="utf-8"))["frames"]]
-    except (OSError, ValueError, KeyError, TypeError) as e:
-        raise InputError(f"not a camera offsets file ({type(e).__name__}: {e})", path) from None
-    if not frames:
+    run_offsets = read_offsets(path)
+    frames = run_offsets.frames
+    if not held or not frames:
         return take, ()
     names = take.camera_names
     fixed = [names.index(c) for c in tracked if c in names]
     ids = fixed + [names.index(c) for c in held]
-    step = frames[1] - frames[0] if len(frames) > 1 else 1
-    if frames != list(range(frames[0], frames[-1] + 1, step)):
-        raise InputError(f"camera offsets file lists frames {frames}, not evenly spaced", path)
     keypoints, visibility, first = detect_keypoints(take, ids, frames[0], frames[-1] + 1,
                                                     person_config if person_config is not None else PersonConfig(),
-                                                    step=step, first_views=True)
+                                                    step=run_offsets.step, first_views=True)
     if motion is not None and motion.n_frames == 0:
         first = None  # the run's refinement looked at its first frame, the motion's first (config.json start)
     cfg = RefineConfig()
@@ -117,17 +107,15 @@ def refine_held_out(take, out_dir: Path, person_config=None, motion=None, model=
     fixed_cameras = [take.cameras[i] for i in fixed]
     for j, name in enumerate(held):
         col = len(fixed) + j
-        offset, before, after, n, floor = offset_against(fixed_cameras, keypoints[:, :len(fixed)],
-                                                         visibility[:, :len(fixed)], take.cameras[names.index(name)],
-                                                         keypoints[:, col], visibility[:, col], cfg)
+        cam = take.cameras[names.index(name)]
+        offset, before, after, n = offset_against(fixed_cameras, keypoints[:, :len(fixed)], visibility[:, :len(fixed)],
+                                                  cam, keypoints[:, col], visibility[:, col], cfg)
         applied = bool(np.isfinite(before) and after <= (1.0 - cfg.min_gain) * before
                        and np.linalg.norm(offset) >= cfg.min_offset_px)
         judged = None
         if applied and motion is not None and model is not None and first is not None:
-            cam = take.cameras[names.index(name)]
-            pde = [_first_frame_pde(model, motion, c, first[col].mask) for c in (cam, cam.shifted(*offset))]
-            judged = pde
-            applied = bool(pde[1] <= REFINE_PDE_GAIN * pde[0])
+            judged = [_first_frame_pde(model, motion, c, first[col].mask) for c in (cam, cam.shifted(*offset))]
+            applied = bool(judged[1] <= cfg.pde_gain * judged[0])
         results.append(HeldOutOffset(name, (float(offset[0]), float(offset[1])) if applied else (0.0, 0.0),
                                      before, after, n, applied))
         if applied:
@@ -343,8 +331,7 @@ def with_run_offsets(take, out_dir: Path):
     path = Path(out_dir) / OFFSETS_FILE
     if not path.is_file():
         return take
-    offsets = read_offsets(path)
-    known = {n: o for n, o in offsets.items() if n in take.camera_names}
+    known = {n: o for n, o in read_offsets(path).offsets_px.items() if n in take.camera_names}
     if known:
         log.info("cameras as the run refined them (%s): %s", path, ", ".join(
             f"{n} ({o[0]:+.1f}, {o[1]:+.1f}) px" for n, o in known.items()))

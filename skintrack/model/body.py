@@ -175,10 +175,12 @@ class BodyModel:
         """(B, 3) float64 bone scales of this model against `shape_base` (ones when not reshaped)."""
         return np.ones((self.n_bones, 3)) if self.bone_scales is None else self.bone_scales.copy()
 
-    def reshaped(self, bone_scales: np.ndarray) -> "BodyModel":
+    def reshaped(self, bone_scales: np.ndarray, vertex_ids: np.ndarray | None = None) -> "BodyModel":
         """The model as loaded with its rest skeleton and skin scaled by bone_scales (B, 3) float64.
 
         Scales are always taken against `shape_base` (not compounded); same DoFs, names and topology.
+        vertex_ids: (N,) int, or None for all: given, only those vertices are scaled (`reshape_rig`), a
+        model to evaluate those vertices alone (the shape fit's residuals).
         """
         from skintrack.model.shape import check_bone_scales, reshape_rig
 
@@ -186,8 +188,8 @@ class BodyModel:
         s = check_bone_scales(bone_scales, base.n_bones)
         if np.all(s == 1.0):
             return base
-        return BodyModel(rig=reshape_rig(base.rig, s), dofs=base.dofs, merges=base.merges, up_axis=base.up_axis,
-                         bone_scales=s.copy(), unscaled=base)
+        return BodyModel(rig=reshape_rig(base.rig, s, vertex_ids), dofs=base.dofs, merges=base.merges,
+                         up_axis=base.up_axis, bone_scales=s.copy(), unscaled=base)
 
     def clip(self, theta: np.ndarray) -> np.ndarray:
         """theta (..., D) clipped into the box [lower, upper]."""

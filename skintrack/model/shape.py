@@ -10,7 +10,7 @@ stretches the part of the skin it carries and moves its children's heads with it
 
 with R_k the rest rotation of bone k and w the skin weights. Bone orientations, the skin weights and
 the degrees of freedom stay as they are, so poses carry over between shapes. For a fixed pose the posed
-vertices are affine in the scales (`shaped_points` relies on it for exact derivatives).
+vertices are affine in the scales (`shaped_points_jacobian` gives their exact derivatives).
 
 Measured on the two Anny subjects (same mesh topology): per-bone scales tied left/right take the
 neutral body's rest vertices to the short female's within 3.5 mm on average (10.7 mm p95), against 62 mm
@@ -120,45 +120,6 @@ def reshape_rig(rig: Rig, bone_scales: np.ndarray, vertex_ids: np.ndarray | None
         vertices = np.array(rig.vertices_rest)
         vertices[vertex_ids] = rest_points(rig, s, vertex_ids, joints=joints)
     return dataclasses.replace(rig, model_from_bone_rest=rest, vertices_rest=vertices)
-
-
-def shaped_points(model, theta: np.ndarray, bone_scales: np.ndarray, vertex_ids: np.ndarray) -> np.ndarray:
-    """Posed vertices of `model`'s shape-neutral rig under several shapes at one pose (vectorised over shapes).
-
-    Equal to ``model.reshaped(s).vertices(theta, vertex_ids)`` for each s, without building the models:
-    posed heads h'_b = h'_p + R_p(theta) (t_b + R_p0^T (j'_b - j'_p)) and
-    v = sum_k w_ik [R_k(theta) R_k0^T (v'_i - j'_k) + h'_k].
-
-    Args:
-        model: a `BodyModel` (its `shape_base`, the shape-neutral model, is what is scaled).
-        theta: (D,) float64; bone_scales: (P, B, 3) float64; vertex_ids: (N,) int.
-    Returns:
-        (P, N, 3) float64, model frame.
-    """
-    base = model.shape_base
-    rig = base.rig
-    s = np.asarray(bone_scales, dtype=np.float64)
-    ids = np.asarray(vertex_ids, dtype=np.int64)
-    theta = np.asarray(theta, dtype=np.float64)
-    c = base._consts
-    model_from_bone, _ = base.bone_transforms(theta)
-    R_pose = model_from_bone[:, :3, :3]
-    R_rest = rig.model_from_bone_rest[:, :3, :3]
-    trans = (theta @ c.trans_map).reshape(rig.n_bones, 3)  # (B, 3) translational DoFs, parent frame
-    jn = rest_joints(rig, s)  # (P, B, 3)
-    heads = np.zeros_like(jn)
-    for b, p in enumerate(rig.parents):
-        if p < 0:
-            heads[:, b] = trans[b] + c.parent_from_bone_rest[b, :3, 3]
-        else:
-            offset = (jn[:, b] - jn[:, p]) @ R_rest[p]  # (P, 3) = R_p0^T (j'_b - j'_p)
-            heads[:, b] = heads[:, p] + (trans[b] + offset) @ R_pose[p].T
-    v_rest = rest_points(rig, s, ids, joints=jn)  # (P, N, 3)
-    bones, weights = rig.skin_bones[ids], rig.skin_weights[ids]
-    rot = np.einsum("nkij,nklj->nkil", R_pose[bones], R_rest[bones])  # (N, K, 3, 3) = R_k(theta) R_k0^T
-    rel = v_rest[:, :, None, :] - jn[:, bones, :]  # (P, N, K, 3)
-    posed = np.einsum("nkij,pnkj->pnki", rot, rel) + heads[:, bones, :]
-    return np.einsum("nk,pnki->pni", weights, posed)
 
 
 def shaped_points_jacobian(model, theta: np.ndarray, vertex_ids: np.ndarray) -> np.ndarray:

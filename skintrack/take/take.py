@@ -131,10 +131,13 @@ class Take:
         n_frames: number of synchronised frames (the common length when opened with truncate=True).
         init: the subject's placement at frame 0 (init.json), or None.
         layout: the files the take was read from.
+        calibrated_cameras: the cameras as the calibration gives them, before any principal points were
+            moved (`shifted`); the same as `cameras` otherwise.
     """
 
     def __init__(self, path: Path, cameras: tuple[Camera, ...], fps: float | None, n_frames: int,
-                 init: Placement | None, layout: TakeLayout, sources: tuple[_Source, ...]):
+                 init: Placement | None, layout: TakeLayout, sources: tuple[_Source, ...],
+                 calibrated_cameras: tuple[Camera, ...] | None = None):
         self.path = path
         self.cameras = cameras
         self.fps = fps
@@ -142,8 +145,7 @@ class Take:
         self.init = init
         self.layout = layout
         self._sources = sources
-        #: The cameras as the calibration gives them (before any `shifted`).
-        self.calibrated_cameras = cameras
+        self.calibrated_cameras = cameras if calibrated_cameras is None else calibrated_cameras
 
     @property
     def camera_names(self) -> tuple[str, ...]:
@@ -167,9 +169,8 @@ class Take:
             du, dv = offsets_px.get(cam.name, (0.0, 0.0))
             scale = cam.width / src.width
             cameras.append(cam.shifted(scale * float(du), scale * float(dv)) if (du or dv) else cam)
-        moved = Take(self.path, tuple(cameras), self.fps, self.n_frames, self.init, self.layout, self._sources)
-        moved.calibrated_cameras = self.calibrated_cameras
-        return moved
+        return Take(self.path, tuple(cameras), self.fps, self.n_frames, self.init, self.layout, self._sources,
+                    self.calibrated_cameras)
 
     @property
     def image_sizes(self) -> tuple[tuple[int, int], ...]:
@@ -402,8 +403,8 @@ def open_take(path: str | Path, truncate: bool = False, max_image_side: int | No
     """Open the take in folder `path` (take.json manifest or EasyMocap layout; docs/take_format.md).
 
     Reads the calibration (image sizes from the videos/images where the calibration has none), probes
-    every camera's files and init.json, and checks them against each other. Decodes nothing, except the first frame of a camera whose images
-    are not of its calibration's aspect ratio (`fit_image_size`).
+    every camera's files and init.json, and checks them against each other. Decodes nothing, except the
+    first frame of a camera whose images are not of its calibration's aspect ratio (`fit_image_size`).
 
     Args:
         path: the take folder.

@@ -95,9 +95,6 @@ def read_start(path: str | Path | None, take, model, frame: int = 0, cue_config=
     return StartPose(wfm, model.clip(theta), str(p))
 
 
-#: The calibration refinement is kept where the first frame's silhouettes, the pose fitted alone, give a
-#: mean PDE at most this times the calibration's as it is (`refine_calibration`).
-REFINE_PDE_GAIN = 0.95
 #: Rounds of those two fits (a comparison: on the shared real take 25.3 % against 21.5 % after 10 rounds).
 REFINE_JUDGE_ROUNDS = 5
 
@@ -129,11 +126,11 @@ def refine_calibration(take, model, init_path, config: TrackConfig, start: int, 
     keypoints lean a little differently in every view (2-4 px on renders whose calibration is exact), so
     the silhouettes judge: the start pose is found and the pose alone fitted to frame `start`'s silhouettes
     (`fit_shape` without the scales) with the cameras as calibrated and as refined, and the refinement
-    is kept only where its mean PDE is at most `REFINE_PDE_GAIN` times the other's. Writes
+    is kept only where its mean PDE is at most `RefineConfig.pde_gain` times the other's. Writes
     OUT/camera_offsets.json whenever it looks (applied or not), and removes a stale one where it does not.
     `found`: `refinement_keypoints`'s result if already computed.
     """
-    from skintrack.camera.refine import OFFSETS_FILE, refine_principal_points, write_offsets
+    from skintrack.camera.refine import OFFSETS_FILE, RefineConfig, refine_principal_points, write_offsets
 
     path = out_dir / OFFSETS_FILE
     if found is None:
@@ -151,47 +148,44 @@ def refine_calibration(take, model, init_path, config: TrackConfig, start: int, 
     detections = [None] * len(take.cameras)
     for k, i in enumerate(ids):
         detections[i] = (keypoints[0, k], confidence[0, k])
+    detections = tuple(detections)
     sources = take.source_sizes
     scales = [take.cameras[i].width / sources[i][0] for i in ids]
-    found = ", ".join(f"{c.name} ({o[0] / s:+.1f}, {o[1] / s:+.1f})"
-                      for c, o, s in zip(cameras, refinement.found_px, scales))
+    moved = ", ".join(f"{c.name} ({o[0] / s:+.1f}, {o[1] / s:+.1f})" for c, o, s in zip(cameras, refinement.found_px, scales))
     log.info("calibration: principal points moved by %s px bring the keypoints of frames %s from %.1f to "
-             "%.1f px (median, working size)%s", found, ", ".join(map(str, frames)), refinement.median_before_px,
+             "%.1f px (median, working size)%s", moved, ", ".join(map(str, frames)), refinement.median_before_px,
              refinement.median_after_px, "" if refinement.applied else ": not enough better, kept as calibrated")
-    shifted = take.shifted({c.name: (o[0] / s, o[1] / s) for c, o, s in zip(cameras, refinement.offsets_px, scales)})
-    check = None
-    chosen, start_pose = take, None
+    chosen, start_pose, check = take, None, None
     if refinement.applied:
+        shifted = take.shifted({c.name: (o[0] / s, o[1] / s)
+                                for c, o, s in zip(cameras, refinement.offsets_px, scales)})
         masks = [v.mask for v in first] if config.cues.silhouette.method == "person" else None
-        check = _silhouettes_judge(take, shifted, model, init_path, config, start, ids, masks, detections)
-        if check["pde_refined"] <= REFINE_PDE_GAIN * check["pde_as_calibrated"]:
-            chosen, start_pose = shifted, check.pop("start_refined")
-        else:
-            start_pose = check.pop("start_as_calibrated")
-        check.pop("start_refined", None)
-        check.pop("start_as_calibrated", None)
-        check["kept"] = chosen is shifted
+        (calibrated_pose, calibrated_pde), (refined_pose, refined_pde) = _silhouettes_judge(
+            take, shifted, model, init_path, config, start, ids, masks, detections)
+        kept = refined_pde <= RefineConfig().pde_gain * calibrated_pde
+        check = {"pde_as_calibrated": round(calibrated_pde, 3), "pde_refined": round(refined_pde, 3), "kept": kept}
         log.info("calibration refinement %s: frame %d's mean PDE with the pose fitted alone %.2f%% as calibrated, "
-                 "%.2f%% refined", "kept" if check["kept"] else "dropped (the silhouettes disagree)", start,
-                 check["pde_as_calibrated"], check["pde_refined"])
-    if refinement.applied and chosen is take:
-        import dataclasses as _dc
-
-        refinement = _dc.replace(refinement, offsets_px=np.zeros_like(refinement.offsets_px), applied=False)
+                 "%.2f%% refined", "kept" if kept else "dropped (the silhouettes disagree)", start, calibrated_pde,
+                 refined_pde)
+        if kept:
+            chosen, start_pose = shifted, refined_pose
+        else:
+            start_pose = calibrated_pose
+            refinement = dataclasses.replace(refinement, offsets_px=np.zeros_like(refinement.offsets_px),
+                                             applied=False)
     out_dir.mkdir(parents=True, exist_ok=True)
     write_offsets(path, [c.name for c in cameras], scales, refinement, frames, check)
     log.info("calibration refinement took %.1f s", time.perf_counter() - t0)
     if start_pose is None:
         start_pose = read_start(init_path, chosen, model, frame=start, cue_config=config.cues,
-                                solver=config.solver, detections=tuple(detections))
+                                solver=config.solver, detections=detections)
     return chosen, start_pose
 
 
 def _silhouettes_judge(take, shifted, model, init_path, config: TrackConfig, frame: int, ids, masks, detections):
-    """The start pose and the mean PDE of the pose fitted alone to frame `frame`'s silhouettes, with the
-    cameras as calibrated and as refined (the two fits in threads): a dict of both."""
+    """((start pose, mean PDE) as calibrated, the same as refined): the PDE of the pose fitted alone to frame
+    `frame`'s silhouettes from the start pose each camera set gives (the two fits in threads)."""
     from skintrack.cues.border import BorderMap
-    from skintrack.threads import in_background
     from skintrack.track.floor import FloorOccluder
     from skintrack.track.shape_fit import fit_shape
 
@@ -209,7 +203,7 @@ def _silhouettes_judge(take, shifted, model, init_path, config: TrackConfig, fra
 
     def judged(t):
         pose = read_start(init_path, t, model, frame=frame, cue_config=config.cues, solver=config.solver,
-                          detections=tuple(detections))
+                          detections=detections)
         cameras = tuple(t.cameras[i] for i in ids)
         floor = None if config.floor_height is None else FloorOccluder(cameras, config.floor_height)
         scene = dataclasses.replace(base, cameras=cameras, world_from_model=pose.world_from_model, floor=floor)
@@ -219,10 +213,8 @@ def _silhouettes_judge(take, shifted, model, init_path, config: TrackConfig, fra
         return pose, float(np.nanmean(views_pde(scene.views(fit.theta), masks)))
 
     with in_background(judged, take) as calibrated:
-        refined_pose, refined_pde = judged(shifted)
-    calibrated_pose, calibrated_pde = calibrated.result()
-    return {"pde_as_calibrated": round(calibrated_pde, 3), "pde_refined": round(refined_pde, 3),
-            "start_as_calibrated": calibrated_pose, "start_refined": refined_pose}
+        refined = judged(shifted)
+    return calibrated.result(), refined
 
 
 def run_track(
@@ -355,7 +347,6 @@ def check_subject_shape(take, model, start_pose: StartPose, config: TrackConfig,
     `ShapeCheckConfig.check_pde` and its disagreement is wider than `check_band_px`). Writes OUT/shape.json.
     """
     from skintrack.cues.from_take import extractor_for_take, masks_are_silhouettes
-    from skintrack.threads import in_background
 
     scene = Scene.of_take(take, model, start_pose.world_from_model, config.cameras, config.render_vertices,
                           config.floor_height)
@@ -410,7 +401,6 @@ def fit_subject_shape(take, scene: Scene, start_pose: StartPose, config: TrackCo
     """
     import time
 
-    from skintrack.threads import in_background
     from skintrack.track.shape_fit import fit_shape
 
     t0 = time.perf_counter()

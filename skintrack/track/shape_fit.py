@@ -32,8 +32,7 @@ from typing import Sequence
 import numpy as np
 
 from skintrack.errors import InputError
-from skintrack.model.body import BodyModel
-from skintrack.model.shape import reshape_rig, scale_groups, shaped_points_jacobian
+from skintrack.model.shape import scale_groups, shaped_points_jacobian
 from skintrack.track.correspondence import Correspondences
 from skintrack.track.lm import LMConfig, minimize_bounded_lm
 from skintrack.track.matching import silhouette_correspondences
@@ -213,13 +212,8 @@ def _residuals(base, groups, x, n_shape, world_from_model, cameras, corr: Corres
     Without `fit_scales` the scales are held at 1 (their bounds): the model as loaded, zero columns for them."""
     q, theta = x[:n_shape], x[n_shape:]
     unique, inverse = corr.unique_vertices
-    if fit_scales:
-        s = _expand(q, groups, base.n_bones)
-        # Only the correspondences' vertices are read below: the others are left unscaled.
-        model = BodyModel(rig=reshape_rig(base.rig, s, unique), dofs=base.dofs, merges=base.merges,
-                          up_axis=base.up_axis, bone_scales=s, unscaled=base)
-    else:
-        model = base
+    # Only the correspondences' vertices are read below: the others are left unscaled.
+    model = base.reshaped(_expand(q, groups, base.n_bones), unique) if fit_scales else base
     points = model_points(model, theta, corr)
     r_sil, rows = point_residuals(points, world_from_model, cameras, corr, with_jacobian)
     ones, sigma_shape, theta0, sigma_pose = priors

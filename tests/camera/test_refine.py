@@ -94,11 +94,12 @@ def test_the_offsets_file_round_trips_in_the_files_pixels(tmp_path):
                                    8.0, 3.0, np.array([8.0, 8.0]), np.array([3.0, 3.0]), np.array([50, 40]), True)
     path = tmp_path / OFFSETS_FILE
     write_offsets(path, ["a", "b"], [0.5, 0.5], ref, range(10))  # tracked at half the files' size
-    assert read_offsets(path) == {"a": (6.0, -3.0), "b": (0.0, 4.0)}
+    assert read_offsets(path).offsets_px == {"a": (6.0, -3.0), "b": (0.0, 4.0)}
+    assert read_offsets(path).frames == tuple(range(10)) and read_offsets(path).step == 1
     data = json.loads(path.read_text())
     data["applied"] = False
     path.write_text(json.dumps(data))
-    assert read_offsets(path) == {}
+    assert read_offsets(path).offsets_px == {}
     path.write_text("{not json")
     with pytest.raises(InputError, match="not a camera offsets file"):
         read_offsets(path)

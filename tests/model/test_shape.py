@@ -4,8 +4,7 @@ import numpy as np
 import pytest
 
 from skintrack.model.load import load_model
-from skintrack.model.shape import (reshape_rig, rest_joints, rest_points, scale_groups, shaped_points,
-                                   shaped_points_jacobian)
+from skintrack.model.shape import reshape_rig, rest_joints, rest_points, scale_groups, shaped_points_jacobian
 
 
 @pytest.fixture(scope="module")
@@ -53,19 +52,19 @@ def test_bone_length_scale_moves_children_only(model):
     assert np.allclose(j2[others], j[others], atol=1e-12)
 
 
-def test_shaped_points_equal_the_reshaped_model_and_are_affine(model, rng):
+def test_posed_points_are_affine_in_the_scales_and_scales_do_not_compound(model, rng):
     theta = _random_pose(model, rng)
     ids = rng.choice(model.n_vertices, 300, replace=False)
     shapes = rng.uniform(0.8, 1.25, size=(3, model.n_bones, 3))
-    pts = shaped_points(model, theta, shapes, ids)
-    for s, p in zip(shapes, pts):
-        assert np.allclose(p, model.reshaped(s).vertices(theta, ids), atol=1e-12)
+    pts = [model.reshaped(s).vertices(theta, ids) for s in shapes]
     # Affine in the scales at a fixed pose (the shape fit's derivatives rely on it).
-    mix = shaped_points(model, theta, (0.3 * shapes[0] + 0.7 * shapes[1])[None], ids)[0]
+    mix = model.reshaped(0.3 * shapes[0] + 0.7 * shapes[1]).vertices(theta, ids)
     assert np.allclose(mix, 0.3 * pts[0] + 0.7 * pts[1], atol=1e-12)
     # Scales are against the model as loaded, not compounded.
     twice = model.reshaped(shapes[0]).reshaped(shapes[1])
     assert twice.unscaled is model and np.allclose(twice.rig.vertices_rest, model.reshaped(shapes[1]).rig.vertices_rest)
+    # A model reshaped at chosen vertices poses those as the whole reshaped one does.
+    assert np.allclose(model.reshaped(shapes[2], ids).vertices(theta, ids), pts[2], atol=1e-12)
 
 
 def test_reshaping_chosen_vertices_scales_those_alone(model, rng):
@@ -85,14 +84,15 @@ def test_shaped_points_jacobian_matches_central_differences(model, rng, where):
     s0 = rng.uniform(0.85, 1.2, size=(model.n_bones, 3)) if where == "random" else np.ones((model.n_bones, 3))
     jac = shaped_points_jacobian(model, theta, ids)
     h = 1e-6
-    steps = np.repeat(s0[None], 2 * model.n_bones * 3, axis=0)
+    fd = np.zeros((len(ids), 3, model.n_bones, 3))
     for b in range(model.n_bones):
         for a in range(3):
-            steps[2 * (3 * b + a), b, a] += h
-            steps[2 * (3 * b + a) + 1, b, a] -= h
-    pts = shaped_points(model, theta, steps, ids)  # (2 B 3, N, 3)
-    fd = ((pts[0::2] - pts[1::2]) / (2 * h)).reshape(model.n_bones, 3, len(ids), 3)
-    np.testing.assert_allclose(jac, np.transpose(fd, (2, 3, 0, 1)), atol=1e-8)
+            up, down = s0.copy(), s0.copy()
+            up[b, a] += h
+            down[b, a] -= h
+            fd[:, :, b, a] = (model.reshaped(up, ids).vertices(theta, ids)
+                              - model.reshaped(down, ids).vertices(theta, ids)) / (2 * h)
+    np.testing.assert_allclose(jac, fd, atol=1e-8)
     assert np.abs(jac).max() > 0.01
 
 
