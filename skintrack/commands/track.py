@@ -78,7 +78,7 @@ def add_tracking_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--refine-calibration", choices=REFINE_CALIBRATION_MODES, default=d_track.refine_calibration,
                    metavar="auto|on|off",
                    help="move each camera's principal point so that the body keypoints of the first frames "
-                        f"(every {d_track.refine_step}nd of the first {d_track.refine_frames * d_track.refine_step}) "
+                        f"({d_track.refine_frames} of them, every {d_track.refine_step} frames) "
                         "agree across the views, for a calibration a few pixels off its videos (a cropped or "
                         "re-encoded video, a camera nudged after calibrating). auto (the default): with person "
                         "silhouettes; on: always (the person model, pip install 'skintrack[person]'); off: never. "
