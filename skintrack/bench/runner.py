@@ -45,6 +45,7 @@ from skintrack.errors import InputError
 from skintrack.evaluate.report import Evaluation, run_eval
 from skintrack.evaluate.silhouette import summarize_pde
 from skintrack.io_utils import save_npz_atomic, write_json_atomic
+from skintrack.model.load import papers_spec_path
 from skintrack.synth.take_writer import SynthConfig, synthesize
 from skintrack.track.checkpoint import finished_frames
 from skintrack.track.tracker import TrackConfig, config_dict
@@ -89,27 +90,32 @@ def synth_config(config: BenchConfig, motion: BenchMotion, kind: TakeKind, secon
     if model is None:
         raise InputError("the mismatched take needs --mismatched-model")
     out = config.out / "takes" / motion.name / kind.name
-    return SynthConfig(model=str(model), motion=str(motion.path), output=str(out), rig="paper", seconds=seconds,
+    # The takes' motion is retargeted onto the paper's 46-DoF reduction, whatever the tracker's default rig:
+    # the benchmark's motions stay the same when the tracking rig changes (docs/benchmark.md).
+    return SynthConfig(model=str(model), motion=str(motion.path), output=str(out), rig="paper",
+                       spec=str(papers_spec_path(model)), seconds=seconds,
                        start=motion.start, fps=config.fps, noise=kind.noise, blur=kind.blur, seed=config.seed,
                        rest_frames=config.rest_frames, blend_frames=config.blend_frames,
                        image_scale=config.image_scale)
 
 
-def rig_digest(model: str) -> str:
-    """sha256 of the content of the DoF spec a model is loaded with here (the packaged default for a
-    file or the built-in subject): a change of its limits or axes changes the retargeted motion and the
+def rig_digest(model: str, spec: str | None = None) -> str:
+    """sha256 of the content of the DoF spec a model is loaded with (`spec`, else the packaged default for
+    a file or the built-in subject): a change of its limits or axes changes the retargeted motion or the
     tracking. Its comments are not part of it."""
     import yaml
 
-    from skintrack.model.load import packaged_spec_path
+    from skintrack.model.load import packaged_spec_path, resolve_spec_path
 
-    return _hash(yaml.safe_load(packaged_spec_path(model).read_text(encoding="utf-8")))
+    path = resolve_spec_path(spec) if spec is not None else packaged_spec_path(model)
+    return _hash(yaml.safe_load(path.read_text(encoding="utf-8")))
 
 
 def take_fingerprint(synth: SynthConfig) -> str:
     """Fingerprint of everything that decides a take's content (not where it is written)."""
-    settings = {k: v for k, v in asdict(synth).items() if k not in ("output", "gt", "model", "motion")}
-    return _hash({"settings": settings, "model": _digest(synth.model), "rig": rig_digest(synth.model),
+    # The spec is there by its content (`rig_digest`), not its path.
+    settings = {k: v for k, v in asdict(synth).items() if k not in ("output", "gt", "model", "motion", "spec")}
+    return _hash({"settings": settings, "model": _digest(synth.model), "rig": rig_digest(synth.model, synth.spec),
                   "motion": _digest(synth.motion), "skintrack_version": __version__})
 
 

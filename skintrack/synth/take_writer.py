@@ -57,6 +57,8 @@ class SynthConfig:
         output: take folder to write.
         gt: ground-truth .npz path (default <output>/gt.npz).
         rig: "paper" or "ring:N".
+        spec: the DoF spec the motion is retargeted onto (a YAML path or a packaged name, `model.load`), or
+            None for the model's packaged default.
         seconds: clip duration to use (None: to the end of the clip).
         start: clip time (seconds, after a dropped T-pose frame) of the first clip frame.
         fps: take frame rate.
@@ -78,6 +80,7 @@ class SynthConfig:
     output: str
     gt: str | None = None
     rig: str = "paper"
+    spec: str | None = None
     seconds: float | None = None
     start: float = 0.0
     fps: float = 21.0
@@ -248,7 +251,7 @@ def synthesize(config: SynthConfig, progress: bool = True) -> SynthResult:
     """Write a synthetic take and its ground truth (see the module docstring)."""
     _check(config)
     parse_rig(config.rig, config.image_scale)  # a bad rig fails before the retargeting, not after it
-    model = load_model(config.model)
+    model = load_model(config.model, config.spec)
     if model.rig.uvs is None:
         raise InputError("the model has no texture coordinates (TEXCOORD_0); synthetic renders need them", config.model)
 

@@ -18,6 +18,7 @@ from skintrack.bench.config import (
     TAKE_KINDS,
     VARIANTS_BY_NAME,
     BenchConfig,
+    BenchMotion,
     select_motions,
     select_variants,
     variant_seconds,
@@ -315,6 +316,30 @@ def test_the_rig_spec_is_part_of_the_take_fingerprint(tmp_path, monkeypatch):
     assert rig_digest("builtin") != digest
     assert take_fingerprint(synth) != before
     assert rig_digest("builtin") != rig_digest(str(tmp_path / "any.glb"))  # a file: the Anny spec
+
+
+def test_the_benchmark_renders_the_papers_rig_whatever_the_tracking_default(tmp_path):
+    """The takes' motion is retargeted onto the paper's 46-DoF reduction (anny_46dof for a glTF file, not
+    the tracking default anny_48dof), and the spec enters a take's fingerprint by its content, not its path."""
+    from dataclasses import replace
+
+    from skintrack.bench.runner import rig_digest, take_fingerprint
+    from skintrack.model.load import papers_spec_path, resolve_spec_path
+
+    cfg = BenchConfig(motions=tmp_path, model=str(tmp_path / "subject.glb"), out=tmp_path / "out")
+    motion = BenchMotion(name="m", path=tmp_path / "m.bvh", motion_type="walk", start=0.0, seconds=1.0)
+    synth = synth_config(cfg, motion, TAKE_KINDS["exact"], 1.0)
+    assert Path(synth.spec) == resolve_spec_path("anny_46dof") == papers_spec_path(cfg.model)
+    assert Path(synth_config(replace(cfg, model="builtin"), motion, TAKE_KINDS["exact"], 1.0).spec).name == \
+        "builtin_46dof.yaml"
+    assert rig_digest(cfg.model, synth.spec) != rig_digest(cfg.model)  # the tracking default is another spec
+    moved = tmp_path / "copy_of_the_spec.yaml"
+    moved.write_text(Path(synth.spec).read_text())
+    assert rig_digest(cfg.model, str(moved)) == rig_digest(cfg.model, synth.spec)
+    motion_file = _tiny_bvh(tmp_path / "m.bvh")
+    synth = replace(synth, motion=str(motion_file))
+    (tmp_path / "subject.glb").write_bytes(b"x")
+    assert take_fingerprint(replace(synth, spec=str(moved))) == take_fingerprint(synth)
 
 
 def test_independent_takes_get_a_section_of_their_own(tmp_path, capsys):

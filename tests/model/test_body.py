@@ -178,8 +178,8 @@ def test_bad_theta_shape(synth_model):
 
 def test_anny_structure_and_height(anny):
     name, model = anny
-    assert model.n_dofs == 46 and model.n_bones == 22 and model.n_vertices == 14898
-    assert len(set(model.dof_names)) == 46 and "lowerleg01.L.flex" in model.dof_names and "root.tx" in model.dof_names
+    assert model.n_dofs == 48 and model.n_bones == 22 and model.n_vertices == 14898
+    assert len(set(model.dof_names)) == 48 and "foot.L.rot" in model.dof_names and "lowerleg01.L.flex" in model.dof_names and "root.tx" in model.dof_names
     assert model.subject_height() == pytest.approx(MODELS[name], abs=2e-3)
 
 
@@ -259,6 +259,12 @@ def test_anny_other_joint_directions(anny, side, sign):
     assert sign * d[0] > 0.05 and d[1] > 0.05
     d = _joint(model, _with(model, **{f"foot.{side}__dorsi": 20}), toe) - _joint(model, zero, toe)
     assert d[1] > 0.02
+    # Positive foot rot turns the toes towards the body's midline (internal rotation), about the shank:
+    # the ankle stays where it is.
+    turned = _with(model, **{f"foot.{side}__rot": 20})
+    d = _joint(model, turned, toe) - _joint(model, zero, toe)
+    assert -sign * d[0] > 0.02 and abs(d[1]) < 0.01
+    np.testing.assert_allclose(_joint(model, turned, f"foot.{side}"), _joint(model, zero, f"foot.{side}"), atol=1e-12)
     tip = model.pose(_with(model, **{f"toe1-1.{side}__dorsi": 40})).vertices
     rest = model.pose(zero).vertices
     toe_vertices = model.rig.skin_bones[:, 0] == model.bone_names.index(toe)

@@ -8,16 +8,40 @@ from skintrack.model.spec import default_spec_path, read_spec
 from tests.conftest import shared_path
 
 
-def test_default_spec_is_the_papers_46_dof():
-    spec = read_spec(default_spec_path())
-    assert spec.n_dofs == 46
-    assert len(spec.tracked_bones) == 22
-    per_bone = {b.bone: len(b.dofs) for b in spec.bones}
+def _papers_dofs_per_bone(feet: int) -> dict[str, int]:
     expected = {"root": 6, "spine05": 3, "spine03": 3, "spine01": 1, "neck01": 3, "head": 0}
     for side in "LR":
         expected |= {f"clavicle.{side}": 2, f"upperarm01.{side}": 3, f"lowerarm01.{side}": 1, f"wrist.{side}": 2,
-                     f"upperleg01.{side}": 3, f"lowerleg01.{side}": 1, f"foot.{side}": 2, f"toe1-1.{side}": 1}
-    assert per_bone == expected
+                     f"upperleg01.{side}": 3, f"lowerleg01.{side}": 1, f"foot.{side}": feet, f"toe1-1.{side}": 1}
+    return expected
+
+
+def test_the_papers_46_dof_spec_ships():
+    from skintrack.model.load import resolve_spec_path
+
+    spec = read_spec(resolve_spec_path("anny_46dof"))
+    assert spec.n_dofs == 46 and len(spec.tracked_bones) == 22
+    assert {b.bone: len(b.dofs) for b in spec.bones} == _papers_dofs_per_bone(feet=2)
+
+
+def test_default_spec_is_the_papers_46_dof_with_a_turn_of_each_foot():
+    """anny_48dof.yaml: every DoF of anny_46dof.yaml unchanged, and foot.L/R.rot about the shank last."""
+    from skintrack.model.load import resolve_spec_path
+
+    spec = read_spec(default_spec_path())
+    assert default_spec_path().name == "anny_48dof.yaml"
+    assert spec.n_dofs == 48
+    assert len(spec.tracked_bones) == 22
+    per_bone = {b.bone: len(b.dofs) for b in spec.bones}
+    assert per_bone == _papers_dofs_per_bone(feet=3)
+    paper = read_spec(resolve_spec_path("anny_46dof"))
+    for b in paper.bones:
+        dofs = spec.bone_spec(b.bone).dofs
+        for old, new in zip(b.dofs, dofs):
+            assert (old.name, old.kind, old.lower, old.upper) == (new.name, new.kind, new.lower, new.upper)
+            np.testing.assert_array_equal(old.axis_model, new.axis_model)
+        assert [d.name for d in dofs[len(b.dofs):]] == (["rot"] if b.bone.startswith("foot.") else [])
+    assert [m.patterns for m in spec.merges] == [m.patterns for m in paper.merges]
     knee = spec.bone_spec("lowerleg01.L").dofs[0]
     assert knee.name == "flex" and knee.kind == "rot"
     assert knee.lower == pytest.approx(np.deg2rad(-10)) and knee.upper == pytest.approx(np.deg2rad(140))
@@ -92,7 +116,7 @@ def test_the_finer_packaged_spec_tracks_the_whole_trunk_and_neck():
     from skintrack.model.load import load_model, resolve_spec_path
 
     path = shared_path("models", "anny_neutral.glb")
-    fine, default = load_model(path, "anny_57dof"), load_model(path)
+    fine, default = load_model(path, "anny_57dof"), load_model(path, "anny_46dof")
     assert (fine.n_dofs, fine.n_bones, default.n_dofs, default.n_bones) == (57, 25, 46, 22)
     trunk = ("spine05", "spine04", "spine03", "spine02", "spine01", "neck01", "neck02")
     assert set(trunk) <= set(fine.bone_names) and not {"spine04", "spine02", "neck02"} & set(default.bone_names)
