@@ -11,7 +11,7 @@ the clip's frames (from `--clip-start`, 25 in the shared takes: 10 rest and 15 b
 with the largest errors there.
 
     python benchmarks/bench_rig_floor.py ../shared/data/takes/walk_131_01 --model ../shared/data/models/anny_neutral.glb \
-        --rig anny_46dof anny_48dof anny_57dof
+        --rig anny_46dof anny_48dof anny_59dof
 """
 
 from __future__ import annotations

@@ -33,11 +33,11 @@ def papers_spec_path(path_or_builtin: str | Path) -> Path:
 
 #: DoF specs that ship with skintrack, by name (``--rig NAME``): the defaults (anny_48dof for a glTF file,
 #: builtin_46dof for the built-in subject), the paper's own reduction of the Anny rig and the finer trunk.
-PACKAGED_SPECS = ("anny_48dof", "anny_46dof", "anny_57dof", "builtin_46dof")
+PACKAGED_SPECS = ("anny_48dof", "anny_46dof", "anny_59dof", "builtin_46dof")
 
 
 def resolve_spec_path(spec: str | Path | None) -> Path | None:
-    """`spec` as a path: a packaged spec's name (`PACKAGED_SPECS`, e.g. "anny_57dof") where no file of
+    """`spec` as a path: a packaged spec's name (`PACKAGED_SPECS`, e.g. "anny_59dof") where no file of
     that name exists, else the path itself."""
     if spec is None:
         return None

@@ -112,12 +112,12 @@ def test_spec_naming_missing_bone_lists_closest(tmp_path):
 
 
 def test_the_finer_packaged_spec_tracks_the_whole_trunk_and_neck():
-    """`--rig anny_57dof`: five spine bones and two neck bones with 3 DoF each; the limbs as in the default."""
+    """`--rig anny_59dof`: five spine bones and two neck bones with 3 DoF each; the limbs as in the default."""
     from skintrack.model.load import load_model, resolve_spec_path
 
     path = shared_path("models", "anny_neutral.glb")
-    fine, default = load_model(path, "anny_57dof"), load_model(path, "anny_46dof")
-    assert (fine.n_dofs, fine.n_bones, default.n_dofs, default.n_bones) == (57, 25, 46, 22)
+    fine, default = load_model(path, "anny_59dof"), load_model(path)
+    assert (fine.n_dofs, fine.n_bones, default.n_dofs, default.n_bones) == (59, 25, 48, 22)
     trunk = ("spine05", "spine04", "spine03", "spine02", "spine01", "neck01", "neck02")
     assert set(trunk) <= set(fine.bone_names) and not {"spine04", "spine02", "neck02"} & set(default.bone_names)
     for bone in trunk:
@@ -125,4 +125,7 @@ def test_the_finer_packaged_spec_tracks_the_whole_trunk_and_neck():
                                                                            f"{bone}.twist"]
     limbs = [d for d in default.dof_names if not d.startswith(("spine", "neck"))]
     assert [d for d in fine.dof_names if not d.startswith(("spine", "neck"))] == limbs
-    assert resolve_spec_path("anny_57dof").name == "anny_57dof.yaml"
+    rows = [fine.dof_names.index(d) for d in limbs], [default.dof_names.index(d) for d in limbs]
+    np.testing.assert_array_equal(fine.lower[rows[0]], default.lower[rows[1]])
+    np.testing.assert_array_equal(fine.upper[rows[0]], default.upper[rows[1]])
+    assert resolve_spec_path("anny_59dof").name == "anny_59dof.yaml"

@@ -1,13 +1,14 @@
-# skintrack DoF spec: the Anny / MakeHuman rig (104 bones) with its whole trunk and neck tracked, 57 DoF.
-# Use it with `--rig` (track) where the subject bends its back a lot: the paper's 46-DoF reduction
-# (anny_46dof.yaml, the default) lumps the five spine bones into three and the three neck bones into one,
-# so a back that curls over five joints can only be followed by three.
+# skintrack DoF spec: the Anny / MakeHuman rig (104 bones) with its whole trunk and neck tracked, 59 DoF.
+# Use it with `--rig` (track) where the subject bends its back a lot: the default (anny_48dof.yaml) and the
+# paper's reduction (anny_46dof.yaml) lump the five spine bones into three and the three neck bones into
+# one, so a back that curls over five joints can only be followed by three.
 #
-# Everything is anny_46dof.yaml's (axes, limits, merges; read its header for how they were chosen)
-# except the trunk and neck: spine05, spine04, spine03, spine02, spine01, neck01 and neck02 each get flex
-# (+x), lbend (-z) and twist (+y), +-60 deg per component (each bone now stands for itself alone; the
-# 46-DoF spec's +-80 covers two or three bones). neck03 merges into neck02, pelvis.L/R into root.
-# 25 tracked bones (the 46-DoF spec's 22 plus spine04, spine02 and neck02), 57 DoF (46 - 10 + 21).
+# Everything is anny_48dof.yaml's (axes, limits, merges, the feet's turn; read its header and
+# anny_46dof.yaml's for how they were chosen) except the trunk and neck: spine05, spine04, spine03, spine02,
+# spine01, neck01 and neck02 each get flex (+x), lbend (-z) and twist (+y), +-60 deg per component (each
+# bone now stands for itself alone; the 46-DoF spec's +-80 covers two or three bones). neck03 merges into
+# neck02, pelvis.L/R into root. 25 tracked bones (the default's 22 plus spine04, spine02 and neck02),
+# 59 DoF (48 - 10 + 21). Until 2026-12-22 this spec had the paper's feet (anny_57dof.yaml, 57 DoF).
 format: 1
 up: +y
 tracked:
@@ -86,9 +87,11 @@ tracked:
   foot.L:
     - {name: dorsi, kind: rot, axis: [-0.9950, 0.0000, 0.1001], limits: [-50, 25]}
     - {name: inv, kind: rot, axis: [-0.0947, 0.3260, -0.9406], limits: [-25, 35]}
+    - {name: rot, kind: rot, axis: [0.1033, -0.9905, -0.0902], limits: [-40, 30]}
   foot.R:
     - {name: dorsi, kind: rot, axis: [-0.9950, 0.0000, -0.1001], limits: [-50, 25]}
     - {name: inv, kind: rot, axis: [-0.0947, -0.3260, 0.9406], limits: [-25, 35]}
+    - {name: rot, kind: rot, axis: [0.1033, 0.9905, 0.0902], limits: [-40, 30]}
   toe1-1.L:
     - {name: dorsi, kind: rot, axis: [-0.9962, 0.0000, 0.0871], limits: [-40, 60]}
   toe1-1.R:
