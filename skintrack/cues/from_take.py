@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -36,7 +37,10 @@ def sample_take_images(take: Take, n_samples: int = 12,
 #: fit the take ("auto" silhouettes): 0.99-1.00 in every camera of the rendered chroma rooms (the shared
 #: sample takes), 0.18-0.36 in the shared real take's lab.
 CHROMA_BORDER_MIN = 0.6
-#: Sample frames per camera the "auto" choice looks at.
+#: Sample frames per camera of a take's backgrounds (`extractor_for_take`).
+BACKGROUND_SAMPLES = 12
+#: Sample frames per camera the "auto" choice looks at: this many of the background samples, spread
+#: over them (the choice decodes the background samples, and the extractor reuses them).
 AUTO_SAMPLES = 3
 #: Where the first camera's first frame alone gives a border share below this, the key does not fit
 #: without sampling the take (the shared real take's cam01: 0.33; keyed renders 0.99-1.00).
@@ -65,20 +69,41 @@ def chroma_fits(samples_bgr: list[list[np.ndarray]], config: CueConfig,
     return True, f"the key colour frames every view (border share {listing})"
 
 
-def _chroma_fits_take(take: Take, config: CueConfig, camera_indices: list[int] | None) -> tuple[bool, str]:
-    """`chroma_fits` on the take's samples, the first camera's alone first: where its key does not fit,
-    the answer is no without decoding the other cameras' samples (in an ordinary room, half a second of
-    seeking through long-GOP HD videos)."""
+def _looked_at(samples: list[list[np.ndarray]]) -> list[list[np.ndarray]]:
+    """The `AUTO_SAMPLES` of each camera's samples the "auto" choice looks at, spread over them."""
+    return [[s[i] for i in np.unique(np.linspace(0, len(s) - 1, min(AUTO_SAMPLES, len(s))).round().astype(int))]
+            for s in samples]
+
+
+def _chroma_fits_take(take: Take, config: CueConfig,
+                      camera_indices: list[int] | None) -> tuple[bool, str, list[list[np.ndarray]] | None]:
+    """`chroma_fits` on the take's samples, after a look at the first camera's first frame alone: where
+    its key clearly does not fit, the answer is no without seeking through the take (in an ordinary
+    room, half a second of seeking through long-GOP HD videos). Also returns, where the key fits, the
+    background samples decoded on the way (per camera, `BACKGROUND_SAMPLES` each), else None."""
     idx = list(range(len(take.cameras))) if camera_indices is None else list(camera_indices)
     # The first frame of the first camera alone, where it is clearly not keyed (nothing to seek to).
     fits, why = chroma_fits(take.sample_images([0], idx[:1]), config, minimum=CHROMA_QUICK_MAX)
     if not fits:
-        return False, why + " at the first camera's first frame"
-    first = sample_take_images(take, AUTO_SAMPLES, idx[:1])
-    fits, why = chroma_fits(first, config)
-    if not fits or len(idx) == 1:
-        return fits, why
-    return chroma_fits(first + sample_take_images(take, AUTO_SAMPLES, idx[1:]), config)
+        return False, why + " at the first camera's first frame", None
+    samples = sample_take_images(take, BACKGROUND_SAMPLES, idx)  # every camera at once, in threads
+    fits, why = chroma_fits(_looked_at(samples), config)
+    return fits, why, samples if fits else None
+
+
+@dataclass(frozen=True, eq=False)
+class ResolvedSilhouettes:
+    """`resolve_sampled`'s result.
+
+    Attributes:
+        config: the cue configuration with the silhouette method made concrete.
+        samples: per camera (those the choice was made for), the background samples (`BACKGROUND_SAMPLES`
+            (H, W, 3) uint8 BGR frames, `sample_take_images`) the "auto" choice decoded to choose the
+            chroma key, for `extractor_for_take`; None where it decoded none.
+    """
+
+    config: CueConfig
+    samples: list[list[np.ndarray]] | None = None
 
 
 def resolve_silhouettes(take: Take, config: CueConfig, camera_indices: list[int] | None = None) -> CueConfig:
@@ -88,13 +113,20 @@ def resolve_silhouettes(take: Take, config: CueConfig, camera_indices: list[int]
     (`chroma_fits`); else the person segmentation (`person.py`) when its runtime is installed; else
     the chroma key, with a warning naming the extra that would do better.
     """
+    return resolve_sampled(take, config, camera_indices).config
+
+
+def resolve_sampled(take: Take, config: CueConfig, camera_indices: list[int] | None = None) -> ResolvedSilhouettes:
+    """`resolve_silhouettes`, with the background samples the choice decoded (a tracker hands them to
+    `extractor_for_take` instead of decoding them again: about 0.7 s for 4 cameras of 1034 x 778)."""
     method = config.silhouette.method
     if method != "auto":
-        return config
+        return ResolvedSilhouettes(config)
+    samples = None
     if take.has_masks:
         chosen, why = "take", "the take has masks"
     else:
-        fits, why = _chroma_fits_take(take, config, camera_indices)
+        fits, why, samples = _chroma_fits_take(take, config, camera_indices)
         if fits:
             chosen = "chroma"
         elif blazepose.available():
@@ -104,7 +136,8 @@ def resolve_silhouettes(take: Take, config: CueConfig, camera_indices: list[int]
             log.warning("%s: %s, and the person segmentation is not installed (pip install "
                         "'skintrack[person]'): keying anyway", take.path, why)
     log.info("silhouettes: %s (%s)", chosen, why)
-    return dataclasses.replace(config, silhouette=dataclasses.replace(config.silhouette, method=chosen))
+    return ResolvedSilhouettes(dataclasses.replace(config, silhouette=dataclasses.replace(config.silhouette, method=chosen)),
+                               samples)
 
 
 def masks_are_silhouettes(take: Take, config: CueConfig) -> bool:
@@ -114,10 +147,12 @@ def masks_are_silhouettes(take: Take, config: CueConfig) -> bool:
     return method == "take" or (method == "auto" and bool(take.has_masks))
 
 
-def extractor_for_take(take: Take, config: CueConfig = CueConfig(), n_samples: int = 12,
-                       camera_indices: list[int] | None = None) -> CueExtractor:
+def extractor_for_take(take: Take, config: CueConfig = CueConfig(), n_samples: int = BACKGROUND_SAMPLES,
+                       camera_indices: list[int] | None = None,
+                       samples: list[list[np.ndarray]] | None = None) -> CueExtractor:
     """A `CueExtractor` for `take` (all its cameras, or those of `camera_indices`, in that order) with
-    backgrounds prepared from sample frames (unless masks are used)."""
+    backgrounds prepared from sample frames (unless masks are used): `samples` (per camera, those
+    `resolve_sampled` decoded) or `n_samples` per camera decoded here."""
     n = len(take.cameras) if camera_indices is None else len(camera_indices)
     if config.silhouette.method == "take" and not take.has_masks:
         raise InputError("silhouette method 'take' needs masks, and the take has none", take.path)
@@ -125,7 +160,7 @@ def extractor_for_take(take: Take, config: CueConfig = CueConfig(), n_samples: i
     if masks_are_silhouettes(take, config) or config.silhouette.method == "person":
         return extractor  # no background to prepare
     try:
-        extractor.prepare(sample_take_images(take, n_samples, camera_indices))
+        extractor.prepare(samples if samples is not None else sample_take_images(take, n_samples, camera_indices))
     except BaseException:
         extractor.close()  # its worker threads
         raise

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from skintrack.cues.from_take import resolve_silhouettes
+from skintrack.cues.from_take import extractor_for_take, resolve_sampled
 from skintrack.errors import InputError, require_file
 from skintrack.evaluate.silhouette import pde_from_counts
 from skintrack.io_utils import write_json_atomic
@@ -241,38 +241,47 @@ def run_track(
     take = open_take(take_path, truncate=truncate, max_image_side=config.max_image_side)
     if not take.fps:
         raise InputError('the take has no frame rate (image sequences): add "fps" to its take.json', take.path)
-    config = dataclasses.replace(config, cues=resolve_silhouettes(take, config.cues, camera_indices(take, config.cameras)))
-    # The calibration refinement's keypoints (the person model, outside the GIL) while the model is read.
-    with in_background(refinement_keypoints, take, config, start) as detecting:
-        model = load_model(model_path, spec_path)
-        # Once the inputs have been read (bad ones end the run before anything starts); nothing to do once
-        # numba has cached the kernels.
-        compiling = compile_ahead()
-        RenderMesh.of_model(model, config.render_vertices)  # the solver's mesh decimated (or read) while they compile
-        compiling.wait()
-    take, start_pose = refine_calibration(take, model, init_path, config, start, Path(out_dir), detecting.result())
-    if start_pose is None:
-        start_pose = read_start(init_path, take, model, frame=start, cue_config=config.cues, solver=config.solver)
-    identity = {
-        "take": str(Path(take_path).resolve()),
-        "model": str(model_path) if str(model_path) == "builtin" else str(Path(model_path).resolve()),
-        "spec": "" if spec_path is None else str(resolve_spec_path(spec_path).resolve()),
-        "init": start_pose.source,
-    }
-    out = Path(out_dir)
-    extractor = None
-    try:
-        if config.fit_shape != "off":
-            with opencv_threads(1):  # as in the tracker: the extractor runs the cameras in threads
-                checked = check_subject_shape(take, model, start_pose, config, start, out)
-                model, start_pose, extractor = checked.model, checked.start_pose, checked.extractor
-        tracked = len(take.cameras) if not config.cameras else len(config.cameras)
-        log.info("tracking %s (%d of its %d cameras, %d frames) with %s (%d DoF)", take.path, tracked,
-                 len(take.cameras), take.n_frames, model_path, model.n_dofs)
-        result = track(take, model, out_dir, start_pose.world_from_model, start_pose.theta, config, start, stop,
-                       identity=identity, progress=progress, extractor=extractor, save_vertices=save_vertices)
-    finally:
-        if extractor is not None:
+    cameras = camera_indices(take, config.cameras)
+    resolved = resolve_sampled(take, config.cues, cameras)
+    config = dataclasses.replace(config, cues=resolved.config)
+    # The cue extractor's backgrounds (keyed from the sample frames the choice of silhouettes decoded, or
+    # decoded now, outside the GIL) are prepared from here on, beside the model's loading and the start;
+    # the shape check and the tracking wait for them.
+    with in_background(extractor_for_take, take, config.cues, camera_indices=cameras,
+                       samples=resolved.samples) as preparing:
+        del resolved  # the samples: the extractor's job holds them while it needs them
+        # The calibration refinement's keypoints (the person model, outside the GIL) while the model is read.
+        with in_background(refinement_keypoints, take, config, start) as detecting:
+            model = load_model(model_path, spec_path)
+            # Once the inputs have been read (bad ones end the run before anything starts); nothing to do
+            # once numba has cached the kernels.
+            compiling = compile_ahead()
+            RenderMesh.of_model(model, config.render_vertices)  # the solver's mesh decimated (or read) meanwhile
+            compiling.wait()
+        take, start_pose = refine_calibration(take, model, init_path, config, start, Path(out_dir),
+                                              detecting.result())
+        if start_pose is None:
+            start_pose = read_start(init_path, take, model, frame=start, cue_config=config.cues, solver=config.solver)
+        identity = {
+            "take": str(Path(take_path).resolve()),
+            "model": str(model_path) if str(model_path) == "builtin" else str(Path(model_path).resolve()),
+            "spec": "" if spec_path is None else str(resolve_spec_path(spec_path).resolve()),
+            "init": start_pose.source,
+        }
+        out = Path(out_dir)
+        extractor = preparing.result()
+        try:
+            if config.fit_shape != "off":
+                with opencv_threads(1):  # as in the tracker: the extractor runs the cameras in threads
+                    checked = check_subject_shape(take, model, start_pose, config, start, out, extractor)
+                    model, start_pose = checked.model, checked.start_pose
+            tracked = len(take.cameras) if not config.cameras else len(config.cameras)
+            log.info("tracking %s (%d of its %d cameras, %d frames) with %s (%d DoF)", take.path, tracked,
+                     len(take.cameras), take.n_frames, model_path, model.n_dofs)
+            result = track(take, model, out_dir, start_pose.world_from_model, start_pose.theta, config, start,
+                           stop, identity=identity, progress=progress, extractor=extractor,
+                           save_vertices=save_vertices)
+        finally:
             extractor.close()
     hint = shape_hint(result.frames.pde, config)
     if hint is not None:
@@ -339,10 +348,11 @@ class CheckedStart:
 
 
 def check_subject_shape(take, model, start_pose: StartPose, config: TrackConfig, frame: int,
-                        out_dir: Path) -> CheckedStart:
+                        out_dir: Path, extractor=None) -> CheckedStart:
     """The shape step before tracking (`TrackConfig.fit_shape` "auto" or "on") at frame `frame`.
 
-    Prepares the take's cue extractor (in a thread, while the start pose is rendered), takes the
+    Uses `extractor` (a `CueExtractor` for the cameras of `config.cameras`, prepared; the caller closes
+    it), else prepares the take's (in a thread, while the start pose is rendered); takes the
     frame's cues, and fits the shape ("on"; "auto" where the start pose's PDE exceeds
     `ShapeCheckConfig.check_pde` and its disagreement is wider than `check_band_px`). Writes OUT/shape.json.
     """
@@ -351,9 +361,13 @@ def check_subject_shape(take, model, start_pose: StartPose, config: TrackConfig,
     scene = Scene.of_take(take, model, start_pose.world_from_model, config.cameras, config.render_vertices,
                           config.floor_height)
     idx = list(scene.camera_ids)
-    with in_background(extractor_for_take, take, config.cues, camera_indices=idx) as preparing:
+    own = extractor is None
+    if own:
+        with in_background(extractor_for_take, take, config.cues, camera_indices=idx) as preparing:
+            views = scene.views(start_pose.theta)
+        extractor = preparing.result()
+    else:
         views = scene.views(start_pose.theta)
-    extractor = preparing.result()
     try:
         cues = None
         for tf in take.frames(frame, frame + 1, masks=masks_are_silhouettes(take, config.cues)):
@@ -380,7 +394,8 @@ def check_subject_shape(take, model, start_pose: StartPose, config: TrackConfig,
         return CheckedStart(*fit_subject_shape(take, scene, start_pose, config, frame, out_dir, cues, before, band),
                             extractor)
     except BaseException:
-        extractor.close()
+        if own:
+            extractor.close()
         raise
 
 

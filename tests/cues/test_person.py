@@ -156,8 +156,10 @@ def test_auto_silhouettes_choose_chroma_in_a_chroma_room_and_person_elsewhere(rn
     assert resolved.silhouette.method == ("person" if blazepose.available() else "chroma")
     assert sampled == []  # the first camera's first frame alone said no: nothing sampled over the take
     views["now"] = room
-    assert from_take.resolve_silhouettes(FakeTake(), CueConfig()).silhouette.method == "chroma"
-    assert sampled == [[0], [1]]
+    resolved = from_take.resolve_sampled(FakeTake(), CueConfig())
+    assert resolved.config.silhouette.method == "chroma"
+    assert sampled == [[0, 1]]  # every camera's samples at once, handed on for the backgrounds
+    assert resolved.samples == room
     FakeTake.has_masks = True
     assert from_take.resolve_silhouettes(FakeTake(), CueConfig()).silhouette.method == "take"
 

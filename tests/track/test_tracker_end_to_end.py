@@ -92,6 +92,30 @@ def test_camera_subset(small_take, tmp_path):
     assert len(result.frames) == 4
 
 
+def test_the_background_samples_are_decoded_once_a_run(small_take, tmp_path, monkeypatch):
+    """The choice of silhouettes ("auto": is the chroma key fit?) decodes the take's background samples, and
+    the cue extractor keys its backgrounds from those: one spread of samples a run, for the run's cameras
+    (the first frame's quick look apart)."""
+    from skintrack.take.take import Take
+    from skintrack.track.tracker import TrackConfig
+
+    spreads = []
+    original = Take.sample_images
+
+    def counted(self, frames, camera_indices=None, on_problem=None):
+        frames = list(frames)
+        if len(frames) > 1:
+            spreads.append((tuple(frames), None if camera_indices is None else tuple(camera_indices)))
+        return original(self, frames, camera_indices, on_problem)
+
+    monkeypatch.setattr(Take, "sample_images", counted)
+    run_track(small_take.take, "builtin", tmp_path / "out", stop=3, config=TrackConfig(cameras=("02", "04")),
+              progress=False, exports=())
+    assert len(spreads) == 1 and spreads[0][1] == (1, 3), spreads
+    assert json.loads((tmp_path / "out" / "config.json").read_text())["config"]["cues"]["silhouette"]["method"] \
+        == "chroma"
+
+
 def test_fit_shape_keeps_the_subjects_own_model_unless_it_helps(small_take, tmp_path):
     from skintrack.track.tracker import TrackConfig
 
