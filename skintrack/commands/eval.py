@@ -15,6 +15,10 @@ def register(subparsers) -> None:
     p.add_argument("out", help="the tracker's output directory (with motion.npz)")
     p.add_argument("--gt", default=None, help="ground-truth .npz (bone_names, bone_heads_world [, theta, dof_names])")
     p.add_argument("--take", default=None, help="the take's directory (default: the one recorded in motion.npz)")
+    p.add_argument("--bones-of", metavar="SPEC", default=None,
+                   help="score the joints against --gt over the bones this DoF spec tracks only (a YAML file or a "
+                        "packaged name, e.g. anny_46dof), so that runs of different rigs (track --rig) are scored "
+                        "over the same joints; default: every bone the run and the ground truth share")
     p.add_argument("--stride", type=int, default=1, help="re-measure the PDE on every N-th frame (default 1: all)")
     p.add_argument("--no-measure", action="store_true",
                    help="use the PDE stored in motion.npz instead of re-measuring it on the take (no images)")
@@ -40,7 +44,16 @@ def register(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     from skintrack.evaluate.report import run_eval, table_text
 
-    ev = run_eval(args.out, gt=args.gt, take=args.take, stride=args.stride, measure=not args.no_measure,
+    bones = None
+    if args.bones_of is not None:
+        from skintrack.errors import InputError
+        from skintrack.model.load import resolve_spec_path
+        from skintrack.model.spec import read_spec
+
+        if args.gt is None:
+            raise InputError("--bones-of chooses the bones scored against the ground truth: give --gt")
+        bones = read_spec(resolve_spec_path(args.bones_of)).tracked_bones
+    ev = run_eval(args.out, gt=args.gt, bones=bones, take=args.take, stride=args.stride, measure=not args.no_measure,
                   video=args.video, keypoints=args.keypoints, progress=not args.no_progress,
                   refine_held=not args.held_out_as_calibrated)
     print(table_text(ev))

@@ -233,6 +233,7 @@ def evaluate_output(
     gt: str | Path | None = None,
     take: str | Path | None = None,
     stride: int = 1,
+    bones: tuple[str, ...] | None = None,
     measure: bool = True,
     video: bool = False,
     model=None,
@@ -246,6 +247,8 @@ def evaluate_output(
         out: the tracker's output directory (motion.npz inside).
         gt: ground-truth .npz, or None.
         take: the take's directory (default: the one recorded in motion.npz).
+        bones: score the joints against `gt` over these bones only (those the run and `gt` share among
+            them), or None for every bone the two share.
         stride: re-measure PDE on every stride-th frame.
         measure: re-measure PDE against the take (False: use motion.npz's figures, no images).
         video: write OUT/overlay_<camera>.mp4 (model outline and skeleton over the input).
@@ -283,7 +286,7 @@ def evaluate_output(
 
         collector = KeypointCollector(motion, opened.cameras)
     pde = _pde_measures(motion, model, opened, measure, video, stride, out_dir, silhouettes, collector, progress)
-    joints, gt_path = (None, None) if gt is None else _ground_truth_errors(motion, model, gt)
+    joints, gt_path = (None, None) if gt is None else _ground_truth_errors(motion, model, gt, bones)
     check = None
     if collector is not None:
         check = collector.result()
@@ -375,9 +378,15 @@ def _pde_measures(motion: Motion, model, opened, measure: bool, video: bool, str
     return _PdeMeasures(motion.camera_names, motion.pde, None, "motion.npz", (), ())
 
 
-def _ground_truth_errors(motion: Motion, model, gt: str | Path) -> tuple[JointErrors, Path]:
-    """Joint errors of `motion` against the ground truth file `gt` over their common first frames, and its path."""
+def _ground_truth_errors(motion: Motion, model, gt: str | Path,
+                         bones: tuple[str, ...] | None = None) -> tuple[JointErrors, Path]:
+    """Joint errors of `motion` against the ground truth file `gt` over their common first frames (and
+    the bones of `bones` only, where given), and its path."""
     truth = read_ground_truth(gt)
+    if bones is not None:
+        keep = [i for i, name in enumerate(truth.bone_names) if name in set(bones)]
+        truth = dataclasses.replace(truth, bone_names=tuple(truth.bone_names[i] for i in keep),
+                                    bone_heads_world=truth.bone_heads_world[:, keep])
     n = min(truth.n_frames, motion.n_frames)
     if truth.n_frames != motion.n_frames:
         log.warning("ground truth has %d frames, the motion %d: comparing the first %d",
