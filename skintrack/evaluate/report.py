@@ -384,7 +384,8 @@ def _ground_truth_errors(motion: Motion, model, gt: str | Path,
     the bones of `bones` only, where given), and its path."""
     truth = read_ground_truth(gt)
     if bones is not None:
-        keep = [i for i, name in enumerate(truth.bone_names) if name in set(bones)]
+        wanted = set(bones)
+        keep = [i for i, name in enumerate(truth.bone_names) if name in wanted]
         truth = dataclasses.replace(truth, bone_names=tuple(truth.bone_names[i] for i in keep),
                                     bone_heads_world=truth.bone_heads_world[:, keep])
     n = min(truth.n_frames, motion.n_frames)

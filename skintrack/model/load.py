@@ -13,9 +13,14 @@ from skintrack.model.spec import default_spec_path, read_spec
 BUILTIN = "builtin"
 
 
+def _packaged_spec(name: str) -> Path:
+    """Path of the DoF spec that ships with skintrack as ``skintrack/data/<name>.yaml``."""
+    return Path(__file__).resolve().parents[1] / "data" / f"{name}.yaml"
+
+
 def builtin_spec_path() -> Path:
     """Path of the built-in subject's packaged DoF spec (``skintrack/data/builtin_46dof.yaml``)."""
-    return Path(__file__).resolve().parents[1] / "data" / "builtin_46dof.yaml"
+    return _packaged_spec("builtin_46dof")
 
 
 def packaged_spec_path(path_or_builtin: str | Path) -> Path:
@@ -27,8 +32,7 @@ def packaged_spec_path(path_or_builtin: str | Path) -> Path:
 def papers_spec_path(path_or_builtin: str | Path) -> Path:
     """The paper's 46-DoF reduction for a model: ``builtin_46dof.yaml`` for the built-in subject,
     ``anny_46dof.yaml`` for a file (the default adds a turn of each foot: `packaged_spec_path`)."""
-    name = "builtin_46dof" if str(path_or_builtin) == BUILTIN else "anny_46dof"
-    return Path(__file__).resolve().parents[1] / "data" / f"{name}.yaml"
+    return builtin_spec_path() if str(path_or_builtin) == BUILTIN else _packaged_spec("anny_46dof")
 
 
 #: DoF specs that ship with skintrack, by name (``--rig NAME``): the defaults (anny_48dof for a glTF file,
@@ -42,7 +46,7 @@ def resolve_spec_path(spec: str | Path | None) -> Path | None:
     if spec is None:
         return None
     if str(spec) in PACKAGED_SPECS and not Path(spec).exists():
-        return Path(__file__).resolve().parents[1] / "data" / f"{spec}.yaml"
+        return _packaged_spec(str(spec))
     return Path(spec)
 
 

@@ -339,64 +339,49 @@ def outline_floor_pde(masks, border_points, outline_px: float) -> float:
 
 @dataclass(frozen=True, eq=False)
 class CheckedStart:
-    """The start after the shape step: the model (reshaped where a fitted shape was kept), the start
-    pose, and the take's prepared cue extractor, which the tracker reuses and the caller closes."""
+    """The start after the shape step: the model (reshaped where a fitted shape was kept) and the start pose."""
 
     model: object
     start_pose: StartPose
-    extractor: object
 
 
 def check_subject_shape(take, model, start_pose: StartPose, config: TrackConfig, frame: int,
-                        out_dir: Path, extractor=None) -> CheckedStart:
+                        out_dir: Path, extractor) -> CheckedStart:
     """The shape step before tracking (`TrackConfig.fit_shape` "auto" or "on") at frame `frame`.
 
-    Uses `extractor` (a `CueExtractor` for the cameras of `config.cameras`, prepared; the caller closes
-    it), else prepares the take's (in a thread, while the start pose is rendered); takes the
-    frame's cues, and fits the shape ("on"; "auto" where the start pose's PDE exceeds
+    With `extractor` (a `CueExtractor` for the cameras of `config.cameras`, prepared; the caller closes
+    it), takes the frame's cues, and fits the shape ("on"; "auto" where the start pose's PDE exceeds
     `ShapeCheckConfig.check_pde` and its disagreement is wider than `check_band_px`). Writes OUT/shape.json.
     """
-    from skintrack.cues.from_take import extractor_for_take, masks_are_silhouettes
+    from skintrack.cues.from_take import masks_are_silhouettes
 
     scene = Scene.of_take(take, model, start_pose.world_from_model, config.cameras, config.render_vertices,
                           config.floor_height)
     idx = list(scene.camera_ids)
-    own = extractor is None
-    if own:
-        with in_background(extractor_for_take, take, config.cues, camera_indices=idx) as preparing:
-            views = scene.views(start_pose.theta)
-        extractor = preparing.result()
-    else:
-        views = scene.views(start_pose.theta)
-    try:
-        cues = None
-        for tf in take.frames(frame, frame + 1, masks=masks_are_silhouettes(take, config.cues)):
-            masks = None if tf.masks is None else [tf.masks[i] for i in idx]
-            cues = extractor.process(tf.index, [tf.images[i] for i in idx], masks)
-        if cues is None:
-            raise InputError(f"frame {frame} could not be read", take.path)
-        counts = views_counts(views, [c.mask for c in cues.cameras])
-        before = [round(float(x), 3) for x in pde_from_counts(counts[:, 0], counts[:, 1])]
-        border_px = sum(c.border.n_points for c in cues.cameras if c.border is not None)
-        band = float(counts[:, 0].sum()) / max(border_px, 1)
-        check = config.shape_check
-        agrees = not (np.nanmean(before) > check.check_pde and band > check.check_band_px)
-        what = (f"PDE {np.nanmean(before):.2f}% at the start pose, {band:.2f} px wide along the outline (fit "
-                f"above {check.check_pde:g}% and {check.check_band_px:g} px)")
-        if config.fit_shape == "auto" and agrees:
-            log.info("shape check at frame %d: %s: the model as loaded", frame, what)
-            out_dir.mkdir(parents=True, exist_ok=True)
-            write_json_atomic(out_dir / "shape.json", {"frame": frame, "fitted": False, "accepted": False,
-                                                       "pde_before": before, "band_px": round(band, 3)})
-            return CheckedStart(model, start_pose, extractor)
-        if config.fit_shape == "auto":
-            log.info("shape check at frame %d: %s: fitting the shape", frame, what)
-        return CheckedStart(*fit_subject_shape(take, scene, start_pose, config, frame, out_dir, cues, before, band),
-                            extractor)
-    except BaseException:
-        if own:
-            extractor.close()
-        raise
+    views = scene.views(start_pose.theta)
+    cues = None
+    for tf in take.frames(frame, frame + 1, masks=masks_are_silhouettes(take, config.cues)):
+        masks = None if tf.masks is None else [tf.masks[i] for i in idx]
+        cues = extractor.process(tf.index, [tf.images[i] for i in idx], masks)
+    if cues is None:
+        raise InputError(f"frame {frame} could not be read", take.path)
+    counts = views_counts(views, [c.mask for c in cues.cameras])
+    before = [round(float(x), 3) for x in pde_from_counts(counts[:, 0], counts[:, 1])]
+    border_px = sum(c.border.n_points for c in cues.cameras if c.border is not None)
+    band = float(counts[:, 0].sum()) / max(border_px, 1)
+    check = config.shape_check
+    agrees = not (np.nanmean(before) > check.check_pde and band > check.check_band_px)
+    what = (f"PDE {np.nanmean(before):.2f}% at the start pose, {band:.2f} px wide along the outline (fit "
+            f"above {check.check_pde:g}% and {check.check_band_px:g} px)")
+    if config.fit_shape == "auto" and agrees:
+        log.info("shape check at frame %d: %s: the model as loaded", frame, what)
+        out_dir.mkdir(parents=True, exist_ok=True)
+        write_json_atomic(out_dir / "shape.json", {"frame": frame, "fitted": False, "accepted": False,
+                                                   "pde_before": before, "band_px": round(band, 3)})
+        return CheckedStart(model, start_pose)
+    if config.fit_shape == "auto":
+        log.info("shape check at frame %d: %s: fitting the shape", frame, what)
+    return CheckedStart(*fit_subject_shape(take, scene, start_pose, config, frame, out_dir, cues, before, band))
 
 
 def fit_subject_shape(take, scene: Scene, start_pose: StartPose, config: TrackConfig, frame: int,
