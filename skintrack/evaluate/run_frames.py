@@ -110,6 +110,9 @@ def read_run_frames(out_dir: str | Path) -> RunFrames | None:
         pde = np.array([[np.nan if v is None else float(v) for v in r["pde"]] for r in per_frame], dtype=np.float64)
         n_sil = np.array([np.sum(r["n_silhouette"]) for r in per_frame], dtype=np.float64)
         recovered = np.array([bool(r.get("recovered", False)) for r in per_frame], dtype=bool)
+        # (runs written before the missed parts were measured have none: NaN, never a loss)
+        missed = np.array([[np.nan if v is None else float(v) for v in r.get("missed") or [None] * pde.shape[1]]
+                           for r in per_frame], dtype=np.float64).reshape(pde.shape)
         seconds = np.array([float(r.get("seconds", np.nan)) for r in per_frame], dtype=np.float64)
         second = diagnostics.get("second_pass") or {}
         tracked_back = np.isin(frames, np.asarray(second.get("frames_replaced", []), dtype=np.int64))
@@ -121,6 +124,6 @@ def read_run_frames(out_dir: str | Path) -> RunFrames | None:
         return RunFrames(frames, recovered, np.zeros(0, bool), (), seconds, tracked_back)
     if pde.ndim != 2:
         pde = pde.reshape(n, -1)
-    reasons = loss_reasons(pde, n_sil, _loss_config(out_dir))
+    reasons = loss_reasons(pde, n_sil, _loss_config(out_dir), missed)
     lost = np.array([r is not None for r in reasons], dtype=bool)
     return RunFrames(frames, recovered, lost, reasons, seconds, tracked_back)

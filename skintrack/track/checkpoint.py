@@ -66,6 +66,8 @@ class Checkpoint:
             tracks the next frame as the uninterrupted run did.
         person_states: (C, S) float64 each camera's person segmenter state after the last finished frame
             (`PersonSegmenter.state`), or None (no person silhouettes, or an older checkpoint).
+        missed: (k, C) float64 each frame's missed parts (percent, `views.missed_parts`), NaN where not
+            measured (a checkpoint written before they were).
     """
 
     fingerprint: str
@@ -81,10 +83,13 @@ class Checkpoint:
     flow_points: tuple[np.ndarray, ...] | None = None
     stage_seconds: np.ndarray | None = None
     person_states: np.ndarray | None = None
+    missed: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         if self.stage_seconds is None:
             object.__setattr__(self, "stage_seconds", np.full((len(self.frame_indices), len(STAGES)), np.nan))
+        if self.missed is None:
+            object.__setattr__(self, "missed", np.full(np.shape(self.pde), np.nan))
 
     @staticmethod
     def empty(fp: str, n_dofs: int, n_cameras: int) -> "Checkpoint":
@@ -96,10 +101,12 @@ class Checkpoint:
         return int(self.frame_indices.shape[0])
 
     def appended(self, frame_index: int, theta, pde, iterations, cost, n_flow, n_silhouette, seconds,
-                 recovered: bool = False, flow_points=None, stages: dict | None = None, person_states=None):
+                 recovered: bool = False, flow_points=None, stages: dict | None = None, person_states=None,
+                 missed=None):
         """A new checkpoint with one more finished frame (`flow_points`: its cameras' KLT points after it;
         `stages`: its seconds by stage name, `STAGES`; `person_states`: its cameras' person segmenter
-        states after it)."""
+        states after it; `missed`: (C,) its missed parts, or None: not measured)."""
+        missed_row = np.full(self.pde.shape[1], np.nan) if missed is None else np.asarray(missed, dtype=np.float64)
         row = np.array([np.nan if stages is None else float(stages.get(name, 0.0)) for name in STAGES])
         return Checkpoint(
             self.fingerprint,
@@ -115,6 +122,7 @@ class Checkpoint:
             None if flow_points is None else tuple(np.asarray(p, np.float32).reshape(-1, 2) for p in flow_points),
             np.vstack([self.stage_seconds, row[None]]),
             None if person_states is None else np.asarray(person_states, dtype=np.float64),
+            np.vstack([self.missed, missed_row[None]]),
         )
 
     def first(self, n: int) -> "Checkpoint":
@@ -123,7 +131,8 @@ class Checkpoint:
                           self.iterations[:n], self.cost[:n], self.n_flow[:n], self.n_silhouette[:n],
                           self.seconds[:n], self.recovered[:n],
                           self.flow_points if n >= len(self) else None,  # the points of frame n-1 are gone
-                          self.stage_seconds[:n], self.person_states if n >= len(self) else None)
+                          self.stage_seconds[:n], self.person_states if n >= len(self) else None,
+                          self.missed[:n])
 
     def save(self, out_dir: Path) -> None:
         flow = {}
@@ -148,6 +157,7 @@ class Checkpoint:
             seconds=self.seconds,
             recovered=self.recovered,
             stage_seconds=self.stage_seconds,
+            missed=self.missed,
             **flow,
         )
 
@@ -170,9 +180,12 @@ def load_checkpoint(out_dir: Path, fp: str) -> Checkpoint | None:
             if stages is not None and stages.shape != (len(z["frame_indices"]), len(STAGES)):
                 stages = None  # another version's stages
             people = z["person_states"] if "person_states" in z.files else None
+            missed = z["missed"] if "missed" in z.files else None
+            if missed is not None and missed.shape != z["pde"].shape:
+                missed = None
             ck = Checkpoint(str(z["fingerprint"]), z["frame_indices"], z["theta"], z["pde"], z["iterations"],
                             z["cost"], z["n_flow"], z["n_silhouette"], z["seconds"], z["recovered"], flow, stages,
-                            people)
+                            people, missed)
     except (OSError, KeyError, ValueError) as e:
         raise InputError(f"unreadable checkpoint ({e}); delete it to start over", path) from None
     if ck.fingerprint != fp:

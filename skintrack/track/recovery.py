@@ -58,6 +58,16 @@ class LossConfig:
     person_pde_ceiling: float = 30.0
     #: Correspondence collapse: the latest count falls below this fraction of the median.
     collapse_fraction: float = 0.4
+    #: A missed part: in at least `missed_part_cameras` cameras the largest region of the observed silhouette
+    #: that the model leaves uncovered (`views.missed_parts`) is at least this share of the observed silhouette
+    #: (percent; about a forearm's share of a body's silhouette). A limb lost inside the body is never a PDE
+    #: spike, and its slow drift moves the running median with it. 0: off. Lower: more frames re-searched.
+    #: Measurements: docs/history/settings.md.
+    missed_part_percent: float = 2.0
+    #: ...in at least this many cameras (one camera alone also sees the outline's misfit where a limb turns).
+    missed_part_cameras: int = 2
+    #: Width (full-resolution pixels) of the disc whose opening removes the outline's thin misfit first.
+    missed_part_opening_px: int = 7
 
     def __post_init__(self) -> None:
         if self.window < 1 or self.min_history < 1:
@@ -68,6 +78,8 @@ class LossConfig:
             raise InputError("pde_factor must be >= 1, pde_margin >= 0 and pde_ceiling > 0")
         if not 0.0 <= self.collapse_fraction < 1.0:
             raise InputError(f"collapse_fraction must lie in [0, 1), got {self.collapse_fraction}")
+        if self.missed_part_percent < 0.0 or self.missed_part_cameras < 1 or self.missed_part_opening_px < 1:
+            raise InputError("missed_part_percent must be >= 0, missed_part_cameras and missed_part_opening_px >= 1")
 
     def for_silhouettes(self, method: str) -> "LossConfig":
         """The settings for silhouettes from `method`: with "person" the ceiling is `person_pde_ceiling`."""
@@ -75,13 +87,15 @@ class LossConfig:
 
 
 def loss_reason(pde_history: np.ndarray, n_correspondences: np.ndarray | None,
-                config: LossConfig = LossConfig()) -> str | None:
+                config: LossConfig = LossConfig(), missed: np.ndarray | None = None) -> str | None:
     """Why the latest frame looks lost, or None.
 
     Args:
         pde_history: (F, C) float64 per-frame, per-camera PDE (percent), latest frame last; NaN where a
             camera's observed silhouette is empty.
         n_correspondences: (F,) or (F, C) int correspondences per frame (per camera), or None.
+        missed: (C,) float64 the latest frame's missed parts per camera (percent, `views.missed_parts`;
+            NaN where not measured), or None.
     """
     pde = np.asarray(pde_history, dtype=np.float64)
     if pde.ndim != 2 or pde.shape[0] == 0:
@@ -112,27 +126,40 @@ def loss_reason(pde_history: np.ndarray, n_correspondences: np.ndarray | None,
             med = float(np.median(prev))
             if med > 0 and n[-1] < config.collapse_fraction * med:
                 return f"{int(n[-1])} correspondences against a running median of {med:.0f}"
+    if missed is not None and config.missed_part_percent > 0.0:
+        missed = np.asarray(missed, dtype=np.float64)
+        if missed.shape != (pde.shape[1],):
+            raise InputError(f"missed must be ({pde.shape[1]},), one value per camera, got {missed.shape}")
+        with np.errstate(invalid="ignore"):
+            over = np.flatnonzero(missed >= config.missed_part_percent)
+        if len(over) >= config.missed_part_cameras:
+            return (f"a part of the silhouette missed in {len(over)} cameras (largest "
+                    f"{float(np.nanmax(missed)):.1f}% of the silhouette)")
     return None
 
 
 def detect_loss(pde_history: np.ndarray, n_correspondences: np.ndarray | None,
-                config: LossConfig = LossConfig()) -> bool:
+                config: LossConfig = LossConfig(), missed: np.ndarray | None = None) -> bool:
     """True when the latest frame of the history looks lost (see `loss_reason`)."""
-    return loss_reason(pde_history, n_correspondences, config) is not None
+    return loss_reason(pde_history, n_correspondences, config, missed) is not None
 
 
 def loss_reasons(pde: np.ndarray, n_correspondences: np.ndarray | None,
-                 config: LossConfig = LossConfig()) -> tuple[str | None, ...]:
+                 config: LossConfig = LossConfig(), missed: np.ndarray | None = None) -> tuple[str | None, ...]:
     """Why each frame of a run still looks lost on its final estimate, or None, as the tracker tests it
     (every frame after the run's first against the frames before it).
 
     Args:
         pde: (F, C) float64 per-frame, per-camera PDE (percent), in tracking order.
         n_correspondences: (F,) or (F, C) silhouette correspondences per frame, or None.
+        missed: (F, C) float64 each frame's missed parts (percent, NaN where not measured), or None.
     """
     pde = np.asarray(pde, dtype=np.float64)
     n = None if n_correspondences is None else np.asarray(n_correspondences)
-    return (None,) + tuple(loss_reason(pde[: i + 1], None if n is None else n[: i + 1], config)
+    if missed is not None and np.shape(missed) != pde.shape:
+        raise InputError(f"missed must be {pde.shape} like the PDE, got {np.shape(missed)}")
+    return (None,) + tuple(loss_reason(pde[: i + 1], None if n is None else n[: i + 1], config,
+                                       None if missed is None else missed[i])
                            for i in range(1, len(pde)))
 
 

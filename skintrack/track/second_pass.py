@@ -88,7 +88,8 @@ class SecondPassResult:
 
 def lost_flags(ck: Checkpoint, loss) -> np.ndarray:
     """(k,) bool: each finished frame still looks lost on its final estimate (`LossConfig` `loss`)."""
-    return np.array([r is not None for r in loss_reasons(ck.pde, ck.n_silhouette.sum(axis=1), loss)], dtype=bool)
+    return np.array([r is not None for r in loss_reasons(ck.pde, ck.n_silhouette.sum(axis=1), loss, ck.missed)],
+                    dtype=bool)
 
 
 def lost_stretches(frame_indices: np.ndarray, lost: np.ndarray, margin: int, max_frames: int) -> list[Stretch]:
@@ -190,7 +191,8 @@ def _track_back(take, run, ck: Checkpoint, stretch: Stretch, extractor) -> Check
         record = step_frame(backward_run, history, index, cues, views, theta, stages)
         sol = record.solution
         history = history.appended(index, sol.theta, record.pde, sol.iterations, sol.cost, sol.n_flow,
-                                   sol.n_silhouette, time.perf_counter() - t, record.recovered, stages=stages)
+                                   sol.n_silhouette, time.perf_counter() - t, record.recovered, stages=stages,
+                                   missed=record.missed)
         views, theta = record.views, sol.theta
     return _subset(history, list(range(len(history_rows), len(history))))
 
@@ -199,7 +201,7 @@ def _subset(ck: Checkpoint, rows) -> Checkpoint:
     rows = np.asarray(rows, dtype=np.int64)
     return Checkpoint(ck.fingerprint, ck.frame_indices[rows], ck.theta[rows], ck.pde[rows], ck.iterations[rows],
                       ck.cost[rows], ck.n_flow[rows], ck.n_silhouette[rows], ck.seconds[rows], ck.recovered[rows],
-                      None, ck.stage_seconds[rows])
+                      None, ck.stage_seconds[rows], None, ck.missed[rows])
 
 
 def switch_frame(forward_pde: np.ndarray, backward_pde: np.ndarray) -> int:
@@ -233,7 +235,7 @@ def _merge(ck: Checkpoint, backward: Checkpoint) -> tuple[Checkpoint, list[int]]
     rows = _rows(ck, backward.frame_indices)
     win = np.arange(len(rows)) >= switch_frame(_frame_means(ck.pde[rows]), _frame_means(backward.pde))
     out = {f.name: getattr(ck, f.name) for f in dataclasses.fields(ck)}
-    for name in ("theta", "pde", "iterations", "cost", "n_flow", "n_silhouette", "recovered"):
+    for name in ("theta", "pde", "iterations", "cost", "n_flow", "n_silhouette", "recovered", "missed"):
         column = np.array(out[name], copy=True)
         column[rows[win]] = getattr(backward, name)[win]
         out[name] = column

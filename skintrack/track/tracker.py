@@ -33,13 +33,13 @@ from skintrack.threads import in_background, one_ahead, opencv_threads
 from skintrack.track.checkpoint import STAGES, Checkpoint, fingerprint, frames_per_second, load_checkpoint
 from skintrack.track.correspondence import Correspondences
 from skintrack.track.matching import FlowMatchConfig, flow_correspondences
-from skintrack.track.recovery import LossConfig, RecoveryConfig, detect_loss, recover
+from skintrack.track.recovery import LossConfig, RecoveryConfig, loss_reason, recover
 from skintrack.track.second_pass import (SecondPassConfig, SecondPassResult, lost_flags, lost_stretches,
                                          second_pass)
 from skintrack.track.scene import Scene
 from skintrack.track.shape_fit import ShapeCheckConfig, ShapeFitConfig
 from skintrack.track.solver import FrameSolution, SolverConfig, solve_frame
-from skintrack.track.views import views_pde
+from skintrack.track.views import missed_parts, views_pde
 
 log = logging.getLogger(__name__)
 
@@ -429,7 +429,8 @@ def _track_frames(take, run: FrameStep, ck: Checkpoint, stop: int, out_dir: Path
             ck = ck.appended(tf.index, sol.theta, record.pde, sol.iterations, sol.cost, sol.n_flow, sol.n_silhouette,
                              time.perf_counter() - t0, record.recovered,
                              flow_points=None if any(p is None for p in points) else points, stages=stages,
-                             person_states=None if any(p is None for p in people) else np.stack(people))
+                             person_states=None if any(p is None for p in people) else np.stack(people),
+                             missed=record.missed)
             last.update(sol.theta)
             # Every frame while the checkpoint is small; then at most once a second, as rewriting it
             # costs time in proportion to the frames done (25 ms at 12,600 frames).
@@ -469,13 +470,15 @@ class FrameStep:
 @dataclass(frozen=True, eq=False)
 class FrameRecord:
     """One stepped frame: its solution (the final, canonical pose), (C,) float64 PDE per camera, whether
-    the recovery replaced the estimate, and the views rendered at the pose (the next frame's flow)."""
+    the recovery replaced the estimate, the views rendered at the pose (the next frame's flow) and (C,)
+    float64 its missed parts per camera (percent, `views.missed_parts`)."""
 
     index: int
     solution: FrameSolution
     pde: np.ndarray
     recovered: bool
     views: tuple
+    missed: np.ndarray
 
 
 def step_frame(run: FrameStep, ck: Checkpoint, index: int, cues: FrameCues, views_prev: Sequence,
@@ -494,23 +497,27 @@ def step_frame(run: FrameStep, ck: Checkpoint, index: int, cues: FrameCues, view
         # (the first frame may stay at theta_init)
         views = views_prev if np.array_equal(sol.theta, views_theta) else scene.views(sol.theta)
         pde = views_pde(views, masks)
+        missed = missed_parts(views, masks, run.loss.missed_part_opening_px)
     recovered = False
     t_recovery = time.perf_counter()
-    if config.recovery and index != run.start and detect_loss(
-        np.vstack([ck.pde, pde]), np.append(ck.n_silhouette.sum(1), sol.n_silhouette.sum()), run.loss,
-    ):
+    reason = None
+    if config.recovery and index != run.start:
+        reason = loss_reason(np.vstack([ck.pde, pde]), np.append(ck.n_silhouette.sum(1), sol.n_silhouette.sum()),
+                             run.loss, missed)
+    if reason is not None:
         rec = recover(scene, sol.theta, _borders(cues, config), masks, config.recovery_search, solver=run.solver,
                       theta_last=ck.theta[-1] if len(ck) else None)
         rec = dataclasses.replace(rec, theta=scene.model.canonical(rec.theta))
         views_rec = scene.views(rec.theta)
         pde_rec = views_pde(views_rec, masks)
-        log.info("frame %d looked lost (PDE %.1f%%); recovery (%s): PDE %.1f%%", index, np.nanmean(pde),
-                 rec.hypothesis, np.nanmean(pde_rec))
+        log.info("frame %d looked lost (%s); recovery (%s): PDE %.1f%% -> %.1f%%", index, reason,
+                 rec.hypothesis, np.nanmean(pde), np.nanmean(pde_rec))
         if np.nanmean(pde_rec) < np.nanmean(pde):
             sol = dataclasses.replace(sol, theta=rec.theta)
             views, pde, recovered = views_rec, pde_rec, True
+            missed = missed_parts(views, masks, run.loss.missed_part_opening_px)
     stages["recovery"] = time.perf_counter() - t_recovery
-    return FrameRecord(index, sol, pde, recovered, tuple(views))
+    return FrameRecord(index, sol, pde, recovered, tuple(views), missed)
 
 
 def _borders(cues: FrameCues, config: TrackConfig) -> list:
@@ -621,6 +628,8 @@ def _finish(take, scene: Scene, out_dir: Path, ck: Checkpoint, identity: dict, s
                 "n_flow": ck.n_flow[i].tolist(),
                 "n_silhouette": ck.n_silhouette[i].tolist(),
                 "recovered": bool(ck.recovered[i]),
+                # The largest region of each camera's observed silhouette the model leaves uncovered, percent.
+                "missed": [None if not np.isfinite(v) else round(float(v), 3) for v in ck.missed[i]],
                 "stages": {name: (None if not np.isfinite(ck.stage_seconds[i, k]) else round(float(ck.stage_seconds[i, k]), 6))
                            for k, name in enumerate(STAGES)},
             }

@@ -278,3 +278,39 @@ def pooled_pde(views: Sequence[ModelView], masks: Sequence[np.ndarray]) -> float
     """The PDE pooled over the views: 100 x the disagreeing pixels of all / the observed pixels of all."""
     counts = views_counts(views, masks)
     return 100.0 * float(counts[:, 0].sum()) / max(int(counts[:, 1].sum()), 1)
+
+
+
+def missed_parts(views: Sequence[ModelView], masks: Sequence[np.ndarray], opening_px: int) -> np.ndarray:
+    """(C,) float64 per view: the largest connected region of its observed mask that the model's silhouette
+    leaves uncovered, after a morphological opening by a disc `opening_px` wide (raster pixels; it removes
+    the thin misfit along the outline), as a percentage of the observed pixels; NaN where the mask is empty.
+
+    masks: C (h, w) bool or uint8 observed silhouettes at the views' raster resolution. A limb the model
+    has lost inside the body leaves such a region where the real limb is, which the PDE of a frame only
+    shows as a small rise.
+    """
+    import cv2
+
+    disc = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (opening_px, opening_px))
+    out = np.full(len(views), np.nan)
+    for c, (v, m) in enumerate(zip(views, masks)):
+        observed = (np.asarray(m) != 0).view(np.uint8)
+        w, h = v.image_size
+        if observed.shape != (h, w):
+            raise ValueError(f"observed silhouette is {observed.shape}, the view's raster image ({h}, {w})")
+        x, y, bw, bh = cv2.boundingRect(observed)  # nothing is uncovered outside the observed pixels' box
+        if bw == 0 or bh == 0:
+            continue
+        uncovered = observed[y:y + bh, x:x + bw].copy()
+        rows, cols = v.window
+        r0, r1 = max(rows.start, y), min(rows.stop, y + bh)
+        c0, c1 = max(cols.start, x), min(cols.stop, x + bw)
+        if r1 > r0 and c1 > c0:
+            model = silhouette_mask(v.raster)[r0 - rows.start:r1 - rows.start, c0 - cols.start:c1 - cols.start]
+            uncovered[r0 - y:r1 - y, c0 - x:c1 - x][model] = 0
+        opened = cv2.morphologyEx(uncovered, cv2.MORPH_OPEN, disc, borderType=cv2.BORDER_CONSTANT, borderValue=0)
+        n, _, stats, _ = cv2.connectedComponentsWithStats(opened, connectivity=8)
+        largest = int(stats[1:, cv2.CC_STAT_AREA].max()) if n > 1 else 0
+        out[c] = 100.0 * largest / int(np.count_nonzero(observed))
+    return out

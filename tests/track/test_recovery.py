@@ -22,7 +22,7 @@ from skintrack.track.recovery import (
 )
 from skintrack.track.scene import Scene
 from skintrack.track.solver import SolverConfig, solve_frame
-from skintrack.track.views import render_views
+from skintrack.track.views import missed_parts, render_views
 
 UP = np.array([0.0, 0.0, 1.0])
 #: A recovered pose's mean joint error against the truth (metres), and its knee angle error (radians).
@@ -70,6 +70,61 @@ def test_a_limb_lost_at_a_low_pde_level_is_lost(rng):
     assert not detect_loss(pde, None)
 
 
+@pytest.fixture(scope="module")
+def folded_forearm(builtin_model, world_from_model, cameras):
+    """True pose: the rest pose, arms out and straight; estimate: the right elbow bent fully, the
+    forearm folded back along the upper arm. Returns the true silhouettes and both poses' views."""
+    m = builtin_model
+    truth = np.zeros(m.n_dofs)
+    masks = [v.mask() for v in render_views(m, truth, world_from_model, cameras)]
+    folded = truth.copy()
+    elbow = m.dof_names.index("lowerarm01.R.flex")
+    folded[elbow] = m.upper[elbow]
+    return masks, render_views(m, truth, world_from_model, cameras), render_views(m, folded, world_from_model, cameras)
+
+
+def test_a_folded_forearm_is_a_missed_part_where_the_pde_says_nothing(folded_forearm):
+    """The real forearm sticks out of the model's silhouette in every camera that sees it: the largest
+    uncovered region is a forearm's share of the silhouette, while at the true pose nothing is left. A
+    running median that has drifted up with the estimate does not see it."""
+    masks, at_truth, at_folded = folded_forearm
+    config = LossConfig()
+    right = missed_parts(at_truth, masks, config.missed_part_opening_px)
+    wrong = missed_parts(at_folded, masks, config.missed_part_opening_px)
+    assert np.all(right < 0.2), right
+    assert np.sum(wrong >= config.missed_part_percent) >= config.missed_part_cameras, wrong
+    assert np.all(wrong < 15.0), wrong  # a forearm, not the body
+    from skintrack.track.views import views_pde
+
+    drifted = np.tile(views_pde(at_folded, masks), (20, 1))  # the history has followed the estimate
+    assert loss_reason(drifted, None, config) is None
+    assert "missed in" in loss_reason(drifted, None, config, wrong)
+    assert loss_reason(drifted, None, config, right) is None
+    # Off, or seen in fewer cameras than asked: not lost.
+    assert loss_reason(drifted, None, LossConfig(missed_part_percent=0.0), wrong) is None
+    assert loss_reason(drifted, None, LossConfig(missed_part_cameras=len(wrong) + 1), wrong) is None
+
+
+def test_missed_parts_leave_out_the_outlines_misfit(builtin_model, world_from_model, cameras):
+    """A silhouette a few pixels wider than the model all round (a keyed outline, a shape a little off)
+    misses no part; an empty one gives NaN; a mask of another size is refused."""
+    import cv2
+
+    views = render_views(builtin_model, np.zeros(builtin_model.n_dofs), world_from_model, cameras)
+    wider = [cv2.dilate(v.mask().view(np.uint8), np.ones((5, 5), np.uint8)) for v in views]
+    assert np.all(missed_parts(views, wider, 7) == 0.0)
+    # The same band with a blob of 30 x 30 pixels stuck to it: the blob, not the band, is the missed part.
+    blob = [w.copy() for w in wider]
+    ys, xs = np.nonzero(blob[0])
+    blob[0][ys.min() - 30:ys.min(), xs.min():xs.min() + 30] = 1
+    got = missed_parts(views, blob, 7)
+    assert got[0] == pytest.approx(100.0 * 900 / np.count_nonzero(blob[0]), rel=0.05) and np.all(got[1:] == 0.0)
+    empty = [np.zeros_like(w) for w in wider]
+    assert np.all(np.isnan(missed_parts(views, empty, 7)))
+    with pytest.raises(ValueError, match="raster image"):
+        missed_parts(views, [w[:-1] for w in wider], 7)
+
+
 def test_correspondence_collapse_is_lost(rng):
     pde = _steady(rng)
     n = np.full(20, 1200)
@@ -95,6 +150,10 @@ def test_loss_bad_input():
         detect_loss(np.zeros((5, 2)), np.zeros(4))
     with pytest.raises(InputError, match="collapse_fraction"):
         LossConfig(collapse_fraction=1.5)
+    with pytest.raises(InputError, match="missed_part"):
+        LossConfig(missed_part_cameras=0)
+    with pytest.raises(InputError, match="missed must be"):
+        loss_reason(np.zeros((5, 2)), None, LossConfig(), np.zeros(3))
 
 
 def test_a_long_run_is_judged_frame_by_frame_from_its_window_alone(rng):

@@ -13,6 +13,7 @@ from skintrack.synth.take_writer import SynthConfig, render_take
 from skintrack.track.second_pass import (
     SecondPassConfig,
     Stretch,
+    lost_flags,
     lost_stretches,
     second_pass,
     switch_frame,
@@ -79,6 +80,24 @@ def _forward_step(take_dir, result):
     run = FrameStep(scene, config, solver_for_take(take, config), config.loss.for_silhouettes(config.cues.silhouette.method),
                     0, np.zeros(model.n_dofs))
     return take, run, extractor_for_take(take, config.cues)
+
+
+def test_a_frame_left_missing_a_part_looks_lost_to_the_second_pass(tracked):
+    """The second pass reads each frame's missed parts as the forward loss test does: a frame whose final
+    estimate leaves a part uncovered in 2 cameras is tracked back; in one camera, or below the share, not."""
+    from skintrack.track.recovery import LossConfig
+
+    _, result, _ = tracked
+    forward = result.frames
+    loss = LossConfig()
+    assert not lost_flags(forward, loss).any()
+    missed = np.zeros_like(forward.missed)
+    missed[6, :2] = loss.missed_part_percent + 0.5
+    missed[8, 0] = 20.0
+    missed[9, :] = loss.missed_part_percent - 0.5
+    flags = lost_flags(dataclasses.replace(forward, missed=missed), loss)
+    assert np.flatnonzero(flags).tolist() == [6]
+    assert not lost_flags(dataclasses.replace(forward, missed=missed), LossConfig(missed_part_percent=0.0)).any()
 
 
 def test_frames_made_to_look_lost_are_tracked_back_onto_the_subject(tracked):

@@ -56,6 +56,9 @@ def test_resume_continues_after_the_last_finished_frame(small_take, tmp_path):
     full = run_track(small_take.take, "builtin", out, stop=8, progress=False, exports=())
     assert len(full.frames) == 8
     np.testing.assert_array_equal(full.frames.theta[:5], first.frames.theta)
+    # Each frame's missed parts are kept through the resume (the second pass's loss test reads them).
+    assert full.frames.missed.shape == full.frames.pde.shape and np.all(np.isfinite(full.frames.missed))
+    np.testing.assert_array_equal(full.frames.missed[:5], first.frames.missed)
     # Same frames, other arguments: refused rather than mixed in.
     from skintrack.errors import InputError
     from skintrack.track.tracker import TrackConfig
