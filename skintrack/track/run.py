@@ -95,7 +95,8 @@ def read_start(path: str | Path | None, take, model, frame: int = 0, cue_config=
     return StartPose(wfm, model.clip(theta), str(p))
 
 
-#: Rounds of those two fits (a comparison: on the shared real take 25.3 % against 21.5 % after 10 rounds).
+#: Rounds of those two fits, every one run (a comparison: on the shared real take 25.3 % against 21.5 % after 10
+#: rounds).
 REFINE_JUDGE_ROUNDS = 5
 
 
@@ -208,7 +209,7 @@ def _silhouettes_judge(take, shifted, model, init_path, config: TrackConfig, fra
         floor = None if config.floor_height is None else FloorOccluder(cameras, config.floor_height)
         scene = dataclasses.replace(base, cameras=cameras, world_from_model=pose.world_from_model, floor=floor)
         fit = fit_shape(model, scene.cameras, pose.world_from_model, pose.theta, borders,
-                        dataclasses.replace(config.shape_fit, rounds=REFINE_JUDGE_ROUNDS), solver,
+                        dataclasses.replace(config.shape_fit, rounds=REFINE_JUDGE_ROUNDS, patience=0), solver,
                         mesh=scene.solve_mesh, floor=scene.floor, fit_scales=False)
         return pose, float(np.nanmean(views_pde(scene.views(fit.theta), masks)))
 

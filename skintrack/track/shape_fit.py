@@ -47,8 +47,15 @@ log = logging.getLogger(__name__)
 class ShapeFitConfig:
     """Rounds, priors and bounds of the shape fit."""
 
-    #: ICP-style rounds (silhouette correspondences recomputed at the current shape and pose).
-    rounds: int = 10
+    #: ICP-style rounds at most (silhouette correspondences recomputed at the current shape and pose).
+    rounds: int = 40
+    #: Stop once the mean cost of a round's fresh matches at its start has not fallen below the lowest so far
+    #: by `min_gain` (relative) for this many rounds, and return the state of that lowest (0: run every
+    #: round, return the last). Re-matching makes the rounds jitter about the optimum rather than settle.
+    #: Measurements: docs/history/settings.md.
+    patience: int = 3
+    #: The relative fall of that cost that counts as progress.
+    min_gain: float = 0.01
     #: LM iterations per round.
     inner_iterations: int = 8
     #: A bone's scales are u * d_g: one uniform scale u of the whole body, times three factors d_g of its
@@ -71,6 +78,9 @@ class ShapeFitConfig:
     def __post_init__(self) -> None:
         if self.rounds < 1 or self.inner_iterations < 1:
             raise InputError("shape fit rounds and inner_iterations must be at least 1")
+        if self.patience < 0 or not 0.0 <= self.min_gain < 1.0:
+            raise InputError(f"shape fit patience must be >= 0 and min_gain in [0, 1), got {self.patience}, "
+                             f"{self.min_gain}")
         if not 0 < self.lower <= 1.0 <= self.upper or not (self.sigma > 0 and self.sigma_global > 0):
             raise InputError(f"shape fit needs 0 < lower <= 1 <= upper and sigmas > 0, got lower {self.lower}, "
                              f"upper {self.upper}, sigma {self.sigma}, sigma_global {self.sigma_global}")
@@ -113,7 +123,8 @@ class ShapeFit:
     Attributes:
         bone_scales: (B, 3) float64 scales against the model as loaded (`BodyModel.reshaped`).
         theta: (D,) float64 pose at the fitted frame.
-        cost_start, cost: the weighted cost of the first round at the start and of the last at the end.
+        cost_start, cost: the weighted cost of the first round at the start and of the returned state
+            (its round's fresh matches, or with `patience` 0 the last round's at its end).
         rounds, iterations: rounds run and LM iterations over all of them.
     """
 
@@ -179,6 +190,7 @@ def fit_shape(
     sigma_shape = np.full(n_shape, config.sigma)
     sigma_shape[0] = config.sigma_global
     iterations, cost_start, cost, rounds = 0, float("nan"), float("nan"), 0
+    best_x, best_cost, best_mean, since_best = x, float("nan"), np.inf, 0
     for rounds in range(1, config.rounds + 1):
         s, theta = _expand(x[:n_shape], groups, base.n_bones), x[n_shape:]
         current = base.reshaped(s)
@@ -199,8 +211,18 @@ def fit_shape(
                                               cost_rtol=solver.lm_cost_rtol))
         if rounds == 1:
             cost_start = result.initial_cost
+        if config.patience > 0:
+            mean = result.initial_cost / len(sil)  # this round's matches at its start: the state x
+            if mean < best_mean * (1.0 - config.min_gain):
+                best_x, best_cost, best_mean, since_best = x, result.initial_cost, mean, 0
+            else:
+                since_best += 1
+                if since_best >= config.patience:
+                    break
         iterations += result.iterations
         x, cost = result.x, result.cost
+    if config.patience > 0:
+        x, cost = best_x, best_cost
     bone_scales = _expand(x[:n_shape], groups, base.n_bones)
     return ShapeFit(bone_scales=bone_scales, theta=x[n_shape:].copy(), cost_start=float(cost_start),
                     cost=float(cost), rounds=rounds, iterations=iterations)

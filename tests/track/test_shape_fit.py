@@ -77,7 +77,10 @@ def test_recovers_a_taller_longer_legged_subject(builtin_model, cameras, world_f
     err0 = np.linalg.norm(joints_world(m, theta) - joints_world(truth, theta), axis=1).mean()
     err = np.linalg.norm(joints_world(fitted, fit.theta) - joints_world(truth, theta), axis=1).mean()
     assert err < 0.25 * err0 and err < 0.008, (err0, err)
-    assert fit.cost < fit.cost_start and fit.rounds == ShapeFitConfig().rounds
+    assert fit.cost < fit.cost_start and 1 < fit.rounds <= ShapeFitConfig().rounds
+    # Without the stopping rule every round runs, and the last state is returned.
+    every = fit_shape(m, cameras, world_from_model, theta, borders, ShapeFitConfig(rounds=4, patience=0))
+    assert every.rounds == 4
 
     # The pose-only reference: the same objective with the scales held at 1 cannot reach the shape's PDE.
     pose_only = fit_shape(m, cameras, world_from_model, theta, borders, fit_scales=False)
@@ -97,6 +100,8 @@ def test_empty_silhouettes_and_bad_config_are_input_errors(builtin_model, camera
         ShapeFitConfig(sigma_global=0.0)
     with pytest.raises(InputError, match="at least 1"):
         ShapeFitConfig(rounds=0)
+    with pytest.raises(InputError, match="patience"):
+        ShapeFitConfig(patience=-1)
 
 
 def test_the_shape_fits_gain_is_taken_above_the_outlines_floor():
