@@ -21,7 +21,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--rig",
         metavar="SPEC.yaml",
         default=None,
-        help="DoF spec YAML (default: the packaged anny_48dof.yaml, or builtin_46dof.yaml for 'builtin')",
+        help="DoF spec YAML (default: the packaged anny_59dof.yaml, or builtin_46dof.yaml for 'builtin')",
     )
     info.set_defaults(func=_info)
 

@@ -22,8 +22,8 @@ def register(subparsers) -> None:
     p.add_argument("--gt", default=None, help="ground-truth .npz to write (default: <TAKE>/gt.npz)")
     p.add_argument("--rig", default="paper", help="cameras: 'paper' (the paper's 4 cameras) or 'ring:N' (default: paper)")
     p.add_argument("--spec", metavar="SPEC.yaml", default=None,
-                   help="DoF spec the motion is retargeted onto: a YAML file or a packaged name (anny_48dof, "
-                        "anny_46dof, anny_59dof, builtin_46dof; default: the model's, as `skintrack track` loads it)")
+                   help="DoF spec the motion is retargeted onto: a YAML file or a packaged name (anny_59dof, "
+                        "anny_48dof, anny_46dof, builtin_46dof; default: the model's, as `skintrack track` loads it)")
     p.add_argument("--seconds", type=float, default=None, help="seconds of the clip to use (default: to its end)")
     p.add_argument("--start", type=float, default=0.0, help="clip time in seconds of the first clip frame (default: 0)")
     p.add_argument("--fps", type=float, default=21.0, help="take frame rate (default: 21, the paper's)")

@@ -167,9 +167,10 @@ def add_track_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("take", metavar="TAKE", help="take folder (take.json, EasyMocap layout or Pose2Sim project)")
     p.add_argument("--model", required=True, help="skinned glTF model (.glb/.gltf) of the subject, or 'builtin'")
     p.add_argument("--rig", metavar="SPEC.yaml", default=None,
-                   help="DoF spec YAML, or a packaged one by name: anny_48dof (the default for a .glb: the paper's 46 DoF "
-                        "and each foot's turn about its shank), anny_46dof (the paper's 46 DoF), anny_59dof (the "
-                        "default's limbs with the whole trunk and neck tracked, 59 DoF; docs/tracking.md)")
+                   help="DoF spec YAML, or a packaged one by name: anny_59dof (the default for a .glb: the paper's "
+                        "limbs with each foot's turn about its shank, and the whole trunk and neck, 59 DoF), "
+                        "anny_48dof (the paper's 46 DoF and the feet's turn), anny_46dof (the paper's 46 DoF); "
+                        "docs/tracking.md")
     p.add_argument("--init", metavar="FILE", default=None,
                    help="start placement: init.json (rest pose), a pose .npz (theta, world_from_model), or 'auto' "
                         "(find the rest-pose subject from frame START's silhouettes); default: the take's "

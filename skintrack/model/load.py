@@ -25,19 +25,21 @@ def builtin_spec_path() -> Path:
 
 def packaged_spec_path(path_or_builtin: str | Path) -> Path:
     """The packaged DoF spec `load_model` uses without a spec_path: the built-in subject's own, or
-    ``anny_48dof.yaml`` for a file."""
+    ``anny_59dof.yaml`` for a file."""
     return builtin_spec_path() if str(path_or_builtin) == BUILTIN else default_spec_path()
 
 
 def papers_spec_path(path_or_builtin: str | Path) -> Path:
     """The paper's 46-DoF reduction for a model: ``builtin_46dof.yaml`` for the built-in subject,
-    ``anny_46dof.yaml`` for a file (the default adds a turn of each foot: `packaged_spec_path`)."""
+    ``anny_46dof.yaml`` for a file (the default adds a turn of each foot and the whole trunk:
+    `packaged_spec_path`)."""
     return builtin_spec_path() if str(path_or_builtin) == BUILTIN else _packaged_spec("anny_46dof")
 
 
-#: DoF specs that ship with skintrack, by name (``--rig NAME``): the defaults (anny_48dof for a glTF file,
-#: builtin_46dof for the built-in subject), the paper's own reduction of the Anny rig and the finer trunk.
-PACKAGED_SPECS = ("anny_48dof", "anny_46dof", "anny_59dof", "builtin_46dof")
+#: DoF specs that ship with skintrack, by name (``--rig NAME``): the defaults (anny_59dof for a glTF file,
+#: builtin_46dof for the built-in subject), the paper's own reduction of the Anny rig and it with the feet's
+#: turn.
+PACKAGED_SPECS = ("anny_59dof", "anny_48dof", "anny_46dof", "builtin_46dof")
 
 
 def resolve_spec_path(spec: str | Path | None) -> Path | None:
@@ -56,7 +58,7 @@ def load_model(path_or_builtin: str | Path, spec_path: str | Path | None = None)
     Args:
         path_or_builtin: a .glb/.gltf file, or ``"builtin"`` for the procedural built-in subject.
         spec_path: DoF spec YAML, or a packaged spec's name (`PACKAGED_SPECS`); default: the packaged
-            ``anny_48dof.yaml`` for a file, ``builtin_46dof.yaml`` for the built-in subject.
+            ``anny_59dof.yaml`` for a file, ``builtin_46dof.yaml`` for the built-in subject.
     Returns:
         The BodyModel (rig reduced to the spec's tracked bones).
     Raises:

@@ -1,7 +1,7 @@
 """DoF spec: which bones of a rig are tracked, their degrees of freedom and limits, how the rest merge.
 
 The spec is a human-edited YAML file. The package default for the Anny/MakeHuman rig is
-``skintrack/data/anny_48dof.yaml`` (`default_spec_path()`); read one with `read_spec(path)`.
+``skintrack/data/anny_59dof.yaml`` (`default_spec_path()`); read one with `read_spec(path)`.
 
 YAML format (version 1)
 -----------------------
@@ -63,9 +63,9 @@ _NAMED_AXES = {
 
 
 def default_spec_path() -> Path:
-    """Path of the packaged default spec for the Anny rig (``skintrack/data/anny_48dof.yaml``: the paper's
-    46 DoF and a turn of each foot about its shank)."""
-    return Path(__file__).resolve().parents[1] / "data" / "anny_48dof.yaml"
+    """Path of the packaged default spec for the Anny rig (``skintrack/data/anny_59dof.yaml``: the paper's
+    limbs with a turn of each foot about its shank, and the whole trunk and neck)."""
+    return Path(__file__).resolve().parents[1] / "data" / "anny_59dof.yaml"
 
 
 @dataclass(frozen=True, eq=False)

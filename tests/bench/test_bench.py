@@ -320,7 +320,7 @@ def test_the_rig_spec_is_part_of_the_take_fingerprint(tmp_path, monkeypatch):
 
 def test_the_benchmark_renders_the_papers_rig_whatever_the_tracking_default(tmp_path):
     """The takes' motion is retargeted onto the paper's 46-DoF reduction (anny_46dof for a glTF file, not
-    the tracking default anny_48dof), and the spec enters a take's fingerprint by its content, not its path."""
+    the tracking default anny_59dof), and the spec enters a take's fingerprint by its content, not its path."""
     from dataclasses import replace
 
     from skintrack.bench.runner import rig_digest, take_fingerprint

@@ -178,8 +178,8 @@ def test_bad_theta_shape(synth_model):
 
 def test_anny_structure_and_height(anny):
     name, model = anny
-    assert model.n_dofs == 48 and model.n_bones == 22 and model.n_vertices == 14898
-    assert len(set(model.dof_names)) == 48 and "foot.L.rot" in model.dof_names and "lowerleg01.L.flex" in model.dof_names and "root.tx" in model.dof_names
+    assert model.n_dofs == 59 and model.n_bones == 25 and model.n_vertices == 14898
+    assert len(set(model.dof_names)) == 59 and "spine04.flex" in model.dof_names and "foot.L.rot" in model.dof_names and "lowerleg01.L.flex" in model.dof_names and "root.tx" in model.dof_names
     assert model.subject_height() == pytest.approx(MODELS[name], abs=2e-3)
 
 

@@ -10,7 +10,7 @@ from skintrack.model import _builtin_mesh as mesh
 from skintrack.model import _builtin_shape as shape
 from skintrack.model import builtin
 from skintrack.model.load import load_model
-from skintrack.model.spec import default_spec_path, read_spec
+from skintrack.model.spec import read_spec
 
 #: Field kernel vs its numpy reference (float64, same formulas).
 FIELD_ATOL = 1e-12
@@ -52,7 +52,9 @@ def _euler_characteristic(triangles: np.ndarray) -> int:
 # ----- skeleton -----
 def test_bones_are_the_tracked_bones_of_the_anny_spec(rig):
     assert rig.n_bones == 22
-    assert set(rig.bone_names) == set(read_spec(default_spec_path()).tracked_bones)
+    from skintrack.model.load import papers_spec_path
+
+    assert set(rig.bone_names) == set(read_spec(papers_spec_path("any.glb")).tracked_bones)
 
 
 def test_parents_are_topological_and_anatomical(rig):

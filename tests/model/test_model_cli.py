@@ -8,7 +8,7 @@ def test_model_info(capsys):
     path = shared_path("models", "anny_neutral.glb")
     assert main(["model", "info", str(path)]) == 0
     out = capsys.readouterr().out
-    assert "degrees of freedom: 48" in out and "tracked bones: 22" in out and "foot.L.rot" in out
+    assert "degrees of freedom: 59" in out and "tracked bones: 25" in out and "foot.L.rot" in out
     assert "subject height: 1.626 m" in out
     assert "14898 vertices, 27420 triangles" in out
     assert "lowerleg01.L.flex" in out and "root.tx" in out

@@ -24,12 +24,15 @@ def test_the_papers_46_dof_spec_ships():
     assert {b.bone: len(b.dofs) for b in spec.bones} == _papers_dofs_per_bone(feet=2)
 
 
-def test_default_spec_is_the_papers_46_dof_with_a_turn_of_each_foot():
+def test_the_default_is_the_finer_trunk():
+    assert default_spec_path().name == "anny_59dof.yaml"
+
+
+def test_anny_48dof_is_the_papers_46_dof_with_a_turn_of_each_foot():
     """anny_48dof.yaml: every DoF of anny_46dof.yaml unchanged, and foot.L/R.rot about the shank last."""
     from skintrack.model.load import resolve_spec_path
 
-    spec = read_spec(default_spec_path())
-    assert default_spec_path().name == "anny_48dof.yaml"
+    spec = read_spec(resolve_spec_path("anny_48dof"))
     assert spec.n_dofs == 48
     assert len(spec.tracked_bones) == 22
     per_bone = {b.bone: len(b.dofs) for b in spec.bones}
@@ -112,11 +115,12 @@ def test_spec_naming_missing_bone_lists_closest(tmp_path):
 
 
 def test_the_finer_packaged_spec_tracks_the_whole_trunk_and_neck():
-    """`--rig anny_59dof`: five spine bones and two neck bones with 3 DoF each; the limbs as in the default."""
+    """anny_59dof (the default): five spine bones and two neck bones with 3 DoF each; the limbs as in
+    anny_48dof."""
     from skintrack.model.load import load_model, resolve_spec_path
 
     path = shared_path("models", "anny_neutral.glb")
-    fine, default = load_model(path, "anny_59dof"), load_model(path)
+    fine, default = load_model(path), load_model(path, "anny_48dof")
     assert (fine.n_dofs, fine.n_bones, default.n_dofs, default.n_bones) == (59, 25, 48, 22)
     trunk = ("spine05", "spine04", "spine03", "spine02", "spine01", "neck01", "neck02")
     assert set(trunk) <= set(fine.bone_names) and not {"spine04", "spine02", "neck02"} & set(default.bone_names)
