@@ -66,7 +66,8 @@ class LossConfig:
     missed_part_percent: float = 2.0
     #: ...in at least this many cameras (one camera alone also sees the outline's misfit where a limb turns).
     missed_part_cameras: int = 2
-    #: Width (full-resolution pixels) of the disc whose opening removes the outline's thin misfit first.
+    #: Width (pixels of the tracked images, at which the views are rendered) of the disc whose opening
+    #: removes the outline's thin misfit first.
     missed_part_opening_px: int = 7
 
     def __post_init__(self) -> None:

@@ -280,7 +280,6 @@ def pooled_pde(views: Sequence[ModelView], masks: Sequence[np.ndarray]) -> float
     return 100.0 * float(counts[:, 0].sum()) / max(int(counts[:, 1].sum()), 1)
 
 
-
 def missed_parts(views: Sequence[ModelView], masks: Sequence[np.ndarray], opening_px: int) -> np.ndarray:
     """(C,) float64 per view: the largest connected region of its observed mask that the model's silhouette
     leaves uncovered, after a morphological opening by a disc `opening_px` wide (raster pixels; it removes
@@ -292,17 +291,20 @@ def missed_parts(views: Sequence[ModelView], masks: Sequence[np.ndarray], openin
     """
     import cv2
 
+    from skintrack.cues.cleanup import mask_box
+
     disc = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (opening_px, opening_px))
     out = np.full(len(views), np.nan)
     for c, (v, m) in enumerate(zip(views, masks)):
-        observed = (np.asarray(m) != 0).view(np.uint8)
+        m = np.asarray(m)
         w, h = v.image_size
-        if observed.shape != (h, w):
-            raise ValueError(f"observed silhouette is {observed.shape}, the view's raster image ({h}, {w})")
-        x, y, bw, bh = cv2.boundingRect(observed)  # nothing is uncovered outside the observed pixels' box
+        if m.shape != (h, w):
+            raise ValueError(f"observed silhouette is {m.shape}, the view's raster image ({h}, {w})")
+        x, y, bw, bh = mask_box(m)  # nothing is observed, so nothing is uncovered, outside this box
         if bw == 0 or bh == 0:
             continue
-        uncovered = observed[y:y + bh, x:x + bw].copy()
+        uncovered = (m[y:y + bh, x:x + bw] != 0).view(np.uint8)
+        area = int(np.count_nonzero(uncovered))
         rows, cols = v.window
         r0, r1 = max(rows.start, y), min(rows.stop, y + bh)
         c0, c1 = max(cols.start, x), min(cols.stop, x + bw)
@@ -312,5 +314,5 @@ def missed_parts(views: Sequence[ModelView], masks: Sequence[np.ndarray], openin
         opened = cv2.morphologyEx(uncovered, cv2.MORPH_OPEN, disc, borderType=cv2.BORDER_CONSTANT, borderValue=0)
         n, _, stats, _ = cv2.connectedComponentsWithStats(opened, connectivity=8)
         largest = int(stats[1:, cv2.CC_STAT_AREA].max()) if n > 1 else 0
-        out[c] = 100.0 * largest / int(np.count_nonzero(observed))
+        out[c] = 100.0 * largest / area
     return out
