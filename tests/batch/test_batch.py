@@ -20,6 +20,7 @@ import pytest
 
 from skintrack.batch.manifest import read_jobs, read_manifest
 from skintrack.errors import InputError
+from skintrack.evaluate.run_frames import read_run_frames
 from skintrack.track.checkpoint import finished_frames
 
 pytest.importorskip("distributed", reason="skintrack batch needs dask[distributed] (the test extra has it)")
@@ -126,10 +127,11 @@ def _kill_a_worker_mid_take(out: Path, names: list[str], proc, timeout: float = 
 def test_a_batch_on_two_workers_equals_single_runs_and_survives_a_killed_worker(tmp_path, batch_takes):
     from skintrack.track.run import run_track
 
-    singles = {}
+    singles, single_flags = {}, {}
     for take in batch_takes:
         run_track(take, "builtin", tmp_path / "single" / take.name, progress=False, exports=())
         singles[take.name] = np.load(tmp_path / "single" / take.name / "motion.npz")["theta"]
+        single_flags[take.name] = read_run_frames(tmp_path / "single" / take.name)
     (tmp_path / "empty").mkdir()
     rows = [f"{t},builtin" for t in batch_takes] + [f"{tmp_path / 'empty'},builtin"]
     manifest = _manifest(tmp_path / "batch.csv", "take,model", *rows)
@@ -147,7 +149,13 @@ def test_a_batch_on_two_workers_equals_single_runs_and_survives_a_killed_worker(
         row = rows[take.name]
         assert row["status"] == "done", row
         assert int(row["frames"]) == len(singles[take.name]) and float(row["iou_mean"]) > 0.8, row
-        assert int(row["lost_frames"]) == 0 and int(row["recovered_frames"]) == 0
+        # No frame lost; the recovered ones are the single run's. Whether a frame of these short, fast
+        # takes needs a recovery at all turns on a few mask pixels: OpenCV 5.1.0.95's HLS conversion
+        # (on an AMD EPYC, 2026-12-25) rounds the lightness of a quarter of all colours half up where
+        # 4.14 rounds half to even, 2-7 silhouette pixels a view change, and frame 5 of one take looked
+        # lost (recovered, the second pass mended 5-6; no frame lost with either version).
+        assert int(row["lost_frames"]) == 0 == single_flags[take.name].n_lost, row
+        assert int(row["recovered_frames"]) == single_flags[take.name].n_recovered, row
         theta = np.load(out / take.name / "motion.npz")["theta"]
         assert np.max(np.abs(theta - singles[take.name])) <= 1e-9, take.name
         assert (out / take.name / "report.html").is_file()
