@@ -1,4 +1,5 @@
-# skintrack DoF spec: the Anny / MakeHuman rig (104 bones) reduced to 48 degrees of freedom, the default.
+# skintrack DoF spec: the Anny / MakeHuman rig (104 bones) reduced to 48 degrees of freedom (`--rig anny_48dof`;
+# the default until 2026-12-25, when anny_59dof.yaml took its place).
 # It is the paper's 46-DoF reduction (anny_46dof.yaml, `--rig anny_46dof`; its header, kept below, says
 # how every axis and limit was chosen) with one more DoF per foot: `rot`, a turn of the foot about the
 # leg's long axis.

@@ -1,7 +1,7 @@
-# skintrack DoF spec: the Anny / MakeHuman rig (104 bones) with its whole trunk and neck tracked, 59 DoF.
-# Use it with `--rig` (track) where the subject bends its back a lot: the default (anny_48dof.yaml) and the
-# paper's reduction (anny_46dof.yaml) lump the five spine bones into three and the three neck bones into
-# one, so a back that curls over five joints can only be followed by three.
+# skintrack DoF spec: the Anny / MakeHuman rig (104 bones) with its whole trunk and neck tracked, 59 DoF,
+# the default since 2026-12-25 (docs/tracking.md, "The default rig"). anny_48dof.yaml (`--rig anny_48dof`)
+# and the paper's reduction (anny_46dof.yaml) lump the five spine bones into three and the three neck
+# bones into one, so a back that curls over five joints can only be followed by three.
 #
 # Everything is anny_48dof.yaml's (axes, limits, merges, the feet's turn; read its header and
 # anny_46dof.yaml's for how they were chosen) except the trunk and neck: spine05, spine04, spine03, spine02,
