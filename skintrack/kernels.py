@@ -63,11 +63,12 @@ class Kernel:
 
 
 def _numba_type(code: str):
-    """A numba type from a short code: "f8", "i8", "b1" scalars; "f8[2]" a C-contiguous writable 2-D array,
+    """A numba type from a short code: "f8", "i8", "u1", "b1" scalars; "f8[2]" a C-contiguous writable 2-D array,
     "f8[3A]" any layout, "ro f8[2]" read-only."""
     from numba import types
 
-    dtypes = {"f8": types.float64, "f4": types.float32, "i8": types.int64, "i4": types.int32, "b1": types.boolean}
+    dtypes = {"f8": types.float64, "f4": types.float32, "i8": types.int64, "i4": types.int32, "u1": types.uint8,
+              "b1": types.boolean}
     readonly_flag = code.startswith("ro ")
     code = code.removeprefix("ro ")
     if "[" not in code:
@@ -105,6 +106,10 @@ GROUPS: tuple[tuple[Kernel, ...], ...] = (
         _k("skintrack.render.visibility", "_visible_kernel", "f8[2], f4[2], f8, f8, b1[1]"),
         _k("skintrack.render.visibility", "_silhouette_edge_vertices", "f8[2], i8[2], i8[1], i8[2], i8[1], b1[1], f8"),
         _k("skintrack.render.visibility", "_outline_kernel", "f8[2], i8[1], i4[2], f8, f8, b1[1], f8[2]"),
+        _k("skintrack.cues.hls", "_hls_kernel", "ro u1[3], u1[3]"),
+        _k("skintrack.cues.hls", "_hue_table_kernel", "f8, f8, b1[3]"),
+        _k("skintrack.cues.hls", "_key_table_kernel", "b1[1], i8[1], b1[3], u1[1]"),
+        _k("skintrack.cues.hls", "_key_lookup_kernel", "ro u1[3], u1[1], u1[2]"),
     ),
 )
 

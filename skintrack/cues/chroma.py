@@ -1,8 +1,10 @@
 """HLS chroma keying (Ballan & Cortelazzo 2008): a pixel is background when its hue is close to the key
 colour's and its saturation and lightness lie in the key's range.
 
-Hue is handled on OpenCV's full 8-bit HLS scale (`cv2.COLOR_BGR2HLS_FULL`: hue in [0, 256) for the whole
-circle, lightness and saturation in [0, 255]); configuration and results state hue in degrees.
+Hue, lightness and saturation are skintrack's exact 8-bit HLS (`skintrack.cues.hls`, the same on every
+machine and OpenCV build): hue on OpenCV's full-range scale, [0, 256) for the whole circle, lightness and
+saturation in [0, 255]; configuration and results state hue in degrees. A key is applied through its
+table of all 2**24 colours (`ChromaKey.table`), and the hue test there is exact, in degrees.
 
 The key (`ChromaKey`) is either given or estimated from sample images of one camera
 (`estimate_chroma_key`): the dominant hue of well-saturated pixels in a band along the image border,
@@ -12,25 +14,16 @@ then robust percentiles of the saturation and lightness of the border pixels of 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Sequence
 
-import cv2
 import numpy as np
 
-from skintrack.cues.cleanup import nonzero_pixels
+from skintrack.cues.hls import KeyTable, to_hls
 from skintrack.errors import InputError
 
 #: Hue units per degree on OpenCV's full-range 8-bit HLS scale.
 _HUE_PER_DEG = 256.0 / 360.0
-
-#: Largest difference, in 8-bit hue units, between OpenCV's 8-bit HLS_FULL hue of a pixel and its exact hue
-#: (degrees * 256 / 360). The 8-bit conversion's scale and rounding differ with OpenCV's build and the
-#: processor's code path: OpenCV 4.10 and 5.1 on x86-64 gave -1.50 to +0.50 over the whole RGB cube, so a
-#: pixel at 346.7 degrees came out as 245 where the exact value is 246.5. `chroma_foreground` decides the
-#: pixels this close to the window's edge on their exact hue; `tests/cues/test_silhouette.py` checks the
-#: bound on the installed build.
-HUE_CONVERSION_TOLERANCE = 2.0
-
 
 @dataclass(frozen=True)
 class ChromaConfig:
@@ -97,51 +90,13 @@ class ChromaKey:
     lightness_min: float
     lightness_max: float
 
-    def ranges(self, margin: float = HUE_CONVERSION_TOLERANCE) -> list[tuple[np.ndarray, np.ndarray]]:
-        """The inclusive (lower, upper) HLS_FULL bounds for `cv2.inRange`: none, one or two (hue wrapping).
-
-        Args:
-            margin: 8-bit hue units the window is widened by on each side (negative: narrowed). The
-                default widens it by `HUE_CONVERSION_TOLERANCE`, so that every pixel whose exact hue is
-                inside the window is within the bounds whatever the 8-bit conversion rounds it to;
-                `chroma_foreground` decides the pixels of the margins on their exact hue.
-        """
-        centre = self.hue_deg * _HUE_PER_DEG
-        half = self.hue_tolerance_deg * _HUE_PER_DEG + margin
-        lo_h, hi_h = int(np.ceil(centre - half)), int(np.floor(centre + half))
-        l_lo, l_hi = int(np.ceil(self.lightness_min)), int(np.floor(self.lightness_max))
-        s_lo = int(np.ceil(self.saturation_min))
-        spans = []
-        if hi_h < lo_h:
-            pass  # narrowed to nothing
-        elif hi_h - lo_h >= 255:
-            spans.append((0, 255))  # the window covers the whole hue circle
-        elif lo_h < 0:
-            spans += [(lo_h + 256, 255), (0, hi_h)]
-        elif hi_h > 255:
-            spans += [(lo_h, 255), (0, hi_h - 256)]
-        else:
-            spans.append((lo_h, hi_h))
-        return [
-            (np.array([a, l_lo, s_lo], dtype=np.uint8), np.array([b, l_hi, 255], dtype=np.uint8))
-            for a, b in spans
-        ]
-
-
-def exact_hue_deg(pixels_bgr: np.ndarray) -> np.ndarray:
-    """(N, 3) uint8 BGR -> (N,) float64 HLS hue in degrees [0, 360), computed exactly (NaN for greys)."""
-    b, g, r = (pixels_bgr[:, k].astype(np.float64) for k in range(3))
-    top, low = np.maximum(np.maximum(r, g), b), np.minimum(np.minimum(r, g), b)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        span = np.where(top > low, top - low, np.nan)
-        hue = np.where(top == r, (g - b) / span * 60.0,
-                       np.where(top == g, 120.0 + (b - r) / span * 60.0, 240.0 + (r - g) / span * 60.0))
-    return np.mod(hue, 360.0)
-
-
-def to_hls(image_bgr: np.ndarray) -> np.ndarray:
-    """(H, W, 3) uint8 BGR -> (H, W, 3) uint8 HLS on OpenCV's full hue scale (hue 0-255 = 0-360 deg)."""
-    return cv2.cvtColor(image_bgr, cv2.COLOR_BGR2HLS_FULL)
+    @cached_property
+    def table(self) -> KeyTable:
+        """The colours this key takes for background (`KeyTable`; built at the first use, about 30 ms):
+        exact hue within the tolerance, 8-bit saturation >= ceil(saturation_min), 8-bit lightness in
+        [ceil(lightness_min), floor(lightness_max)]."""
+        return KeyTable.of(self.hue_deg, self.hue_tolerance_deg, int(np.ceil(self.saturation_min)),
+                           int(np.ceil(self.lightness_min)), int(np.floor(self.lightness_max)))
 
 
 def _border_band(image: np.ndarray, fraction: float) -> np.ndarray:
@@ -316,32 +271,12 @@ def keyed_border_fraction(image_bgr: np.ndarray, key: ChromaKey, border_fraction
     return float(np.count_nonzero(chroma_foreground(band, key) == 0)) / band.shape[0]
 
 
-def _in_ranges(hls: np.ndarray, spans: list[tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
-    """(H, W) uint8 {0, 255}: the pixels of `hls` inside any of the `cv2.inRange` bounds `spans`."""
-    inside = np.zeros(hls.shape[:2], np.uint8)
-    for lower, upper in spans:
-        inside = cv2.bitwise_or(inside, cv2.inRange(hls, lower, upper))
-    return inside
-
-
 def chroma_foreground(image_bgr: np.ndarray, key: ChromaKey) -> np.ndarray:
-    """Raw (uncleaned) foreground of one image: (H, W) uint8 {0, 255}, 255 where the pixel is not key.
-
-    The hue test is exact in degrees: a pixel whose 8-bit hue is within `HUE_CONVERSION_TOLERANCE` units
-    of the window's edge (either side) is decided on its exact hue (`exact_hue_deg`), the others on
-    their 8-bit hue, which cannot be on the wrong side there.
+    """Raw (uncleaned) foreground of one image: (H, W) uint8 {0, 255}, 255 where the pixel is not key
+    (`ChromaKey.table`: the hue test exact in degrees, saturation and lightness on the exact 8-bit values).
 
     Args:
         image_bgr: (H, W, 3) uint8 BGR.
         key: the camera's chroma key.
     """
-    hls = to_hls(image_bgr)
-    background = _in_ranges(hls, key.ranges(HUE_CONVERSION_TOLERANCE))
-    edge = cv2.bitwise_and(background, cv2.bitwise_not(_in_ranges(hls, key.ranges(-HUE_CONVERSION_TOLERANCE))))
-    rows, cols = nonzero_pixels(edge)
-    if rows.size:
-        hue = exact_hue_deg(image_bgr[rows, cols])
-        distance = np.abs((hue - key.hue_deg + 180.0) % 360.0 - 180.0)
-        outside = ~(distance <= key.hue_tolerance_deg)
-        background[rows[outside], cols[outside]] = 0
-    return cv2.bitwise_not(background)
+    return key.table.foreground(image_bgr)

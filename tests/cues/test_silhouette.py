@@ -6,13 +6,13 @@ import pytest
 
 from skintrack.cues.background import PlateConfig, median_plate, plate_foreground
 from skintrack.cues.chroma import (
-    HUE_CONVERSION_TOLERANCE,
     ChromaConfig,
     ChromaKey,
     chroma_foreground,
     estimate_chroma_key,
 )
 from skintrack.cues.cleanup import CleanupConfig, clean_mask, fill_small_holes, keep_components, nonzero_pixels
+from skintrack.cues.hls import to_hls
 from skintrack.cues.silhouette import SilhouetteConfig, prepare_background, silhouette
 from skintrack.errors import InputError
 from tests.conftest import shared_path
@@ -70,36 +70,22 @@ def _rgb_cube_slab(blue: np.ndarray) -> np.ndarray:
     return np.stack([b, g, r], axis=-1).reshape(-1, 3)
 
 
-def test_8bit_hue_conversion_stays_within_the_keys_tolerance():
-    """The key's 8-bit bounds assume OpenCV's 8-bit hue is within HUE_CONVERSION_TOLERANCE units of
-    the exact hue: checked on every colour of the RGB cube, with the installed OpenCV."""
-    worst = 0.0
-    for start in range(0, 256, 32):
-        pixels = _rgb_cube_slab(np.arange(start, start + 32))
-        exact = _exact_hue_deg(pixels) * 256.0 / 360.0
-        got = cv2.cvtColor(pixels[:, None, :], cv2.COLOR_BGR2HLS_FULL)[:, 0, 0].astype(np.float64)
-        diff = (got - exact + 128.0) % 256.0 - 128.0  # circular: 255.6 -> 0 is +0.4, not -255.6
-        worst = max(worst, float(np.nanmax(np.abs(diff))))
-    assert worst <= HUE_CONVERSION_TOLERANCE, f"OpenCV {cv2.__version__}: 8-bit hue off by {worst:.3f} units"
-
-
 @pytest.mark.parametrize("key_hue_deg", [5.0, 355.0, 120.0, 240.0])
 def test_every_hue_inside_the_window_is_background(key_hue_deg):
     """At the window's edge, in degrees: a colour whose exact hue is inside is keyed and one outside is
-    not, whatever the 8-bit conversion rounds them to. The S and L
-    ranges are wide open so that only the hue decides."""
+    not. The S and L ranges are wide open so that only the hue decides."""
     tolerance = 20.0
     key = ChromaKey(hue_deg=key_hue_deg, hue_tolerance_deg=tolerance, saturation_min=1,
                     lightness_min=1, lightness_max=254)
     pixels = _rgb_cube_slab(np.arange(0, 256, 5))
-    hls = cv2.cvtColor(pixels[:, None, :], cv2.COLOR_BGR2HLS_FULL)[:, 0, :]
+    hls = to_hls(pixels[:, None, :])[:, 0, :]
     pixels = pixels[(hls[:, 2] >= 1) & (hls[:, 1] >= 1) & (hls[:, 1] <= 254)]
     hue = _exact_hue_deg(pixels)
     distance = np.abs((hue - key_hue_deg + 180.0) % 360.0 - 180.0)
     foreground = chroma_foreground(pixels[:, None, :], key)[:, 0] > 0
     inside = distance <= tolerance
     outside = distance > tolerance
-    near = outside & (distance < tolerance + 2.0 * HUE_CONVERSION_TOLERANCE * 360.0 / 256.0)
+    near = outside & (distance < tolerance + 3.0)
     assert inside.sum() > 1000 and outside.sum() > 1000 and near.sum() > 100
     assert not foreground[inside].any(), np.sort(distance[inside & foreground])[-5:]
     assert foreground[outside].all(), np.sort(distance[outside & ~foreground])[:5]  # exact: no widening
@@ -108,7 +94,6 @@ def test_every_hue_inside_the_window_is_background(key_hue_deg):
 def test_given_key_hue_and_wrap_around():
     """A key at 5 degrees wraps around 0/360: reds on both sides of 0 are background, green is not."""
     key = ChromaKey(hue_deg=5.0, hue_tolerance_deg=20.0, saturation_min=100, lightness_min=20, lightness_max=230)
-    assert len(key.ranges()) == 2
     red = np.full((4, 4, 3), (20, 20, 200), np.uint8)  # 0 degrees
     orange_red = np.full((4, 4, 3), (20, 50, 200), np.uint8)  # 10 degrees
     magenta_red = np.full((4, 4, 3), (50, 20, 200), np.uint8)  # 350 degrees
@@ -121,13 +106,11 @@ def test_given_key_hue_and_wrap_around():
     assert chroma_foreground(green, key).all()
 
 
-def test_a_window_as_wide_as_the_circle_is_one_span_decided_exactly_at_its_gap():
-    """+-179 degrees about 90: the widened 8-bit bounds cover the whole circle (one span), and the exact
-    test still leaves the 2-degree gap about 270 degrees out."""
+def test_a_window_as_wide_as_the_circle_is_decided_exactly_at_its_gap():
+    """+-179 degrees about 90: the exact test leaves the 2-degree gap about 270 degrees out."""
     key = ChromaKey(hue_deg=90.0, hue_tolerance_deg=179.0, saturation_min=1, lightness_min=1, lightness_max=254)
-    assert len(key.ranges()) == 1
     pixels = _rgb_cube_slab(np.arange(0, 256, 17))
-    hls = cv2.cvtColor(pixels[:, None, :], cv2.COLOR_BGR2HLS_FULL)[:, 0, :]
+    hls = to_hls(pixels[:, None, :])[:, 0, :]
     pixels = pixels[(hls[:, 2] >= 1) & (hls[:, 1] >= 1) & (hls[:, 1] <= 254)]
     distance = np.abs((_exact_hue_deg(pixels) - 90.0 + 180.0) % 360.0 - 180.0)
     foreground = chroma_foreground(pixels[:, None, :], key)[:, 0] > 0
