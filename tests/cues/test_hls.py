@@ -8,6 +8,7 @@ import pytest
 
 from skintrack.cues.chroma import ChromaKey, chroma_foreground
 from skintrack.cues.hls import KeyTable, to_hls
+from skintrack.errors import InputError
 
 
 def _cube_slab(start: int, n: int) -> np.ndarray:
@@ -87,3 +88,13 @@ def test_the_key_of_a_non_contiguous_image_and_of_a_view_is_the_same():
     full = table.foreground(pixels)
     assert np.array_equal(table.foreground(pixels[:, ::3]), full[:, ::3])
     assert np.array_equal(table.foreground(pixels[::2].copy()), full[::2])
+
+
+@pytest.mark.parametrize("image", [np.zeros((4, 4, 3), np.uint16), np.zeros((4, 4, 3), np.float32),
+                                   np.zeros((4, 4), np.uint8), np.zeros((4, 4, 4), np.uint8), [[0, 0, 0]]])
+def test_an_image_that_is_not_8_bit_bgr_is_refused_not_cast(image):
+    table = KeyTable.of(240.0, 40.0, 50, 20, 230)
+    with pytest.raises(InputError, match="uint8 BGR"):
+        table.foreground(image)
+    with pytest.raises(InputError, match="uint8 BGR"):
+        to_hls(image)
