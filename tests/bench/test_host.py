@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import math
-import time
+import subprocess
+import sys
 
 from skintrack.bench.host import HostTimes, HostUsage, host_times, parse_proc_stat, usage_between
 
@@ -50,12 +51,22 @@ def test_host_times_without_proc_stat(tmp_path):
     assert host_times(tmp_path / "stat").host_steal_ticks == 40
 
 
+_WORK_THEN_SLEEP = '''
+import time
+from skintrack.bench.host import host_times, usage_between
+before = host_times()
+x = 0.0
+t_end = time.process_time() + 0.05
+while time.process_time() < t_end:
+    x += 1.0
+time.sleep(0.05)
+print(usage_between(before, host_times()).cpu_seconds)
+'''
+
+
 def test_cpu_time_counts_work_not_sleep():
-    before = host_times()
-    x = 0.0
-    t_end = time.process_time() + 0.05
-    while time.process_time() < t_end:
-        x += 1.0
-    time.sleep(0.05)
-    u = usage_between(before, host_times())
-    assert 0.04 <= u.cpu_seconds < 0.09
+    # In a process of its own: the process time counts every thread, and a thread an earlier test left
+    # (a pool's worker, a kernel loader) would add its time to this one's.
+    out = subprocess.run([sys.executable, "-c", _WORK_THEN_SLEEP], capture_output=True, text=True, timeout=60,
+                         check=True)
+    assert 0.04 <= float(out.stdout.strip()) < 0.09
