@@ -14,7 +14,8 @@ rounded half to even, computed in integers:
   256 wrapping to 0); 0 for greys. The hue in degrees is 60 (g - b) / (max - min) where red is largest,
   120 + 60 (b - r) / (max - min) where green is, else 240 + 60 (r - g) / (max - min).
 
-Lightness equals OpenCV 4.x's on every colour; saturation and hue are within one unit of it.
+Lightness equals OpenCV 4.14's on every colour and saturation is within one unit of it; hue within two
+(OpenCV's full-range hue is scaled by 255 / 360, and rounded in floating point).
 """
 
 from __future__ import annotations
@@ -100,7 +101,7 @@ def _hue_table_kernel(hue_deg, hue_tolerance_deg, ok):
 def _key_table_kernel(light_ok, sat_min_span, hue_ok, bits):
     """bits (2**21,) uint8: bit (b << 16 | g << 8 | r) set where that colour is key: light_ok (511,)
     bool, whether max + min gives a lightness in the key's range; sat_min_span (511,) int64, the smallest
-    max - min (>= 1) whose saturation is in it at that max + min (`_key_tables`); hue_ok
+    max - min (>= 1) whose saturation is in it at that max + min (`_range_tables`); hue_ok
     (`_hue_table_kernel`)."""
     for b in range(256):
         for g in range(256):
