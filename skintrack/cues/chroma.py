@@ -19,7 +19,7 @@ from typing import Sequence
 
 import numpy as np
 
-from skintrack.cues.hls import KeyTable, to_hls
+from skintrack.cues.hls import KeyTable, check_bgr8, to_hls
 from skintrack.errors import InputError
 
 #: Hue units per degree on OpenCV's full-range 8-bit HLS scale.
@@ -109,13 +109,6 @@ def _border_band(image: np.ndarray, fraction: float) -> np.ndarray:
     return np.concatenate(parts, axis=0)
 
 
-def _check_image(image: np.ndarray, what: str = "image") -> None:
-    if not isinstance(image, np.ndarray) or image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] != 3:
-        shape = getattr(image, "shape", None)
-        dtype = getattr(image, "dtype", None)
-        raise InputError(f"{what} must be an (H, W, 3) uint8 BGR array, got shape {shape} dtype {dtype}")
-
-
 def estimate_chroma_key(images_bgr: Sequence[np.ndarray], config: ChromaConfig = ChromaConfig()) -> ChromaKey:
     """Estimate one camera's chroma key from sample images of it.
 
@@ -166,7 +159,7 @@ def _border_hls(images_bgr: Sequence[np.ndarray], border_fraction: float) -> np.
     be an (H, W, 3) uint8 BGR image."""
     bands = []
     for image in images_bgr:
-        _check_image(image)
+        check_bgr8(image)
         # Only the border band votes: convert just its pixels (HLS is per pixel), not the whole frame.
         bands.append(to_hls(_border_band(image, border_fraction)[:, None, :])[:, 0, :])
     return np.concatenate(bands, axis=0)
@@ -266,7 +259,7 @@ def keyed_border_fraction(image_bgr: np.ndarray, key: ChromaKey, border_fraction
     """Share of the image-border band (`border_fraction` of the smaller side wide) that `key` calls
     background: about 1 in a chroma room, whose walls frame every view; 0.2-0.35 in an ordinary room
     with some blue in it (the shared real take's gym mats)."""
-    _check_image(image_bgr)
+    check_bgr8(image_bgr)
     band = _border_band(image_bgr, border_fraction)[:, None, :]
     return float(np.count_nonzero(chroma_foreground(band, key) == 0)) / band.shape[0]
 

@@ -131,12 +131,12 @@ def _key_lookup_kernel(image, bits, out):
             out[i, j] = 0 if (bits[c >> 3] >> (c & 7)) & 1 else 255
 
 
-def _checked(image_bgr: np.ndarray) -> np.ndarray:
-    """image_bgr itself, once it is an (H, W, 3) uint8 array (another dtype is never cast: 16-bit or float
-    values would wrap)."""
+def check_bgr8(image_bgr: np.ndarray, what: str = "image") -> np.ndarray:
+    """image_bgr itself, once it is an (H, W, 3) uint8 array; else an InputError naming `what` (another
+    dtype is never cast: 16-bit or float values would wrap)."""
     if not isinstance(image_bgr, np.ndarray) or image_bgr.ndim != 3 or image_bgr.shape[2] != 3 \
             or image_bgr.dtype != np.uint8:
-        raise InputError(f"an image to key must be an (H, W, 3) uint8 BGR array, got shape "
+        raise InputError(f"{what} must be an (H, W, 3) uint8 BGR array, got shape "
                          f"{getattr(image_bgr, 'shape', None)} dtype {getattr(image_bgr, 'dtype', None)}")
     return image_bgr
 
@@ -188,7 +188,7 @@ class KeyTable:
 
     def foreground(self, image_bgr: np.ndarray) -> np.ndarray:
         """(H, W) uint8 {0, 255}: 255 where the pixel of image_bgr (H, W, 3) uint8 BGR is not key."""
-        image = readonly(_checked(image_bgr), np.uint8)
+        image = readonly(check_bgr8(image_bgr), np.uint8)
         out = np.empty(image.shape[:2], dtype=np.uint8)
         _key_lookup_kernel(image, self.bits, out)
         return out
@@ -196,7 +196,7 @@ class KeyTable:
 
 def to_hls(image_bgr: np.ndarray) -> np.ndarray:
     """(H, W, 3) uint8 BGR -> (H, W, 3) uint8 exact H, L, S (module docstring)."""
-    image = readonly(_checked(image_bgr), np.uint8)
+    image = readonly(check_bgr8(image_bgr), np.uint8)
     out = np.empty(image.shape, dtype=np.uint8)
     _hls_kernel(image, out)
     return out
