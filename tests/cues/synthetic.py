@@ -70,3 +70,21 @@ def texture(rng: np.random.Generator, width: int, height: int) -> np.ndarray:
     t = cv2.GaussianBlur(rng.random((height, width)).astype(np.float32), (0, 0), 1.5)
     t = (t - t.min()) / (t.max() - t.min())
     return (40.0 + 180.0 * t).astype(np.float32)
+
+
+def exact_hue_deg(pixels_bgr: np.ndarray) -> np.ndarray:
+    """(..., 3) uint8 BGR -> (...) float64 exact HLS hue in degrees [0, 360) (NaN for greys)."""
+    b, g, r = (pixels_bgr[..., k].astype(np.float64) for k in range(3))
+    top, low = np.maximum(np.maximum(r, g), b), np.minimum(np.minimum(r, g), b)
+    span = np.where(top > low, top - low, np.nan)
+    hue = np.where(top == r, (g - b) / span * 60.0,
+                   np.where(top == g, 120.0 + (b - r) / span * 60.0, 240.0 + (r - g) / span * 60.0))
+    return np.mod(hue, 360.0)
+
+
+def rgb_cube_slab(blue: np.ndarray) -> np.ndarray:
+    """(len(blue) * 256, 256, 3) uint8 BGR: every colour whose blue value is in `blue`, one row per (blue,
+    green), red along the row."""
+    v = np.arange(256, dtype=np.uint8)
+    b, g, r = np.meshgrid(np.asarray(blue).astype(np.uint8), v, v, indexing="ij")
+    return np.stack([b, g, r], axis=-1).reshape(-1, 256, 3)

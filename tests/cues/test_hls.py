@@ -9,13 +9,7 @@ import pytest
 from skintrack.cues.chroma import ChromaKey, chroma_foreground
 from skintrack.cues.hls import KeyTable, to_hls
 from skintrack.errors import InputError
-
-
-def _cube_slab(start: int, n: int) -> np.ndarray:
-    """(n * 256, 256, 3) uint8 BGR: every colour whose blue value is in [start, start + n)."""
-    v = np.arange(256, dtype=np.uint8)
-    b, g, r = np.meshgrid(np.arange(start, start + n).astype(np.uint8), v, v, indexing="ij")
-    return np.stack([b, g, r], axis=-1).reshape(n * 256, 256, 3)
+from tests.cues.synthetic import exact_hue_deg, rgb_cube_slab
 
 
 def _reference(pixels: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -23,12 +17,9 @@ def _reference(pixels: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, 
 
     Rounding the float64 quotients with np.rint is exact: a quotient of two integers below 2**20 is
     either a tie (n + 0.5, which float64 holds exactly) or at least 1 / (2 * 3 * 255) from one."""
-    b, g, r = (pixels[..., k].astype(np.float64) for k in range(3))
-    top, low = np.maximum(np.maximum(r, g), b), np.minimum(np.minimum(r, g), b)
-    span = np.where(top > low, top - low, np.nan)
-    hue = np.where(top == r, (g - b) / span * 60.0,
-                   np.where(top == g, 120.0 + (b - r) / span * 60.0, 240.0 + (r - g) / span * 60.0))
-    hue = np.mod(hue, 360.0)
+    hue = exact_hue_deg(pixels)
+    channels = pixels.astype(np.float64)
+    top, low = channels.max(axis=-1), channels.min(axis=-1)
     total = top + low
     sat = np.where(top > low, 255.0 * (top - low) / np.maximum(np.where(total < 255, total, 510.0 - total), 1.0), 0.0)
     h8 = np.where(np.isnan(hue), 0.0, np.rint(np.nan_to_num(hue) * 256.0 / 360.0) % 256.0)
@@ -37,7 +28,7 @@ def _reference(pixels: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, 
 
 def test_hls_is_the_exact_value_rounded_half_to_even_on_every_colour():
     for start in range(0, 256, 64):
-        pixels = _cube_slab(start, 64)
+        pixels = rgb_cube_slab(np.arange(start, start + 64))
         got = to_hls(pixels).astype(np.float64)
         _, h8, l8, s8 = _reference(pixels)
         assert np.array_equal(got[..., 0], h8) and np.array_equal(got[..., 1], l8) and np.array_equal(got[..., 2], s8)
@@ -47,7 +38,7 @@ def test_hls_is_within_one_unit_of_opencvs():
     """OpenCV's HLS_FULL with the installed build (its rounding differs with version and processor):
     lightness and saturation within 1, hue within 2 units (its 8-bit hue is up to 1.5 units off the
     exact one)."""
-    pixels = _cube_slab(0, 256)[::7]
+    pixels = rgb_cube_slab(np.arange(256))[::7]
     ours = to_hls(pixels).astype(np.int64)
     theirs = cv2.cvtColor(pixels, cv2.COLOR_BGR2HLS_FULL).astype(np.int64)
     hue = (ours[..., 0] - theirs[..., 0] + 128) % 256 - 128
@@ -63,7 +54,7 @@ def test_the_key_table_takes_exactly_the_colours_of_the_key(key):
     hue_deg, tol, s_lo, l_lo, l_hi = key
     table = KeyTable.of(*key)
     for start in range(0, 256, 128):
-        pixels = _cube_slab(start, 128)
+        pixels = rgb_cube_slab(np.arange(start, start + 128))
         hue, _, l8, s8 = _reference(pixels)
         distance = np.abs((hue - hue_deg + 180.0) % 360.0 - 180.0)
         expected = (distance <= tol) & (s8 >= s_lo) & (l8 >= l_lo) & (l8 <= l_hi)
@@ -73,7 +64,7 @@ def test_the_key_table_takes_exactly_the_colours_of_the_key(key):
 
 def test_chroma_foreground_keeps_the_keys_bounds_rounded_inwards():
     """A ChromaKey's fractional bounds: saturation and lightness minimums rounded up, the maximum down."""
-    pixels = _cube_slab(128, 32)
+    pixels = rgb_cube_slab(np.arange(128, 160))
     key = ChromaKey(hue_deg=240.0, hue_tolerance_deg=40.0, saturation_min=99.5, lightness_min=20.2, lightness_max=200.8)
     hue, _, l8, s8 = _reference(pixels)
     distance = np.abs((hue - 240.0 + 180.0) % 360.0 - 180.0)
@@ -83,7 +74,7 @@ def test_chroma_foreground_keeps_the_keys_bounds_rounded_inwards():
 
 
 def test_the_key_of_a_non_contiguous_image_and_of_a_view_is_the_same():
-    pixels = _cube_slab(0, 8)
+    pixels = rgb_cube_slab(np.arange(8))
     table = KeyTable.of(240.0, 40.0, 50, 20, 230)
     full = table.foreground(pixels)
     assert np.array_equal(table.foreground(pixels[:, ::3]), full[:, ::3])

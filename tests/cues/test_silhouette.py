@@ -16,7 +16,7 @@ from skintrack.cues.hls import to_hls
 from skintrack.cues.silhouette import SilhouetteConfig, prepare_background, silhouette
 from skintrack.errors import InputError
 from tests.conftest import shared_path
-from tests.cues.synthetic import blue_room, chroma_image, iou
+from tests.cues.synthetic import blue_room, chroma_image, exact_hue_deg, iou, rgb_cube_slab
 
 #: Smallest IoU of a chroma-keyed silhouette with the true mask on the 640x480 synthetic JPEGs: the
 #: subject has ~32k pixels and ~3k outline pixels, and JPEG 4:2:0 chroma bleed shifts about a third of
@@ -53,23 +53,6 @@ def test_raw_chroma_without_cleanup_is_worse(rng):
     assert iou(cleaned, truth) > iou(raw, truth)
 
 
-def _exact_hue_deg(pixels_bgr: np.ndarray) -> np.ndarray:
-    """(N, 3) uint8 BGR -> (N,) float64 exact HLS hue in degrees [0, 360) (NaN for greys)."""
-    b, g, r = (pixels_bgr[:, k].astype(np.float64) for k in range(3))
-    top, low = np.maximum(np.maximum(r, g), b), np.minimum(np.minimum(r, g), b)
-    span = np.where(top > low, top - low, np.nan)
-    hue = np.where(top == r, (g - b) / span * 60.0,
-                   np.where(top == g, 120.0 + (b - r) / span * 60.0, 240.0 + (r - g) / span * 60.0))
-    return np.mod(hue, 360.0)
-
-
-def _rgb_cube_slab(blue: np.ndarray) -> np.ndarray:
-    """(len(blue) * 65536, 3) uint8 BGR: every colour whose blue value is in `blue`."""
-    v = np.arange(256, dtype=np.uint8)
-    b, g, r = np.meshgrid(blue.astype(np.uint8), v, v, indexing="ij")
-    return np.stack([b, g, r], axis=-1).reshape(-1, 3)
-
-
 @pytest.mark.parametrize("key_hue_deg", [5.0, 355.0, 120.0, 240.0])
 def test_every_hue_inside_the_window_is_background(key_hue_deg):
     """At the window's edge, in degrees: a colour whose exact hue is inside is keyed and one outside is
@@ -77,10 +60,10 @@ def test_every_hue_inside_the_window_is_background(key_hue_deg):
     tolerance = 20.0
     key = ChromaKey(hue_deg=key_hue_deg, hue_tolerance_deg=tolerance, saturation_min=1,
                     lightness_min=1, lightness_max=254)
-    pixels = _rgb_cube_slab(np.arange(0, 256, 5))
+    pixels = rgb_cube_slab(np.arange(0, 256, 5)).reshape(-1, 3)
     hls = to_hls(pixels[:, None, :])[:, 0, :]
     pixels = pixels[(hls[:, 2] >= 1) & (hls[:, 1] >= 1) & (hls[:, 1] <= 254)]
-    hue = _exact_hue_deg(pixels)
+    hue = exact_hue_deg(pixels)
     distance = np.abs((hue - key_hue_deg + 180.0) % 360.0 - 180.0)
     foreground = chroma_foreground(pixels[:, None, :], key)[:, 0] > 0
     inside = distance <= tolerance
@@ -100,7 +83,7 @@ def test_given_key_hue_and_wrap_around():
     purple = np.full((4, 4, 3), (160, 20, 200), np.uint8)  # 313 degrees, 52 outside
     green = np.full((4, 4, 3), (20, 200, 20), np.uint8)
     for inside in (red, orange_red, magenta_red):
-        assert abs((_exact_hue_deg(inside[0, :1])[0] - 5.0 + 180.0) % 360.0 - 180.0) <= 15.0
+        assert abs((exact_hue_deg(inside[0, :1])[0] - 5.0 + 180.0) % 360.0 - 180.0) <= 15.0
         assert not chroma_foreground(inside, key).any()
     assert chroma_foreground(purple, key).all()
     assert chroma_foreground(green, key).all()
@@ -109,10 +92,10 @@ def test_given_key_hue_and_wrap_around():
 def test_a_window_as_wide_as_the_circle_is_decided_exactly_at_its_gap():
     """+-179 degrees about 90: the exact test leaves the 2-degree gap about 270 degrees out."""
     key = ChromaKey(hue_deg=90.0, hue_tolerance_deg=179.0, saturation_min=1, lightness_min=1, lightness_max=254)
-    pixels = _rgb_cube_slab(np.arange(0, 256, 17))
+    pixels = rgb_cube_slab(np.arange(0, 256, 17)).reshape(-1, 3)
     hls = to_hls(pixels[:, None, :])[:, 0, :]
     pixels = pixels[(hls[:, 2] >= 1) & (hls[:, 1] >= 1) & (hls[:, 1] <= 254)]
-    distance = np.abs((_exact_hue_deg(pixels) - 90.0 + 180.0) % 360.0 - 180.0)
+    distance = np.abs((exact_hue_deg(pixels) - 90.0 + 180.0) % 360.0 - 180.0)
     foreground = chroma_foreground(pixels[:, None, :], key)[:, 0] > 0
     assert not foreground[distance <= 179.0].any() and foreground[distance > 179.0].all()
     assert (distance > 179.0).sum() > 0
